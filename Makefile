@@ -1,0 +1,49 @@
+# flockenv developer commands. `make help` lists them.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+
+.DEFAULT_GOAL := help
+.PHONY: help setup demo test test-fast test-physics lint format bench bench-full clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-13s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[dev]"
+	@rm -f $(VENV)/.installed-*
+	@touch $(STAMP)
+
+setup: $(STAMP)  ## create .venv and install flockenv with its dev tools
+
+demo: setup  ## run the main job: `flockenv simulate` on the embedded default config
+	$(PY) -m flockenv simulate
+
+test: setup  ## run the whole test suite (unit + physics validation)
+	$(PY) -m pytest
+
+test-fast: setup  ## quick loop: everything except physics/slow runs
+	$(PY) -m pytest -m "not physics and not slow"
+
+test-physics: setup  ## only the physics-validation runs
+	$(PY) -m pytest -m physics
+
+lint: setup  ## ruff lint + format check
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup  ## apply ruff fixes and formatting
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+
+bench: setup  ## benchmarks (a few minutes); figures go in README/CHANGELOG
+	$(PY) benchmarks/run_all.py
+
+bench-full: setup  ## benchmarks at the issue's sizes, up to N = 262144 (~15 min)
+	$(PY) benchmarks/run_all.py --full
+
+clean:  ## remove the virtualenv and caches
+	rm -rf $(VENV) .pytest_cache .ruff_cache runs

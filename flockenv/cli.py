@@ -1,0 +1,73 @@
+"""Command line: ``flockenv simulate CONFIG [key=value ...]``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from flockenv.sim import ConfigError
+    from flockenv.simulate import RunInterrupted, load_result, load_run_configs, simulate, summarize
+
+    try:
+        sim_cfg, run_cfg = load_run_configs(args.config, args.overrides)
+        if args.out:
+            from dataclasses import replace
+
+            run_cfg = replace(run_cfg, output=args.out)
+        path = simulate(
+            sim_cfg,
+            run_cfg,
+            progress=not args.quiet,
+            resume=not args.no_resume,
+            overwrite=args.overwrite,
+        )
+    except ConfigError as exc:
+        print(f"flockenv simulate: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except RunInterrupted as exc:
+        print(f"flockenv simulate: {exc}", file=sys.stderr)
+        return 130
+    summary = summarize(load_result(path))
+    print(f"wrote {path}")
+    print("  " + "  ".join(f"{k}={v:.4g}" for k, v in summary.items()))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``flockenv`` command."""
+    parser = argparse.ArgumentParser(prog="flockenv", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("simulate", help="run one simulation from a YAML config")
+    p.add_argument(
+        "config",
+        nargs="?",
+        default=None,
+        help="YAML with sim:/run: sections (default: the embedded defaults)",
+    )
+    p.add_argument("overrides", nargs="*", help="key=value overrides (sim.T=0.02, run.steps=100)")
+    p.add_argument("--out", help="output .npz path (overrides run.output)")
+    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="recompute even if the output exists")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    args = parser.parse_args(argv)
+    if args.config is not None and "=" in args.config:
+        # `flockenv simulate T=0.02` : an override, not a file.
+        args.overrides.insert(0, args.config)
+        args.config = None
+    if getattr(args, "threads", None):
+        import numba
+
+        numba.set_num_threads(args.threads)
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    if args.command == "simulate":
+        return _simulate(args)
+    return 1  # pragma: no cover - argparse enforces the choices
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

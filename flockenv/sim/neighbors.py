@@ -1,0 +1,289 @@
+"""Neighbour lists: metric Verlet lists (CSR) and topological ``n_c``-nearest tables.
+
+All lists are returned with each bird's neighbours sorted by index. The force
+kernels sum neighbour velocities in that order, so the floating-point result
+does not depend on when a Verlet list was built, on the cell layout, or on the
+thread count: the fast paths and their brute-force twins agree bitwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from flockenv.sim.cells import build_cell_list, cell_grid, neighbour_cell_table
+from flockenv.sim.space import minimum_image_1d
+
+
+@njit(cache=True, inline="always")
+def _dist2(pos: np.ndarray, i: int, j: int, box: np.ndarray) -> float:
+    dx = minimum_image_1d(pos[j, 0] - pos[i, 0], box[0])
+    dy = minimum_image_1d(pos[j, 1] - pos[i, 1], box[1])
+    dz = minimum_image_1d(pos[j, 2] - pos[i, 2], box[2])
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, inline="always")
+def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
+    for k in range(lo + 1, hi):
+        x = a[k]
+        m = k - 1
+        while m >= lo and a[m] > x:
+            a[m + 1] = a[m]
+            m -= 1
+        a[m + 1] = x
+
+
+@njit(cache=True, inline="always")
+def _scan_row(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, nbrs, k0, fill):
+    """Count (``fill=False``) or write (``fill=True``, from ``k0``) the list row of ``i``."""
+    c = cell_of[i]
+    k = k0
+    for t in range(tcount[c]):
+        o = table[c, t]
+        for q in range(cell_start[o], cell_start[o + 1]):
+            j = cell_particles[q]
+            if j != i and _dist2(pos, i, j, box) < r2:
+                if fill:
+                    nbrs[k] = j
+                k += 1
+    return k - k0
+
+
+@njit(cache=True, parallel=True)
+def verlet_list_cells(
+    pos: np.ndarray,
+    box: np.ndarray,
+    ncell: np.ndarray,
+    table: np.ndarray,
+    tcount: np.ndarray,
+    r_list: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs closer than ``r_list``, as a CSR list built with a cell list.
+
+    Args:
+        pos: ``(N, 3)`` positions in the box.
+        box: ``(3,)`` box sides.
+        ncell: ``(3,)`` cells per axis, each side ``>= r_list``.
+        table: ``(n_cells, 27)`` neighbour-cell table (:func:`neighbour_cell_table`).
+        tcount: ``(n_cells,)`` valid entries per table row.
+        r_list: list radius (``r_c + skin`` for a Verlet list).
+
+    Returns:
+        ``(offsets, nbrs)``: the neighbours of ``i`` are
+        ``nbrs[offsets[i]:offsets[i + 1]]``, sorted increasingly, ``i`` excluded.
+    """
+    n = pos.shape[0]
+    r2 = r_list * r_list
+    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(0, dtype=np.int64)
+    for i in prange(n):
+        counts[i + 1] = _scan_row(
+            i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, dummy, 0, False
+        )
+    offsets = np.cumsum(counts)
+    nbrs = np.empty(offsets[n], dtype=np.int64)
+    for i in prange(n):
+        _scan_row(
+            i,
+            pos,
+            box,
+            r2,
+            cell_of,
+            cell_start,
+            cell_particles,
+            table,
+            tcount,
+            nbrs,
+            offsets[i],
+            True,
+        )
+        _insertion_sort(nbrs, offsets[i], offsets[i + 1])
+    return offsets, nbrs
+
+
+@njit(cache=True)
+def verlet_list_cells_serial(
+    pos: np.ndarray,
+    box: np.ndarray,
+    ncell: np.ndarray,
+    table: np.ndarray,
+    tcount: np.ndarray,
+    r_list: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Single-threaded :func:`verlet_list_cells` (for small flocks, where threads cost more)."""
+    n = pos.shape[0]
+    r2 = r_list * r_list
+    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(0, dtype=np.int64)
+    for i in range(n):
+        counts[i + 1] = _scan_row(
+            i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, dummy, 0, False
+        )
+    offsets = np.cumsum(counts)
+    nbrs = np.empty(offsets[n], dtype=np.int64)
+    for i in range(n):
+        _scan_row(
+            i,
+            pos,
+            box,
+            r2,
+            cell_of,
+            cell_start,
+            cell_particles,
+            table,
+            tcount,
+            nbrs,
+            offsets[i],
+            True,
+        )
+        _insertion_sort(nbrs, offsets[i], offsets[i + 1])
+    return offsets, nbrs
+
+
+@njit(cache=True)
+def verlet_list_brute(
+    pos: np.ndarray, box: np.ndarray, r_list: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Brute-force O(N^2) twin of :func:`verlet_list_cells` (same output format)."""
+    n = pos.shape[0]
+    r2 = r_list * r_list
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        for j in range(n):
+            if j != i and _dist2(pos, i, j, box) < r2:
+                counts[i + 1] += 1
+    offsets = np.cumsum(counts)
+    nbrs = np.empty(offsets[n], dtype=np.int64)
+    for i in range(n):
+        k = offsets[i]
+        for j in range(n):
+            if j != i and _dist2(pos, i, j, box) < r2:
+                nbrs[k] = j
+                k += 1
+    return offsets, nbrs
+
+
+@njit(cache=True, inline="always")
+def _before(d2a: float, ja: int, d2b: float, jb: int) -> bool:
+    # Strict order on (distance, index): ties broken by the smaller index, so the
+    # selection is unique and the fast and brute paths pick the same set.
+    return d2a < d2b or (d2a == d2b and ja < jb)
+
+
+@njit(cache=True, inline="always")
+def _offer(best_d: np.ndarray, best_j: np.ndarray, i: int, m: int, d2: float, j: int) -> int:
+    """Insert (d2, j) into row i of the sorted top-m buffers; returns the new fill."""
+    n_c = best_d.shape[1]
+    if m == n_c and not _before(d2, j, best_d[i, n_c - 1], best_j[i, n_c - 1]):
+        return m
+    p = m if m < n_c else n_c - 1
+    while p > 0 and _before(d2, j, best_d[i, p - 1], best_j[i, p - 1]):
+        best_d[i, p] = best_d[i, p - 1]
+        best_j[i, p] = best_j[i, p - 1]
+        p -= 1
+    best_d[i, p] = d2
+    best_j[i, p] = j
+    return m + 1 if m < n_c else m
+
+
+@njit(cache=True, parallel=True)
+def topological_neighbours_cells(
+    pos: np.ndarray, box: np.ndarray, n_c: int, ncell: np.ndarray
+) -> np.ndarray:
+    """The ``n_c`` nearest neighbours of every bird, found with a cell list.
+
+    Cells within ``k`` steps along each axis are searched, starting at ``k = 1``;
+    they contain every bird within ``k * min(cell side)``. If the ``n_c``-th
+    nearest candidate is farther than that, ``k`` grows, so the result is exact.
+    Ties in distance go to the lower index.
+
+    Args:
+        pos: ``(N, 3)`` positions.
+        box: ``(3,)`` box sides.
+        n_c: neighbours per bird (``< N``).
+        ncell: ``(3,)`` cells per axis.
+
+    Returns:
+        ``(N, n_c)`` int64 neighbour indices, each row sorted increasingly.
+    """
+    n = pos.shape[0]
+    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    side = min(box[0] / nx, min(box[1] / ny, box[2] / nz))
+    best_d = np.empty((n, n_c))
+    best_j = np.empty((n, n_c), dtype=np.int64)
+    for i in prange(n):
+        c = cell_of[i]
+        cx = c // (ny * nz)
+        cy = (c // nz) % ny
+        cz = c % nz
+        k = 1
+        while True:
+            # Offsets -k..k, clipped so that no cell is visited twice along an axis.
+            kx0, kx1 = (-k, k) if 2 * k + 1 < nx else (0, nx - 1)
+            ky0, ky1 = (-k, k) if 2 * k + 1 < ny else (0, ny - 1)
+            kz0, kz1 = (-k, k) if 2 * k + 1 < nz else (0, nz - 1)
+            m = 0
+            for ox in range(kx0, kx1 + 1):
+                ix = (cx + ox) % nx
+                for oy in range(ky0, ky1 + 1):
+                    iy = (cy + oy) % ny
+                    for oz in range(kz0, kz1 + 1):
+                        o = (ix * ny + iy) * nz + (cz + oz) % nz
+                        for q in range(cell_start[o], cell_start[o + 1]):
+                            j = cell_particles[q]
+                            if j != i:
+                                m = _offer(best_d, best_j, i, m, _dist2(pos, i, j, box), j)
+            full = 2 * k + 1 >= nx and 2 * k + 1 >= ny and 2 * k + 1 >= nz
+            reach = k * side
+            if full or (m == n_c and best_d[i, n_c - 1] <= reach * reach):
+                break
+            k += 1
+        _insertion_sort(best_j[i], 0, n_c)
+    return best_j
+
+
+@njit(cache=True)
+def topological_neighbours_brute(pos: np.ndarray, box: np.ndarray, n_c: int) -> np.ndarray:
+    """Brute-force twin of :func:`topological_neighbours_cells` (full sort per bird)."""
+    n = pos.shape[0]
+    out = np.empty((n, n_c), dtype=np.int64)
+    d2 = np.empty(n)
+    for i in range(n):
+        for j in range(n):
+            d2[j] = _dist2(pos, i, j, box)
+        d2[i] = np.inf
+        # argsort is stable ("mergesort"), so equal distances keep index order.
+        order = np.argsort(d2, kind="mergesort")
+        sel = np.sort(order[:n_c])
+        out[i] = sel
+    return out
+
+
+def csr_from_table(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Turn an ``(N, n_c)`` neighbour table into the CSR ``(offsets, nbrs)`` form."""
+    n, n_c = table.shape
+    offsets = np.arange(0, (n + 1) * n_c, n_c, dtype=np.int64)
+    return offsets, np.ascontiguousarray(table, dtype=np.int64).reshape(-1)
+
+
+class CellGeometry:
+    """Cell grid and neighbour-cell table for one box and list radius (built once).
+
+    Args:
+        box: ``(3,)`` box sides.
+        r_list: smallest cell side (the list radius).
+    """
+
+    def __init__(self, box: np.ndarray, r_list: float) -> None:
+        self.box = np.asarray(box, dtype=np.float64)
+        self.r_list = float(r_list)
+        self.ncell = cell_grid(self.box, self.r_list)
+        self.table, self.tcount = neighbour_cell_table(self.ncell)
+
+    def verlet(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """CSR list of all pairs closer than ``r_list``."""
+        return verlet_list_cells(pos, self.box, self.ncell, self.table, self.tcount, self.r_list)

@@ -1,0 +1,279 @@
+"""Eq. (15) speed correlation and eq. (17) correlation length."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from flockenv.observables.correlation import (
+    FAST_R_EXACT,
+    SpeedCorrelation,
+    correlation_length,
+    scalar_correlation_counts,
+    speed_correlation,
+    speed_correlation_counts,
+    speed_fluctuations,
+)
+from flockenv.observables.synthetic import synthetic_flock
+
+
+def _numpy_pairs(pos, w, box, dr, r_max=None):
+    """Plain numpy reference: all ordered pairs i != j, minimum image."""
+    box = np.broadcast_to(np.asarray(box, dtype=float), (3,))
+    d = np.stack([np.subtract.outer(pos[:, a], pos[:, a]) for a in range(3)], axis=-1)
+    d -= box * np.rint(d / box)
+    r = np.sqrt(np.sum(d * d, axis=-1))
+    keep = ~np.eye(len(pos), dtype=bool)
+    if r_max is None:
+        nbins = math.ceil(math.sqrt(np.sum((box / 2) ** 2)) / dr - 1e-9)
+    else:
+        nbins = math.ceil(r_max / dr - 1e-9)
+        keep &= r <= nbins * dr  # r_max rounded up to whole bins, last bin closed
+    b = np.minimum((r[keep] / dr).astype(np.int64), nbins - 1)
+    ww = np.multiply.outer(w, w)[keep]
+    return np.bincount(b, weights=ww, minlength=nbins), np.bincount(b, minlength=nbins)
+
+
+@pytest.mark.parametrize("box", [5.0, (4.0, 5.5, 7.0)])
+@pytest.mark.parametrize("r_max", [None, 1.6])
+def test_exact_kernel_matches_numpy_bruteforce(box, r_max):
+    rng = np.random.default_rng(3)
+    b = np.broadcast_to(np.asarray(box, dtype=float), (3,))
+    pos = rng.uniform(0, 1, size=(200, 3)) * b
+    w = rng.normal(size=200)
+    edges, num, cnt = scalar_correlation_counts(pos, w, box, dr=0.25, r_max=r_max, method="exact")
+    ref_num, ref_cnt = _numpy_pairs(pos, w, box, 0.25, r_max)
+    assert edges.size - 1 == ref_num.size
+    np.testing.assert_array_equal(cnt, ref_cnt)
+    np.testing.assert_allclose(num, ref_num, rtol=1e-12, atol=1e-11)
+    if r_max is None:
+        assert cnt.sum() == 200 * 199
+
+
+@pytest.mark.parametrize("box", [5.0, (4.0, 5.5, 7.0)])
+def test_fast_is_exact_below_r_exact(box):
+    # Below r_exact the fast estimator bins every pair by its true distance.
+    rng = np.random.default_rng(4)
+    b = np.broadcast_to(np.asarray(box, dtype=float), (3,))
+    pos = rng.uniform(0, 1, size=(300, 3)) * b
+    w = rng.normal(size=300)
+    edges, num, cnt = scalar_correlation_counts(
+        pos, w, box, dr=0.25, method="fast", grid_spacing=0.5, r_exact=1.5
+    )
+    ref_num, ref_cnt = _numpy_pairs(pos, w, box, 0.25)
+    below = edges[1:] <= 1.5
+    np.testing.assert_array_equal(cnt[below], ref_cnt[below])
+    np.testing.assert_allclose(num[below], ref_num[below], rtol=1e-10, atol=1e-10)
+    # Every pair lands in exactly one bin.
+    assert cnt.sum() == 300 * 299
+    assert np.all(cnt >= 0)
+
+
+@pytest.mark.parametrize("method", ["exact", "fast"])
+@pytest.mark.parametrize("box", [9.0, (8.0, 10.0, 12.5)])
+def test_sum_rule(method, box):
+    # sum_{i != j} dv_i dv_j = (sum dv)^2 - sum dv^2 = -sum dv^2 when bins cover all pairs.
+    n = 900
+    rng = np.random.default_rng(5)
+    b = np.broadcast_to(np.asarray(box, dtype=float), (3,))
+    pos = rng.uniform(0, 1, size=(n, 3)) * b
+    vel = rng.normal(size=(n, 3)) * 0.1 + np.array([1.0, 0.0, 0.0])
+    _, num, cnt = speed_correlation_counts(pos, vel, box, method=method)
+    dv = speed_fluctuations(vel)
+    target = -np.dot(dv, dv)
+    assert abs(num.sum() / target - 1.0) < 1e-10
+    assert cnt.sum() == n * (n - 1)
+
+
+def test_sum_rule_fast_ordered_flock():
+    pos, vel, box = synthetic_flock(16, seed=2)
+    _, num, cnt = speed_correlation_counts(pos, vel, box, method="fast")
+    dv = speed_fluctuations(vel)
+    assert abs(num.sum() / -np.dot(dv, dv) - 1.0) < 1e-10
+    assert cnt.sum() == 4096 * 4095
+
+
+@pytest.mark.parametrize("method", ["exact", "fast"])
+def test_iid_speeds_are_uncorrelated(method):
+    # For iid zero-mean w with variance s^2 the products w_i w_j of distinct pairs are
+    # uncorrelated (E[w_i w_j w_i w_k] = s^2 E[w_j] E[w_k] = 0 for j != k), so a bin with
+    # n_b ordered = n_b/2 unordered pairs has Var C_b = 4 (n_b/2) s^4 / n_b^2 = 2 s^4 / n_b,
+    # i.e. sigma_b = s^2 / sqrt(n_b/2). Centring on the sample mean shifts E[C] by
+    # -s^2/(N-1), negligible here. Bins are disjoint pair sets, hence uncorrelated.
+    n = 3000
+    rng = np.random.default_rng(6)
+    L = n ** (1 / 3)
+    pos = rng.uniform(0, L, size=(n, 3))
+    speed = 1.0 + 0.1 * rng.normal(size=n)
+    vel = np.zeros((n, 3))
+    vel[:, 0] = speed
+    _, num, cnt = speed_correlation_counts(pos, vel, L, dr=0.25, method=method)
+    var = speed_fluctuations(vel).var()
+    use = cnt >= 200  # enough pairs for the Gaussian tail estimate
+    assert use.sum() > 20
+    z = (num[use] / cnt[use]) / (var / np.sqrt(cnt[use] / 2.0))
+    assert np.max(np.abs(z)) < 5.0
+    # Mean of z^2 over m bins: 1 +- sqrt(2/m) (~0.2 here).
+    assert 0.4 < np.mean(z * z) < 1.8
+
+
+def test_correlation_length_linear_decay_is_r0_over_3():
+    # Paper: a linear decay C = c (1 - r/r0) gives xi = r0/3 (exact for our
+    # piecewise-linear integration), with r0 on or off the sample grid, and across NaN bins.
+    for r0 in (10.0, 9.9):
+        r = np.linspace(0.0, 12.0, 49)
+        c = 0.7 * (1.0 - r / r0)
+        xi, z = correlation_length(r, c)
+        assert z == pytest.approx(r0, rel=1e-12)
+        assert xi == pytest.approx(r0 / 3.0, rel=1e-12)
+        c[[3, 4, 20]] = np.nan
+        xi, z = correlation_length(r, c)
+        assert xi == pytest.approx(r0 / 3.0, rel=1e-12)
+
+
+def test_correlation_length_shifted_exponential_matches_analytic():
+    # C = exp(-r/a) - c crosses zero at r0 = -a ln c; eq. (17) in closed form.
+    a, c = 2.0, 0.1
+    r0 = -a * math.log(c)
+    den = a * (1.0 - c) - c * r0
+    num = a * a * (1.0 - c * (1.0 + r0 / a)) - c * r0 * r0 / 2.0
+    f = lambda x: math.exp(-x / a) - c  # noqa: E731
+    assert num / den == pytest.approx(
+        quad(lambda x: x * f(x), 0, r0)[0] / quad(f, 0, r0)[0], rel=1e-12
+    )
+    r = np.linspace(0.0, 3 * r0, 6001)
+    xi, z = correlation_length(r, np.exp(-r / a) - c)
+    assert z == pytest.approx(r0, rel=1e-6)
+    # Second-order discretisation: h = 0.0023, error ~ h^2 / a^2 ~ 1e-6.
+    assert xi == pytest.approx(num / den, rel=1e-5)
+
+
+def test_correlation_length_pure_exponential_recovers_xi_hat():
+    # No zero crossing: full range, r0 = NaN. Truncation at R = 40 a changes
+    # xi/a = [1 - e^-x (1 + x)] / (1 - e^-x) by 40 e^-40 ~ 2e-16; grid error ~ (h/a)^2 / 12.
+    a = 1.5
+    r = np.linspace(0.0, 40 * a, 40001)
+    xi, z = correlation_length(r, np.exp(-r / a))
+    assert math.isnan(z)
+    assert xi == pytest.approx(a, rel=1e-6)
+
+
+def test_correlation_length_special_cases():
+    r = np.arange(10) * 0.25 + 0.125
+    assert correlation_length(r, -np.ones(10)) == (0.0, 0.0)
+    xi, z = correlation_length(r, np.full(10, np.nan))
+    assert math.isnan(xi) and math.isnan(z)
+    c = np.linspace(1.0, -1.0, 10)
+    c[0] = np.nan  # leading NaN: the first valid sample is held down to r = 0
+    xi, z = correlation_length(r, c)
+    assert 0.0 < xi < z < r[-1]
+    with pytest.raises(ValueError, match="r must"):
+        correlation_length(r[::-1], c)
+    with pytest.raises(ValueError, match="equal length"):
+        correlation_length(r, c[:-1])
+
+
+@pytest.mark.parametrize("kind", ["scale_free", "short_range"])
+@pytest.mark.parametrize("n_side", [16, 32])
+def test_fast_matches_exact_xi_on_ordered_flocks(kind, n_side):
+    # N = 4096 and 32768. Measured |xi_fast/xi_exact - 1| <= 6e-3 (seeds 11-13, see the
+    # module docstring of flockenv.observables.correlation).
+    pos, vel, box = synthetic_flock(n_side, kind=kind, seed=11)
+    r, ce = speed_correlation(pos, vel, box, method="exact")
+    _, cf = speed_correlation(pos, vel, box, method="fast")
+    xe, r0e = correlation_length(r, ce)
+    xf, r0f = correlation_length(r, cf)
+    assert 0.05 * n_side < xe < 0.2 * n_side  # a long-range-ish field, for the record
+    assert abs(xf / xe - 1.0) < 0.01
+    # r0 sits where C is small and flat (short-range kind), so it moves more than xi:
+    # measured up to 2 % at N = 4096.
+    assert abs(r0f / r0e - 1.0) < 0.03
+    # The short-range part is exact.
+    below = r + 0.125 <= FAST_R_EXACT  # density 1: a = 1
+    np.testing.assert_allclose(cf[below], ce[below], rtol=1e-9, atol=1e-15)
+
+
+def test_scale_free_snapshot_crosses_zero_near_l_over_3():
+    pos, vel, box = synthetic_flock(16, kind="scale_free", seed=11)
+    sc = SpeedCorrelation(method="exact").compute(pos, vel, box)
+    assert 16 / 5 < sc.r0 < 16 / 2
+    assert sc.xi == pytest.approx(correlation_length(sc.r, sc.C)[0])
+    np.testing.assert_array_equal(sc.C, sc.numerator / sc.n_pairs)
+
+
+def test_deterministic_across_threads():
+    pos, vel, box = synthetic_flock(12, seed=3)
+    prev = numba.get_num_threads()
+    try:
+        out = []
+        for t in (1, prev):
+            numba.set_num_threads(t)
+            for method in ("exact", "fast"):
+                out.append(speed_correlation_counts(pos, vel, box, method=method)[1])
+    finally:
+        numba.set_num_threads(prev)
+    np.testing.assert_array_equal(out[0], out[2])
+    np.testing.assert_array_equal(out[1], out[3])
+
+
+def test_auto_uses_exact_for_small_n_and_scalar_box_equals_cube():
+    pos, vel, box = synthetic_flock(8, seed=4)
+    a = speed_correlation(pos, vel, 8.0, method="auto")[1]
+    e = speed_correlation(pos, vel, box, method="exact")[1]
+    np.testing.assert_array_equal(a, e)
+
+
+def test_values_argument_and_wrapping():
+    pos, vel, box = synthetic_flock(8, seed=4)
+    dv = speed_fluctuations(vel)
+    a = speed_correlation(pos, None, box, values=dv, method="exact")[1]
+    # Positions shifted by whole boxes are wrapped back: same pairs, same C.
+    b = speed_correlation(pos + box * np.array([1, -2, 3]), vel, box, method="exact")[1]
+    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-14)
+
+
+def test_r_max_rounds_up_to_whole_bins():
+    pos, vel, box = synthetic_flock(8, seed=4)
+    r, c = speed_correlation(pos, vel, box, dr=0.25, r_max=2.0, method="exact")
+    assert r.size == 8 and r[-1] == pytest.approx(1.875)
+    r, c = speed_correlation(pos, vel, box, dr=0.25, r_max=2.1, method="exact")
+    assert r.size == 9
+
+
+def test_bad_input_raises_naming_the_argument():
+    pos, vel, box = synthetic_flock(4, seed=0)
+    with pytest.raises(ValueError, match="pos"):
+        speed_correlation(pos[:, :2], vel, box)
+    with pytest.raises(ValueError, match="vel"):
+        speed_correlation(pos, vel[:-1], box)
+    with pytest.raises(ValueError, match="vel"):
+        speed_correlation(pos, vel[:, :2], box)
+    bad = vel.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="vel contains NaN"):
+        speed_correlation(pos, bad, box)
+    badp = pos.copy()
+    badp[0, 0] = np.inf
+    with pytest.raises(ValueError, match="pos contains NaN"):
+        speed_correlation(badp, vel, box)
+    for dr in (0.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="dr"):
+            speed_correlation(pos, vel, box, dr=dr)
+    with pytest.raises(ValueError, match="r_max"):
+        speed_correlation(pos, vel, box, r_max=-1.0)
+    with pytest.raises(ValueError, match="box"):
+        speed_correlation(pos, vel, (4.0, 4.0))
+    with pytest.raises(ValueError, match="box"):
+        speed_correlation(pos, vel, -4.0)
+    with pytest.raises(ValueError, match="method"):
+        speed_correlation(pos, vel, box, method="fft")
+    with pytest.raises(ValueError, match="values"):
+        speed_correlation(pos, None, box, values=np.zeros(3))
+    with pytest.raises(ValueError, match="grid_spacing"):
+        speed_correlation(pos, vel, box, method="fast", grid_spacing=0.0)
+    with pytest.raises(ValueError, match="dr"):
+        SpeedCorrelation(dr=0.0)

@@ -1,0 +1,163 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from flockenv.sim import ConfigError, SimConfig
+from flockenv.simulate import (
+    RunConfig,
+    checkpoint_path,
+    load_result,
+    load_run_configs,
+    read_meta,
+    simulate,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def write_cfg(tmp_path, steps=3000, **run):
+    cfg = {
+        "sim": {"L": 5, "control": "marginal", "T": 0.1},
+        "run": {
+            "seed": 4,
+            "steps": steps,
+            "thermalize": 200,
+            "sample_every": 50,
+            "corr_every": 200,
+            "checkpoint_every": 200,
+            **run,
+        },
+    }
+    p = tmp_path / "run.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    return p
+
+
+def arrays(path):
+    res = load_result(path)
+    res.pop("meta")
+    return res
+
+
+def assert_same_arrays(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_output_is_self_describing(tmp_path):
+    sim_cfg, run_cfg = load_run_configs(write_cfg(tmp_path), [f"run.output={tmp_path / 'o.npz'}"])
+    out = simulate(sim_cfg, run_cfg, progress=False)
+    res = load_result(out)
+    meta = res["meta"]
+    assert meta["format"] == "flockenv-simulate/1" and meta["N"] == 125
+    assert SimConfig.from_dict(meta["sim"]) == sim_cfg
+    assert set(meta["arrays"]) == set(res) - {"meta"}
+    assert "flockenv" in meta["version"]
+    n = run_cfg.steps // run_cfg.sample_every
+    assert res["s"].shape == (n,) and res["nn_hist"].shape == (n, run_cfg.max_neighbours + 1)
+    np.testing.assert_allclose(res["nn_hist"].sum(1), 1.0)
+    assert res["corr_C"].shape == (run_cfg.steps // run_cfg.corr_every, len(res["corr_r"]))
+    assert res["speed_hist"].sum(1).tolist() == [125] * len(res["corr_t"])
+    np.testing.assert_allclose(res["t"], np.arange(1, n + 1) * run_cfg.sample_every * sim_cfg.dt)
+    # The final snapshot seeds a new run.
+    snap = SimConfig.from_dict({**meta["sim"], "init": "snapshot", "init_file": str(out)})
+    from flockenv.sim import Simulation
+
+    np.testing.assert_array_equal(Simulation(snap, seed=0).pos, res["pos"])
+
+
+def test_resume_after_kill_is_identical(tmp_path):
+    cfg = write_cfg(tmp_path, steps=20000)
+    ref_cfg = load_run_configs(cfg, [f"run.output={tmp_path / 'ref.npz'}"])
+    ref = simulate(*ref_cfg, progress=False)
+    out = tmp_path / "killed.npz"
+    ckpt = checkpoint_path(out)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "flockenv", "simulate", str(cfg), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    time.sleep(0.3)  # let it get past the first checkpoint, then kill without warning
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not out.exists(), "run finished before it could be killed: make it longer"
+    assert ckpt.exists()
+    done_at = int(np.load(ckpt)["state_step"])
+    assert 0 < done_at < 20200
+    resumed = simulate(*load_run_configs(cfg, [f"run.output={out}"]), progress=False)
+    assert not ckpt.exists()
+    assert_same_arrays(arrays(resumed), arrays(ref))
+
+
+def test_sigterm_writes_checkpoint_and_exits_130(tmp_path):
+    cfg = write_cfg(tmp_path, steps=400000, checkpoint_every=100000)
+    out = tmp_path / "term.npz"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "flockenv", "simulate", str(cfg), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)  # imports + JIT cache load + some steps; far from the first checkpoint
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "resume" in err
+    step = int(np.load(checkpoint_path(out))["state_step"])
+    assert step % 50 == 0 and step > 0
+
+
+def test_finished_output_is_not_recomputed_and_mismatch_raises(tmp_path):
+    cfg = write_cfg(tmp_path, steps=400)
+    sim_cfg, run_cfg = load_run_configs(cfg, [f"run.output={tmp_path / 'x.npz'}"])
+    out = simulate(sim_cfg, run_cfg, progress=False)
+    stamp = read_meta(out)["created"]
+    mtime = out.stat().st_mtime_ns
+    assert simulate(sim_cfg, run_cfg, progress=False) == out
+    assert out.stat().st_mtime_ns == mtime and read_meta(out)["created"] == stamp
+    with pytest.raises(ConfigError, match="output"):
+        simulate(sim_cfg.replace(T=0.2), run_cfg, progress=False)
+
+
+@pytest.mark.parametrize(
+    "override,field",
+    [
+        ("run.steps=-5", "steps"),
+        ("run.corr_every=70", "corr_every"),
+        ("bogus=1", "bogus"),
+        ("run.output=x.txt", "output"),
+        ("T=-1", "T"),
+    ],
+)
+def test_bad_run_config_names_field(tmp_path, override, field):
+    with pytest.raises(ConfigError, match=field):
+        load_run_configs(write_cfg(tmp_path), [override])
+
+
+def test_cli_reports_config_errors(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "flockenv", "simulate", str(write_cfg(tmp_path)), "r_c=9"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert r.returncode == 2 and "r_c" in r.stderr
+
+
+def test_default_yaml_equals_embedded_defaults():
+    sim_cfg, run_cfg = load_run_configs(ROOT / "configs" / "sim" / "default.yaml")
+    assert sim_cfg == SimConfig() and run_cfg == RunConfig()
