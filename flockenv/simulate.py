@@ -77,6 +77,19 @@ _SERIES = ("t", "step", "s", "phi", "xi", "r0", "nn_mean", "nn_hist", "speed_std
 _CORR = ("corr_t", "corr_C", "speed_hist")
 
 
+#: The embedded default run (``flockenv simulate`` with no config file). A marginal
+#: flock of N = 4096 in the paper's weak-rewiring regime: the velocity dynamics is
+#: invariant under v -> a v, v0 -> a v0, T -> a^2 T, while positions (hence the
+#: rewiring of n_ij) move a times slower; v0 = 0.1, T = 5e-4 has the statistics of
+#: v0 = 1, T = 0.05 (polarization 0.987) but keeps the neighbour count at 6.0-6.3
+#: over 200 time units instead of letting it drift from 6 to 13 (README,
+#: "Neighbour-count drift"). Mirrored by ``configs/sim/default.yaml``.
+DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
+    "sim": {"L": 16, "control": "marginal", "lam": 1.0, "v0": 0.1, "T": 5.0e-4, "dt": 0.01},
+    "run": {"seed": 0, "steps": 20000, "thermalize": 2000, "output": "runs/default.npz"},
+}
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """How long to run and what to record.
@@ -154,7 +167,7 @@ def load_run_configs(
     """Read a run YAML (``sim:`` and ``run:`` sections) and apply overrides.
 
     Args:
-        path: YAML file, or ``None`` for the embedded defaults (the dataclass defaults).
+        path: YAML file, or ``None`` for the embedded default run :data:`DEFAULT_CONFIG`.
         overrides: ``key=value`` strings or a mapping (keys as described in the module doc).
 
     Returns:
@@ -162,7 +175,10 @@ def load_run_configs(
     """
     from flockenv.sim.config import parse_overrides
 
-    data = load_yaml_mapping(path) if path is not None else {}
+    if path is None:
+        data: dict[str, Any] = {k: dict(v) for k, v in DEFAULT_CONFIG.items()}
+    else:
+        data = load_yaml_mapping(path)
     extra = sorted(set(data) - {"sim", "run"})
     if extra:
         raise ConfigError(f"{path}: unknown section(s) {extra}; expected 'sim' and 'run'")

@@ -20,26 +20,44 @@ Eq. (17)::
 
 Estimators (``method``):
 
-* ``"exact"``: all N(N-1)/2 pairs in a numba kernel, O(N^2) (about 2 min at
+* ``"exact"``: all N(N-1)/2 pairs in a numba kernel, O(N^2) (about 2.5 min at
   N = 262144 on 2 cores). The reference.
-* ``"fast"``: nearest-grid-point (NGP) densities of ``dv`` and of unit weights on
-  a periodic grid of spacing ``<= grid_spacing`` (0.5 by default), their
+* ``"fast"``: O(N + M log M). Nearest-grid-point (NGP) sums of ``dv`` and of
+  unit weights on a periodic grid of ``M`` points and spacing ``h`` (default
+  ``min(0.5 a, max(L)/160)``, ``a = (V/N)^(1/3)``: 0.4 at L = 64), their
   autocorrelations by FFT (``scipy.fft``), histogrammed by the length of the grid
-  displacement; then every pair closer than ``r_exact`` (2.5) -- in true distance
-  or in grid displacement -- is moved from its grid bin to its exact bin by a
-  cell-list pass, and the self-pairs are removed exactly from bin 0. So bins
-  below ``r_exact`` are EXACT (the grid errors of a cloud-in-cell estimator sit
-  at r < 2, on the lattice-like shells of the pair distribution), bins above it
-  bin each pair by its grid displacement, which differs from the true one by
-  less than one grid cell per axis (a radial jitter of rms ``h / sqrt(6)`` per
-  axis, 0.2 at h = 0.5: a smoothing of ``C(r)`` by about one bin, in numerator
-  and denominator alike). Pair counts are exact integers (each pair lands in
-  exactly one bin), so the sum rule holds for ``"fast"`` too, up to FFT rounding
-  (about 1e-13 relative at N = 32768).
+  displacement in the SAME bins; the self-pairs are removed exactly from bin 0,
+  and a cell-list pass moves every pair closer than ``r_exact`` (default
+  ``2.5 a``) -- in true distance or in grid displacement -- from its grid bin to
+  its exact bin. Consequences:
 
-  Measured error (``benchmarks/bench_correlation.py``; synthetic ordered flocks
-  from :mod:`flockenv.observables.synthetic`, jittered cubic lattice, density 1,
-  polarization 0.998, dr = 0.25): see the table in :data:`FAST_ACCURACY`.
+  - bins below ``r_exact`` are EXACT (a cloud-in-cell estimator's errors sit at
+    r < 2, on the lattice-like shells of the pair distribution);
+  - above ``r_exact`` each pair is binned by its grid displacement, which
+    differs from the true one by less than ``h`` per axis: both numerator and
+    pair count see the same smoothing of ``C(r)`` over about one grid cell;
+  - pair counts are exact integers (each pair lands in exactly one bin), and the
+    sum rule holds for ``"fast"`` too, to FFT rounding (~1e-14 relative at
+    N = 4096).
+
+  Measured ``|xi_fast / xi_exact - 1|`` on synthetic ordered flocks
+  (:func:`flockenv.observables.synthetic.synthetic_flock`: cubic lattice of
+  spacing 1 jittered by sigma in {0.1, 0.3, 5 (~uniform)}, scale-free and
+  short-range speed fields, polarization 0.998; dr = 0.25; default options):
+
+  ==========  ===========  ==========  ======  ========================
+  N           snapshots    max         rms     wall time (2 threads)
+  ==========  ===========  ==========  ======  ========================
+  4096        60           1.9e-3      5.2e-4  ~0.1 s (FFT of 160^3)
+  32768       18           8.3e-4      3.0e-4  ~0.15 s
+  262144      2 (sigma .2) 1.8e-4      --      ~0.45 s idle (0.85 s CPU)
+  ==========  ===========  ==========  ======  ========================
+
+  ``r0`` moves more (up to 1.2 % for the short-range field, whose zero crossing
+  is flat and noisy). Commands: ``benchmarks/bench_correlation.py [--full]``
+  and the accuracy sweep described there. With a coarser grid the error grows
+  roughly like ``h``; ``h = dr`` exactly is a poor choice (grid displacement
+  lengths pile up on bin edges: a +2e-3 bias was measured at h = dr = 0.25).
 * ``"auto"``: exact for ``N <= 4000``, fast above.
 """
 
@@ -56,7 +74,6 @@ from flockenv.sim.space import wrap_into
 
 __all__ = [
     "AUTO_EXACT_MAX_N",
-    "FAST_ACCURACY",
     "SpeedCorrelation",
     "correlation_length",
     "scalar_correlation_counts",
@@ -72,11 +89,11 @@ AUTO_EXACT_MAX_N = 4000
 FAST_GRID_SPACING = 0.5
 #: Default distance below which the fast estimator bins every pair exactly, in units of ``a``.
 FAST_R_EXACT = 2.5
+#: The default grid has at least this many points along the longest box side: below
+#: N ~ 500k a finer grid costs little (FFT of 160^3 points ~ 0.1 s) and halves the error.
+FAST_MIN_GRID = 160
 #: Number of work chunks of the parallel kernels (fixed, so results do not depend on threads).
 _N_CHUNKS = 64
-
-#: Measured ``|xi_fast / xi_exact - 1|`` (filled in from the benchmark; see module docstring).
-FAST_ACCURACY = ""
 
 _METHODS = ("auto", "exact", "fast")
 
@@ -321,7 +338,8 @@ def scalar_correlation_counts(
             rule ``sum(numerator) = (sum values)^2 - sum values^2`` holds.
         method: ``"exact"``, ``"fast"`` or ``"auto"`` (see module docstring).
         grid_spacing: fast only: largest grid spacing (length units); default
-            ``FAST_GRID_SPACING * a`` with ``a = (V/N)^(1/3)`` (0.5 at density 1).
+            ``min(FAST_GRID_SPACING * a, max(box) / FAST_MIN_GRID)`` with
+            ``a = (V/N)^(1/3)`` (0.4 at L = 64, 0.2 at L = 32, density 1).
         r_exact: fast only: pairs closer than this (length units) are binned
             exactly; default ``FAST_R_EXACT * a`` (2.5 at density 1).
         workers: fast only: FFT threads (default: numba's thread count).
@@ -354,7 +372,7 @@ def scalar_correlation_counts(
     else:
         a = float(np.prod(b) / p.shape[0]) ** (1.0 / 3.0)
         if grid_spacing is None:
-            grid_spacing = FAST_GRID_SPACING * a
+            grid_spacing = min(FAST_GRID_SPACING * a, float(b.max()) / FAST_MIN_GRID)
         if r_exact is None:
             r_exact = FAST_R_EXACT * a
         if not (math.isfinite(grid_spacing) and grid_spacing > 0):

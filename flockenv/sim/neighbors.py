@@ -50,6 +50,22 @@ def _scan_row(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcoun
     return k - k0
 
 
+@njit(cache=True, inline="always")
+def _scan_row_capped(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap):
+    """Write up to ``cap`` list entries of ``i`` into ``buf[i]``; return the true count."""
+    c = cell_of[i]
+    k = 0
+    for t in range(tcount[c]):
+        o = table[c, t]
+        for q in range(cell_start[o], cell_start[o + 1]):
+            j = cell_particles[q]
+            if j != i and _dist2(pos, i, j, box) < r2:
+                if k < cap:
+                    buf[i, k] = j
+                k += 1
+    return k
+
+
 @njit(cache=True, parallel=True)
 def verlet_list_cells(
     pos: np.ndarray,
@@ -60,6 +76,10 @@ def verlet_list_cells(
     r_list: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """All pairs closer than ``r_list``, as a CSR list built with a cell list.
+
+    One pass over the cells fills a per-bird buffer of fixed capacity (64, doubled
+    and repeated if a bird has more candidates), then rows are compacted into CSR
+    and sorted: about half the work of a count-then-fill build.
 
     Args:
         pos: ``(N, 3)`` positions in the box.
@@ -77,29 +97,27 @@ def verlet_list_cells(
     r2 = r_list * r_list
     cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
     counts = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(0, dtype=np.int64)
-    for i in prange(n):
-        counts[i + 1] = _scan_row(
-            i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, dummy, 0, False
-        )
+    cap = 64
+    while True:
+        buf = np.empty((n, cap), dtype=np.int32)
+        n_over = 0
+        for i in prange(n):
+            k = _scan_row_capped(
+                i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap
+            )
+            counts[i + 1] = k
+            if k > cap:
+                n_over += 1
+        if n_over == 0:
+            break
+        cap *= 2
     offsets = np.cumsum(counts)
     nbrs = np.empty(offsets[n], dtype=np.int64)
     for i in prange(n):
-        _scan_row(
-            i,
-            pos,
-            box,
-            r2,
-            cell_of,
-            cell_start,
-            cell_particles,
-            table,
-            tcount,
-            nbrs,
-            offsets[i],
-            True,
-        )
-        _insertion_sort(nbrs, offsets[i], offsets[i + 1])
+        o = offsets[i]
+        for q in range(counts[i + 1]):
+            nbrs[o + q] = buf[i, q]
+        _insertion_sort(nbrs, o, offsets[i + 1])
     return offsets, nbrs
 
 

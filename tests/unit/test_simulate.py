@@ -159,5 +159,7 @@ def test_cli_reports_config_errors(tmp_path):
 
 
 def test_default_yaml_equals_embedded_defaults():
-    sim_cfg, run_cfg = load_run_configs(ROOT / "configs" / "sim" / "default.yaml")
-    assert sim_cfg == SimConfig() and run_cfg == RunConfig()
+    assert load_run_configs(ROOT / "configs" / "sim" / "default.yaml") == load_run_configs(None)
+    sim_cfg, run_cfg = load_run_configs(None)
+    assert sim_cfg.T / sim_cfg.v0**2 == pytest.approx(SimConfig().T / SimConfig().v0 ** 2)
+    assert run_cfg.steps == RunConfig().steps

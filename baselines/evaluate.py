@@ -1,0 +1,621 @@
+r"""Rank the baseline speed controllers on the flock environment.
+
+``flockenv evaluate configs/eval/baselines.yaml`` (or ``python -m baselines.evaluate``)
+runs every controller of the config on every flock size and seed, in up to
+``workers`` processes with a progress bar, and writes to ``output``:
+
+* ``baselines.md``: the size-averaged ranking, the check "marginal beats linear at
+  every g", and the controller x N table (mean reward and its components, ``s/v0``,
+  ``Phi``, ``xi/L``), with equilibration flags;
+* ``baselines.csv``: the controller x N table (means and seed standard deviations);
+* ``runs.csv``: one row per (controller, N, seed) run;
+* ``baselines.png``: ``xi/L`` vs ``L``, ``s/v0`` vs ``N``, drift penalty vs ``N`` and
+  reward vs ``N``.
+
+Protocol of one run (controller, ``L``, seed):
+
+1. **Warm start.** The flock is thermalised from the paper's lattice under the
+   engine's built-in law equivalent to the controller (linear, marginal, quartic or
+   none), for ``max(min_time, relax_factor / (2 g))`` time units (linear/quartic: the
+   uniform speed mode relaxes at rate ``2 g``) or ``marginal_time``, capped at
+   ``max_particle_steps / N`` steps. Capped runs are flagged: their group speed has
+   not reached its stationary value (for weak ``g`` it is still rising from ``v0``,
+   so their drift penalty is *under*estimated -- the flag marks results that favour
+   linear control, not marginal). The state is cached on disk
+   (:mod:`flockenv.env.snapshots`).
+2. **Episode.** The controller drives the env (``step_array``, ``substeps = 1``, the
+   same dynamics as the built-in law) for ``clip(particle_steps / N, min_steps,
+   max_steps)`` steps; per-step rewards, ``s/v0`` and ``Phi`` are averaged over the
+   episode, ``xi/L`` over its refreshes (every ``corr_every`` steps). First- and
+   second-half means of ``s`` and ``xi`` are kept as a stationarity check.
+
+The reward of each run is the episode mean of the env's per-step reward (the
+default ``w_corr``/``w_drift`` of :class:`~flockenv.env.config.FlockEnvConfig`
+unless the config's ``env:`` section overrides them); a controller's score is the
+mean over sizes of its mean over seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.controllers import builtin_law, controller_label, make_controller
+from flockenv.env.config import FlockEnvConfig
+from flockenv.sim import ConfigError
+from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "baselines.yaml"
+
+
+# --------------------------------------------------------------------------- config
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Episode length per size: ``clip(particle_steps / N, min_steps, max_steps)`` env steps."""
+
+    min_steps: int = 50_000
+    max_steps: int = 100_000
+    particle_steps: float = 3.0e7
+
+    def steps(self, n: int) -> int:
+        """Env steps of an episode for ``n`` birds."""
+        return int(min(self.max_steps, max(self.min_steps, round(self.particle_steps / n))))
+
+
+@dataclass(frozen=True)
+class ThermalizeSpec:
+    """Warm-start length (time units) per controller, capped by a particle-step budget."""
+
+    min_time: float = 50.0
+    marginal_time: float = 100.0
+    relax_factor: float = 3.0
+    max_particle_steps: float = 5.0e7
+
+    def target(self, spec: Mapping[str, Any]) -> float:
+        """Wanted thermalisation time of a controller (time units)."""
+        if spec["name"] in ("linear", "quartic"):
+            g = float(spec["g"])
+            return max(self.min_time, self.relax_factor / (2.0 * g)) if g > 0 else self.min_time
+        if spec["name"] == "marginal":
+            return self.marginal_time
+        return self.min_time
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """An evaluation: controllers x sizes x seeds on one env configuration.
+
+    Attributes:
+        env: :class:`~flockenv.env.config.FlockEnvConfig` overrides shared by all runs
+            (``L``, ``max_cycles`` and the warm-start fields are set per run).
+        controllers: specs ``{"name": "linear", "g": 0.01}`` etc.
+        sizes: cube sides ``L`` (``N = L^3``).
+        seeds: seeds; each run uses its seed for the warm start and the episode.
+        episode: episode lengths.
+        thermalize: warm-start lengths.
+        workers: parallel processes (the machine has 2 cores: keep <= 2).
+        threads_per_worker: numba threads per process.
+        output: output folder.
+        cache_dir: snapshot cache (default: the env's default cache).
+        reference: label of the controller checked against every linear one.
+    """
+
+    env: dict = field(default_factory=dict)
+    controllers: tuple = ()
+    sizes: tuple = (3, 4, 6, 8, 12, 16)
+    seeds: tuple = (0, 1)
+    episode: EpisodeSpec = EpisodeSpec()
+    thermalize: ThermalizeSpec = ThermalizeSpec()
+    workers: int = 2
+    threads_per_worker: int = 1
+    output: str = "runs/eval/baselines"
+    cache_dir: str | None = None
+    reference: str = "marginal"
+
+    def __post_init__(self) -> None:
+        if not self.controllers:
+            raise ConfigError("controllers: at least one controller spec is needed")
+        for spec in self.controllers:
+            try:
+                make_controller(spec)
+            except ValueError as exc:
+                raise ConfigError(f"controllers: {exc}") from exc
+        for name in ("sizes", "seeds"):
+            vals = getattr(self, name)
+            if not vals or any(isinstance(v, bool) or int(v) != v for v in vals):
+                raise ConfigError(f"{name}={list(vals)!r}: must be a non-empty list of integers")
+        if isinstance(self.workers, bool) or not 1 <= int(self.workers) <= 64:
+            raise ConfigError(f"workers={self.workers!r}: must be an integer >= 1")
+        if int(self.threads_per_worker) < 1:
+            raise ConfigError(f"threads_per_worker={self.threads_per_worker!r}: must be >= 1")
+        for L in self.sizes:
+            self.env_config(int(L), self.controllers[0], 0, 1)  # raises ConfigError early
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> EvalConfig:
+        """Build from a mapping; unknown keys (also nested) raise :class:`ConfigError`."""
+        data = dict(data)
+        if "episode" in data:
+            data["episode"] = dataclass_from_dict(EpisodeSpec, dict(data["episode"] or {}))
+        if "thermalize" in data:
+            data["thermalize"] = dataclass_from_dict(ThermalizeSpec, dict(data["thermalize"] or {}))
+        for key in ("controllers", "sizes", "seeds"):
+            if key in data:
+                data[key] = tuple(data[key])
+        data["controllers"] = tuple(dict(c) for c in data.get("controllers", ()))
+        if "env" in data:
+            data["env"] = dict(data["env"] or {})
+        return dataclass_from_dict(cls, data)
+
+    def env_config(self, L: int, spec: Mapping[str, Any], seed: int, steps: int) -> FlockEnvConfig:
+        """The env of one run (warm start = the controller's built-in law)."""
+        n = L**3
+        target = self.thermalize.target(spec)
+        base = FlockEnvConfig.from_dict({**self.env, "L": L})
+        cap_steps = int(self.thermalize.max_particle_steps // n)
+        therm_steps = min(int(round(target / base.dt)), cap_steps)
+        return base.replace(
+            max_cycles=int(steps),
+            warm_start_time=therm_steps * base.dt,
+            warm_start_seed=int(seed),
+            snapshot_dir=self.cache_dir,
+            **builtin_law(spec),
+        )
+
+
+def load_config(
+    path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
+) -> EvalConfig:
+    """Read an evaluation YAML plus ``key=value`` overrides (dotted keys reach sections).
+
+    Example overrides: ``workers=1``, ``seeds=[0]``, ``episode.min_steps=2000``, ``env.T=0.02``.
+    """
+    data = load_yaml_mapping(path) if path is not None else {}
+    for key, value in parse_overrides(overrides).items():
+        parts = key.split(".")
+        node = data
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {key}: {p!r} is not a section")
+        node[parts[-1]] = value
+    return EvalConfig.from_dict(data)
+
+
+# ---------------------------------------------------------------------------- runs
+def _jobs(cfg: EvalConfig) -> list[dict[str, Any]]:
+    jobs = []
+    for spec in cfg.controllers:
+        for L in cfg.sizes:
+            n = int(L) ** 3
+            steps = cfg.episode.steps(n)
+            for seed in cfg.seeds:
+                env_cfg = cfg.env_config(int(L), spec, int(seed), steps)
+                target = cfg.thermalize.target(spec)
+                jobs.append({
+                    "controller": dict(spec),
+                    "label": controller_label(spec),
+                    "L": int(L),
+                    "N": n,
+                    "seed": int(seed),
+                    "steps": steps,
+                    "env": env_cfg.to_dict(),
+                    "therm_target": target,
+                    # Rough cost in seconds: particle-steps plus per-step overhead.
+                    "cost": n * (steps + env_cfg.warm_start_steps) / 3e6 + 6e-5 * steps,
+                })
+    # Longest first: better load balance over the workers.
+    return sorted(jobs, key=lambda j: -j["cost"])
+
+
+def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
+    """One (controller, size, seed) run; returns its record (see the module docstring)."""
+    from flockenv.env.flock import FlockParallelEnv
+
+    cfg = FlockEnvConfig.from_dict(job["env"])
+    env = FlockParallelEnv(cfg)
+    ctrl = make_controller(job["controller"], v0=cfg.v0)
+    t0 = time.perf_counter()
+    env.snapshot(0)
+    t1 = time.perf_counter()
+    obs, info = env.reset_array(seed=job["seed"])
+    steps = int(job["steps"])
+    half = steps // 2
+    keys = ("team_reward", "corr_term", "drift_term", "drift_penalty", "s_over_v0", "polarization")
+    sums = dict.fromkeys(keys, 0.0)
+    s_sq = 0.0
+    s_half = [0.0, 0.0]
+    xi, xi_half = [], [[], []]
+    reward_sum = 0.0
+    terminated = False
+    done = 0
+    for k in range(steps):
+        obs, rew, term, trunc, info = env.step_array(ctrl(obs))
+        done += 1
+        reward_sum += float(rew.mean())
+        for key in keys:
+            sums[key] += info[key]
+        s = info["s_over_v0"]
+        s_sq += s * s
+        s_half[k >= half] += s
+        if info["xi_age"] == 0:
+            xi.append(info["xi_over_L"])
+            xi_half[k >= half].append(info["xi_over_L"])
+        if term or trunc:
+            terminated = bool(term)
+            break
+    t2 = time.perf_counter()
+    mean = {key: v / done for key, v in sums.items()}
+    s_mean = mean["s_over_v0"]
+    n_first = min(done, half)
+    return {
+        "label": job["label"],
+        "controller": job["controller"]["name"],
+        "param": next((float(v) for k, v in job["controller"].items() if k != "name"), math.nan),
+        "L": job["L"],
+        "N": job["N"],
+        "seed": job["seed"],
+        "steps": done,
+        "episode_time": done * cfg.dt * cfg.substeps,
+        "therm_time": cfg.warm_start_time,
+        "therm_target": job["therm_target"],
+        "therm_capped": bool(cfg.warm_start_time + 1e-9 < job["therm_target"]),
+        "reward": reward_sum / done,
+        "corr_term": mean["corr_term"],
+        "drift_term": mean["drift_term"],
+        "drift_penalty": mean["drift_penalty"],
+        "s_over_v0": s_mean,
+        "s_std": math.sqrt(max(0.0, s_sq / done - s_mean * s_mean)),
+        "phi": mean["polarization"],
+        "xi_over_L": float(np.mean(xi)) if xi else 0.0,
+        "n_xi": len(xi),
+        "s_first_half": s_half[0] / max(1, n_first),
+        "s_second_half": s_half[1] / max(1, done - n_first),
+        "xi_first_half": float(np.mean(xi_half[0])) if xi_half[0] else 0.0,
+        "xi_second_half": float(np.mean(xi_half[1])) if xi_half[1] else 0.0,
+        "nn_mean_end": float(env.sim.neighbour_counts.mean()),
+        "terminated": terminated,
+        "wall_thermalize": t1 - t0,
+        "wall_episode": t2 - t1,
+    }
+
+
+def _init_worker(threads: int) -> None:
+    import numba
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
+    """Run every job of ``cfg`` (in ``cfg.workers`` spawned processes when > 1)."""
+    from tqdm import tqdm
+
+    jobs = _jobs(cfg)
+    out_dir = Path(cfg.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log = open(out_dir / "runs.jsonl", "w")  # noqa: SIM115 - closed below
+    records = []
+    bar = tqdm(total=len(jobs), desc="evaluate", unit="run", disable=not progress, file=sys.stderr)
+    try:
+        if cfg.workers == 1:
+            _init_worker(cfg.threads_per_worker)
+            results = map(run_one, jobs)
+            pool = None
+        else:
+            # Spawned workers: numba's OpenMP layer is not fork-safe once threads ran.
+            os.environ["NUMBA_NUM_THREADS"] = str(cfg.threads_per_worker)
+            ctx = mp.get_context("spawn")
+            pool = ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg.threads_per_worker,))
+            results = pool.imap_unordered(run_one, jobs, chunksize=1)
+        for rec in results:
+            records.append(rec)
+            log.write(json.dumps(rec) + "\n")
+            log.flush()
+            bar.set_postfix_str(f"{rec['label']} L={rec['L']}")
+            bar.update(1)
+        if pool is not None:
+            pool.close()
+            pool.join()
+    finally:
+        bar.close()
+        log.close()
+    return records
+
+
+# ------------------------------------------------------------------------- reports
+TABLE_KEYS = ("reward", "corr_term", "drift_term", "drift_penalty", "s_over_v0", "s_std", "phi", "xi_over_L")
+
+
+def aggregate(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Controller x N table: means over seeds (``*_sd``: seed standard deviation)."""
+    groups: dict[tuple[str, int], list[Mapping[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["label"], r["N"]), []).append(r)
+    rows = []
+    for (label, n), rs in groups.items():
+        row: dict[str, Any] = {
+            "label": label, "controller": rs[0]["controller"], "param": rs[0]["param"],
+            "L": rs[0]["L"], "N": n, "seeds": len(rs), "steps": rs[0]["steps"],
+            "episode_time": rs[0]["episode_time"], "therm_time": rs[0]["therm_time"],
+            "therm_capped": any(r["therm_capped"] for r in rs),
+            "terminated": any(r["terminated"] for r in rs),
+        }
+        for key in TABLE_KEYS:
+            vals = np.array([r[key] for r in rs], dtype=float)
+            row[key] = float(vals.mean())
+            row[key + "_sd"] = float(vals.std(ddof=1)) if len(vals) > 1 else 0.0
+        s1 = np.mean([r["s_first_half"] for r in rs])
+        s2 = np.mean([r["s_second_half"] for r in rs])
+        row["s_half_change"] = float(s2 - s1)
+        row["xi_half_change"] = float(np.mean([r["xi_second_half"] - r["xi_first_half"] for r in rs]))
+        row["nn_mean_end"] = float(np.mean([r["nn_mean_end"] for r in rs]))
+        rows.append(row)
+    order = {lab: k for k, lab in enumerate(dict.fromkeys(r["label"] for r in records))}
+    return sorted(rows, key=lambda r: (order[r["label"]], r["N"]))
+
+
+def summarize(rows: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> list[dict[str, Any]]:
+    """Per controller: means over sizes of the table columns, ranked by reward."""
+    out = []
+    for label in labels:
+        rs = [r for r in rows if r["label"] == label]
+        if not rs:
+            continue
+        item = {"label": label, "controller": rs[0]["controller"], "param": rs[0]["param"]}
+        for key in ("reward", "corr_term", "drift_term", "s_over_v0", "xi_over_L"):
+            item[key] = float(np.mean([r[key] for r in rs]))
+        # Seed noise of the size average (sizes independent): sqrt(sum sd^2 / seeds) / n_sizes.
+        item["reward_se"] = float(
+            math.sqrt(sum(r["reward_sd"] ** 2 / r["seeds"] for r in rs)) / len(rs)
+        )
+        out.append(item)
+    ranked = sorted(out, key=lambda x: -x["reward"])
+    for k, item in enumerate(ranked, 1):
+        item["rank"] = k
+    return out
+
+
+def reference_checks(summary: Sequence[Mapping[str, Any]], reference: str) -> list[dict[str, Any]]:
+    """``reference`` (a controller name or label) vs every linear controller."""
+    ref = next((s for s in summary if s["label"] == reference or s["controller"] == reference), None)
+    if ref is None:
+        return []
+    checks = []
+    for s in summary:
+        if s["controller"] != "linear":
+            continue
+        diff = ref["reward"] - s["reward"]
+        se = math.hypot(ref["reward_se"], s["reward_se"])
+        checks.append({
+            "reference": ref["label"], "other": s["label"], "diff": diff, "se": se,
+            "wins": diff > 0,
+        })
+    return checks
+
+
+def _fmt(x: float, digits: int = 4) -> str:
+    if x == 0:
+        return "0"
+    if abs(x) < 10 ** (-digits + 1) or abs(x) >= 1e4:
+        return f"{x:.2e}"
+    return f"{x:.{digits}f}"
+
+
+def write_reports(
+    cfg: EvalConfig, records: Sequence[Mapping[str, Any]], wall: float
+) -> dict[str, Path]:
+    """Write ``baselines.md``, ``baselines.csv``, ``runs.csv`` and ``baselines.png``."""
+    out = Path(cfg.output)
+    out.mkdir(parents=True, exist_ok=True)
+    labels = [controller_label(s) for s in cfg.controllers]
+    rows = aggregate(records)
+    summary = summarize(rows, labels)
+    checks = reference_checks(summary, cfg.reference)
+    paths = {"csv": out / "baselines.csv", "runs": out / "runs.csv", "md": out / "baselines.md",
+             "png": out / "baselines.png"}
+    with open(paths["csv"], "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with open(paths["runs"], "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(records[0]))
+        w.writeheader()
+        w.writerows(sorted(records, key=lambda r: (labels.index(r["label"]), r["N"], r["seed"])))
+    paths["md"].write_text(markdown_report(cfg, rows, summary, checks, wall))
+    plot(rows, labels, paths["png"])
+    return paths
+
+
+def markdown_report(
+    cfg: EvalConfig,
+    rows: Sequence[Mapping[str, Any]],
+    summary: Sequence[Mapping[str, Any]],
+    checks: Sequence[Mapping[str, Any]],
+    wall: float,
+) -> str:
+    """The markdown report (ranking, check, controller x N table, flags)."""
+    env = FlockEnvConfig.from_dict({**cfg.env, "L": int(cfg.sizes[0])})
+    lines = [
+        "# Baseline speed controllers on flock_v0",
+        "",
+        f"Reward per step: `{env.w_corr:g} * xi/L - {env.w_drift:g} * ((s - v0)/v0)^2`"
+        + (f" `- {env.w_ind:g} * ((v_i - v0_i)/v0_i)^2`" if env.w_ind else "")
+        + f"; T = {env.T:g}, J = {env.J:g}, r_c = {env.r_c:g}, v0 = {env.v0:g}, dt = {env.dt:g}, "
+        f"substeps = {env.substeps}, xi every {env.corr_every} steps (dr = {env.corr_dr:g}).",
+        f"Sizes L = {list(cfg.sizes)} (N = L^3), seeds {list(cfg.seeds)}; episodes of "
+        f"clip({cfg.episode.particle_steps:.3g} / N, {cfg.episode.min_steps}, {cfg.episode.max_steps}) "
+        "steps after a warm start under the equivalent built-in law "
+        f"(max({cfg.thermalize.min_time:g}, {cfg.thermalize.relax_factor:g}/(2g)) time units for "
+        f"linear/quartic, {cfg.thermalize.marginal_time:g} for marginal, capped at "
+        f"{cfg.thermalize.max_particle_steps:.3g} particle-steps). Wall time {wall / 60:.1f} min, "
+        f"{cfg.workers} worker(s).",
+        "",
+        "## Ranking (mean over sizes of the mean over seeds)",
+        "",
+        "| rank | controller | reward | ± (seeds) | w_corr·xi/L | -w_drift·pen | s/v0 | xi/L |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for s in sorted(summary, key=lambda x: x["rank"]):
+        lines.append(
+            f"| {s['rank']} | {s['label']} | {_fmt(s['reward'])} | {_fmt(s['reward_se'], 2)} | "
+            f"{_fmt(s['corr_term'])} | {_fmt(s['drift_term'])} | {s['s_over_v0']:.4f} | "
+            f"{s['xi_over_L']:.4f} |"
+        )
+    if checks:
+        wins = all(c["wins"] for c in checks)
+        lines += [
+            "",
+            f"**Paper's conclusion ({checks[0]['reference']} scores above linear control at every g): "
+            f"{'YES' if wins else 'NO'}.**",
+            "",
+        ]
+        for c in checks:
+            z = c["diff"] / c["se"] if c["se"] > 0 else math.inf
+            lines.append(
+                f"- vs {c['other']}: {c['diff']:+.4f} (seed noise ± {c['se']:.4f}, {z:.1f} sigma) "
+                f"{'win' if c['wins'] else 'LOSS'}"
+            )
+    lines += [
+        "",
+        "## Controller x N",
+        "",
+        "| controller | N | steps | reward | w_corr·xi/L | -w_drift·pen | s/v0 | std(s)/v0 | Phi | xi/L | flags |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in rows:
+        flags = []
+        if r["therm_capped"]:
+            flags.append(f"warm start capped ({r['therm_time']:.0f} t.u.)")
+        if r["terminated"]:
+            flags.append("unstable")
+        if abs(r["s_half_change"]) > 3 * max(r["s_std"], 1e-12) / math.sqrt(2):
+            flags.append("s not stationary")
+        lines.append(
+            f"| {r['label']} | {r['N']} | {r['steps']} | {_fmt(r['reward'])} | {_fmt(r['corr_term'])} | "
+            f"{_fmt(r['drift_term'])} | {r['s_over_v0']:.4f} | {r['s_std']:.4f} | {r['phi']:.4f} | "
+            f"{r['xi_over_L']:.4f} | {'; '.join(flags)} |"
+        )
+    nn = [r["nn_mean_end"] for r in rows]
+    lines += [
+        "",
+        "Notes: `s/v0` and `std(s)/v0` are over the per-step group speed of the episode; `xi/L` "
+        "averages eq. (17) over the refreshes. Mean neighbour count at the end of the episodes: "
+        f"{min(nn):.1f} - {max(nn):.1f} (6 on the starting lattice; metric flocks cluster slowly).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot(rows: Sequence[Mapping[str, Any]], labels: Sequence[str], path: Path) -> None:
+    """Four panels: xi/L vs L, s/v0 vs N, drift penalty vs N, reward vs N."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    panels = [
+        ("L", "xi_over_L", "xi / L", False),
+        ("N", "s_over_v0", "s / v0", True),
+        ("N", "drift_penalty", "<((s - v0)/v0)^2>", True),
+        ("N", "reward", "mean reward", True),
+    ]
+    for ax, (x, y, ylabel, logx) in zip(axes.flat, panels, strict=True):
+        for label in labels:
+            rs = [r for r in rows if r["label"] == label]
+            if not rs:
+                continue
+            style = "-o" if rs[0]["controller"] == "marginal" else "--s" if rs[0]["controller"] == "linear" else ":^"
+            ax.errorbar(
+                [r[x] for r in rs], [r[y] for r in rs], yerr=[r[y + "_sd"] for r in rs],
+                fmt=style, ms=4, capsize=2, label=label,
+            )
+        ax.set_xlabel(x)
+        ax.set_ylabel(ylabel)
+        if logx:
+            ax.set_xscale("log")
+        if y == "drift_penalty":
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Baseline speed controllers on flock_v0")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------- CLI
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv evaluate [CONFIG] [key=value ...]``; returns the exit status."""
+    parser = argparse.ArgumentParser(
+        prog="flockenv evaluate", description="Rank the baseline speed controllers."
+    )
+    parser.add_argument("config", nargs="?", default=str(DEFAULT_CONFIG),
+                        help="evaluation YAML (default: configs/eval/baselines.yaml)")
+    parser.add_argument("overrides", nargs="*",
+                        help="key=value overrides, dotted for sections (workers=1, env.T=0.02)")
+    parser.add_argument("--output", help="output folder (overrides `output`)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="thermalise in a temporary cache (timings from scratch)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    if args.config is not None and "=" in args.config and not Path(args.config).exists():
+        args.overrides.insert(0, args.config)
+        args.config = str(DEFAULT_CONFIG)
+    tmp = None
+    try:
+        overrides = list(args.overrides)
+        if args.output:
+            overrides.append(f"output={args.output}")
+        if args.no_cache:
+            tmp = tempfile.TemporaryDirectory(prefix="flockenv-snapshots-")
+            overrides.append(f"cache_dir={tmp.name}")
+        cfg = load_config(args.config, overrides)
+    except (ConfigError, OSError) as exc:
+        print(f"flockenv evaluate: configuration error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        t0 = time.perf_counter()
+        records = run_all(cfg, progress=not args.quiet)
+        wall = time.perf_counter() - t0
+        paths = write_reports(cfg, records, wall)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    text = paths["md"].read_text()
+    print(text.split("## Controller x N")[0].rstrip())
+    print(f"\nwrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
+__all__ = [
+    "EpisodeSpec",
+    "EvalConfig",
+    "ThermalizeSpec",
+    "aggregate",
+    "load_config",
+    "main",
+    "run_all",
+    "run_one",
+    "summarize",
+    "write_reports",
+]
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+_ = dataclasses  # dataclasses.replace is used by callers through EvalConfig

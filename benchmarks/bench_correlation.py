@@ -1,0 +1,131 @@
+"""Benchmark of the eq. (15)/(17) speed correlation estimators.
+
+Times ``speed_correlation`` + ``correlation_length`` for N = 4096, 32768, 262144
+(L = 16, 32, 64; density 1) on synthetic ordered flocks
+(:func:`flockenv.observables.synthetic.synthetic_flock`: jittered cubic lattice,
+polarization ~0.998, a scale-free and a short-range speed field), and reports
+the relative error of xi against the exact O(N^2) kernel.
+
+Methods: ``fast`` (grid/FFT + exact short pairs), ``exact`` (numba O(N^2);
+at N = 262144 only with ``--full``, ~2.5 min per snapshot) and freud's
+``CorrelationFunction`` where installed (``pip install freud-analysis``; N <= 32768,
+r_max = L/2 - dr because freud refuses L/2; only N = 4096 with ``--quick``).
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_correlation.py [--quick | --full] [--seed S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+import numba
+import numpy as np
+
+from flockenv.observables.correlation import (
+    correlation_length,
+    speed_correlation,
+    speed_fluctuations,
+)
+from flockenv.observables.synthetic import synthetic_flock
+
+SIDES = (16, 32, 64)
+KINDS = ("scale_free", "short_range")
+DR = 0.25
+
+
+def _timed(fn, repeat: int, *args) -> tuple[float, float, object]:
+    """Best wall time and the CPU time of that run (seconds), and the result."""
+    best = (math.inf, math.inf)
+    out = None
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn(*args)
+        best = min(best, (time.perf_counter() - t0, time.process_time() - c0))
+    return best[0], best[1], out
+
+
+def _ours(pos, vel, box, method: str) -> tuple[float, float]:
+    r, c = speed_correlation(pos, vel, box, dr=DR, method=method)
+    return correlation_length(r, c)
+
+
+def _freud(pos, vel, box) -> tuple[float, float]:
+    import freud
+
+    # freud refuses r_max = L/2; stop one bin short so its bins are ours (width DR).
+    bins = int(round(0.5 * float(np.min(box)) / DR)) - 1
+    r_max = bins * DR
+    fbox = freud.box.Box(*box)
+    cf = freud.density.CorrelationFunction(bins=bins, r_max=r_max)
+    cf.compute(system=(fbox, pos - 0.5 * box), values=speed_fluctuations(vel))
+    c = np.real(np.asarray(cf.correlation, dtype=complex))
+    c[np.asarray(cf.bin_counts) == 0] = np.nan
+    return correlation_length(np.asarray(cf.bin_centers), c)
+
+
+def _have_freud() -> bool:
+    try:
+        import freud  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="under a minute: freud at N=4096 only")
+    mode.add_argument("--full", action="store_true", help="also exact at N=262144 (~5 min)")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+
+    have_freud = _have_freud()
+    if have_freud:
+        import freud
+
+        freud.parallel.set_num_threads(numba.get_num_threads())
+    # Compile (or load the numba cache) outside the timings.
+    p, v, b = synthetic_flock(6, seed=0)
+    for m in ("exact", "fast"):
+        _ours(p, v, b, m)
+
+    print(
+        f"threads: numba {numba.get_num_threads()}, cpus {os.cpu_count()}; dr = {DR}; "
+        f"seed {args.seed}; seconds = best wall time (CPU time of that run)\n"
+    )
+    print("| N | snapshot | method | seconds | xi | r0 | rel. error of xi vs exact |")
+    print("|---|---|---|---|---|---|---|")
+    for side in SIDES:
+        n = side**3
+        for kind in KINDS:
+            pos, vel, box = synthetic_flock(side, kind=kind, seed=args.seed)
+            rows = []
+            xi_exact = math.nan
+            if n <= 32768 or args.full:
+                t, c, (xi_exact, r0) = _timed(_ours, 1, pos, vel, box, "exact")
+                rows.append(("exact", t, c, xi_exact, r0))
+            repeat = 3 if n <= 32768 else 5
+            t, c, (xi, r0) = _timed(_ours, repeat, pos, vel, box, "fast")
+            rows.append(("fast", t, c, xi, r0))
+            if have_freud and (n <= 4096 or (n <= 32768 and not args.quick)):
+                t, c, (xi, r0) = _timed(_freud, 1, pos, vel, box)
+                rows.append(("freud", t, c, xi, r0))
+            for method, t, c, xi, r0 in rows:
+                err = xi / xi_exact - 1.0 if math.isfinite(xi_exact) else math.nan
+                err_s = "—" if math.isnan(err) else f"{err:+.2e}"
+                print(
+                    f"| {n} | {kind} | {method} | {t:.3f} ({c:.2f}) | {xi:.4f} | {r0:.3f} "
+                    f"| {err_s} |",
+                    flush=True,
+                )
+    if not have_freud:
+        print("\nfreud not installed (pip install freud-analysis): its rows are skipped.")
+
+
+if __name__ == "__main__":
+    main()

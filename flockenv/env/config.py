@@ -1,0 +1,262 @@
+"""The validated parameter set of the flock environment (:class:`FlockEnvConfig`).
+
+Every keyword argument of :func:`flockenv.env.flock.parallel_env` is a field here
+and a YAML key of ``configs/env/*.yaml``; unknown keys and impossible values raise
+:class:`flockenv.sim.ConfigError` naming the field. The physics fields are
+forwarded to :class:`flockenv.sim.SimConfig` (with ``control="external"``), which
+checks them with the same machinery.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flockenv.env.spaces import DEFAULT_FEATURES, ObservationLayout
+from flockenv.sim import ConfigError, SimConfig
+from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+
+#: SimConfig fields forwarded unchanged.
+SIM_FIELDS = (
+    "L", "box", "J", "interaction", "r_c", "n_c", "v0", "v0_spread", "T", "dt", "init",
+    "init_file", "skin", "max_speed_factor",
+)
+WARM_LAWS = ("none", "linear", "marginal", "quartic", "zero")
+RENDER_MODES = (None, "human", "rgb_array")
+
+
+@dataclass(frozen=True)
+class FlockEnvConfig:
+    """All arguments of the flock environment (see the table in :mod:`flockenv.env.flock`).
+
+    Physics (forwarded to :class:`~flockenv.sim.SimConfig`; units: lengths in
+    lattice spacings at density 1, time in units of ``1/J``):
+
+    Attributes:
+        L: cube side, ``N = L**3`` birds.
+        box: optional ``(L1, L2, L3)``; ``N = L1 L2 L3``.
+        J: alignment strength.
+        interaction: ``"metric"`` or ``"topological"``.
+        r_c: metric radius (1.2: 6 lattice neighbours).
+        n_c: topological neighbour count.
+        v0: nominal reference speed.
+        v0_spread: relative spread of per-bird reference speeds (heterogeneous flock).
+        T: effective temperature (noise variance ``2 T dt`` per component).
+        dt: time step of the physics.
+        init: ``"lattice"`` (the paper's start), ``"random"`` or ``"snapshot"``.
+        init_file: ``.npz`` for ``init="snapshot"``.
+        neighbours: ``"auto"`` or a :class:`~flockenv.sim.SimConfig` method; only
+            speed changes, trajectories are identical.
+        skin: Verlet skin.
+        max_speed_factor: a speed above this multiple of ``max(v0)`` terminates
+            the episode (numerical instability).
+
+    Episode, actions and observations:
+
+    Attributes:
+        substeps: physics steps per env step, the action held fixed
+            (sample-and-hold); one env step lasts ``substeps * dt``.
+        max_cycles: env steps before truncation.
+        a_max: actions are clipped to ``[-a_max, a_max]`` (force units, like the
+            paper's ``F_sc``).
+        features: optional observation features after ``speed, ref_speed``.
+        speed_obs_max: clip bound of speed-like observations (units of ``v0_i``).
+        obs_dtype: ``"float32"`` or ``"float64"``.
+
+    Reward (shared team term minus an optional per-bird term):
+
+    Attributes:
+        w_corr: weight of ``xi / L`` (eq. 17 correlation length over the box side).
+        w_drift: weight of the per-step group-speed penalty ``((s - v0) / v0)^2``.
+        w_ind: weight of the per-bird penalty ``((|v_i| - v0_i) / v0_i)^2``.
+        corr_every: env steps between refreshes of ``xi`` (held in between).
+        corr_dr: bin width of ``C(r)`` (length).
+        corr_method: ``"auto"``, ``"exact"`` or ``"fast"`` (see
+            :mod:`flockenv.observables.correlation`).
+        unstable_penalty: subtracted from the reward of the step that terminates
+            on a numerical instability.
+
+    Warm start (cached pre-thermalised snapshots, see :mod:`flockenv.env.snapshots`):
+
+    Attributes:
+        warm_start: built-in law that thermalises the snapshot (``"none"``: no warm
+            start, reset from ``init``; ``"zero"``: thermalise without speed control).
+        warm_start_time: thermalisation time (time units, ``steps = time / dt``).
+        warm_start_g: stiffness of a linear/quartic warm-start law.
+        warm_start_lam: amplitude of a marginal warm-start law.
+        warm_start_seed: seed of the first snapshot (snapshot ``k`` uses ``seed + k``).
+        n_snapshots: size of the snapshot pool a reset draws from.
+        snapshot_dir: cache folder (default ``$FLOCKENV_CACHE`` or
+            ``~/.cache/flockenv/snapshots``).
+
+    Rendering:
+
+    Attributes:
+        render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
+        render_size: image side in pixels.
+    """
+
+    # physics
+    L: int = 8
+    box: tuple[int, int, int] | None = None
+    J: float = 1.0
+    interaction: str = "metric"
+    r_c: float = 1.2
+    n_c: int = 6
+    v0: float = 1.0
+    v0_spread: float = 0.0
+    T: float = 0.01
+    dt: float = 0.01
+    init: str = "lattice"
+    init_file: str | None = None
+    neighbours: str = "auto"
+    skin: float = 0.4
+    max_speed_factor: float = 20.0
+    # episode / spaces
+    substeps: int = 1
+    max_cycles: int = 1000
+    a_max: float = 5.0
+    features: tuple[str, ...] = DEFAULT_FEATURES
+    speed_obs_max: float = 4.0
+    obs_dtype: str = "float32"
+    # reward
+    w_corr: float = 1.0
+    w_drift: float = 3.0
+    w_ind: float = 0.0
+    corr_every: int = 50
+    corr_dr: float = 0.25
+    corr_method: str = "auto"
+    unstable_penalty: float = 1.0
+    # warm start
+    warm_start: str = "none"
+    warm_start_time: float = 100.0
+    warm_start_g: float = 1.0
+    warm_start_lam: float = 1.0
+    warm_start_seed: int = 0
+    n_snapshots: int = 1
+    snapshot_dir: str | None = None
+    # rendering
+    render_mode: str | None = None
+    render_size: int = 320
+
+    def __post_init__(self) -> None:
+        if isinstance(self.features, str):
+            raise ConfigError(f"features={self.features!r}: must be a list of feature names")
+        object.__setattr__(self, "features", tuple(self.features))
+        if self.box is not None and not isinstance(self.box, tuple):
+            object.__setattr__(self, "box", tuple(self.box))
+        self._check()
+
+    def _check(self) -> None:
+        def bad(name: str, msg: str) -> ConfigError:
+            return ConfigError(f"{name}={getattr(self, name)!r}: {msg}")
+
+        for name in ("substeps", "max_cycles", "corr_every", "n_snapshots", "render_size"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+                raise bad(name, "must be a positive integer")
+        if isinstance(self.warm_start_seed, bool) or not isinstance(self.warm_start_seed, int):
+            raise bad("warm_start_seed", "must be an integer")
+        for name in (
+            "a_max", "w_corr", "w_drift", "w_ind", "corr_dr", "unstable_penalty",
+            "warm_start_time", "warm_start_g", "warm_start_lam", "speed_obs_max",
+        ):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
+                raise bad(name, "must be a finite number")
+        if self.a_max <= 0:
+            raise bad("a_max", "action bound must be > 0")
+        for name in ("w_corr", "w_drift", "w_ind", "unstable_penalty", "warm_start_time"):
+            if getattr(self, name) < 0:
+                raise bad(name, "must be >= 0")
+        if self.corr_dr <= 0:
+            raise bad("corr_dr", "bin width must be > 0")
+        if self.corr_method not in ("auto", "exact", "fast"):
+            raise bad("corr_method", "must be 'auto', 'exact' or 'fast'")
+        if self.warm_start not in WARM_LAWS:
+            raise bad("warm_start", f"must be one of {WARM_LAWS}")
+        if self.warm_start in ("linear", "quartic") and self.warm_start_g <= 0:
+            raise bad("warm_start_g", "stiffness must be > 0")
+        if self.warm_start == "marginal" and self.warm_start_lam <= 0:
+            raise bad("warm_start_lam", "amplitude must be > 0")
+        if self.render_mode not in RENDER_MODES:
+            raise bad("render_mode", f"must be one of {RENDER_MODES}")
+        if self.neighbours not in ("auto", "verlet", "cells", "brute"):
+            raise bad("neighbours", "must be 'auto', 'verlet', 'cells' or 'brute'")
+        try:
+            ObservationLayout.build(self.features, self.speed_obs_max, self.obs_dtype)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
+        self.sim_config()  # physics checks (raise ConfigError naming the field)
+        if self.warm_start not in ("none",):
+            self.warm_sim_config()
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def N(self) -> int:  # noqa: N802 - the paper's symbol
+        """Number of birds."""
+        return self.sim_config().N
+
+    @property
+    def layout(self) -> ObservationLayout:
+        """The observation layout."""
+        return ObservationLayout.build(self.features, self.speed_obs_max, self.obs_dtype)
+
+    def sim_config(self) -> SimConfig:
+        """The physics of the env: these fields with ``control="external"``."""
+        data = {k: getattr(self, k) for k in SIM_FIELDS}
+        data["neighbours"] = "verlet" if self.neighbours == "auto" else self.neighbours
+        return SimConfig.from_dict({**data, "control": "external"})
+
+    def warm_sim_config(self) -> SimConfig:
+        """The physics of the warm-start thermalisation (a built-in law)."""
+        law = {"zero": "none"}.get(self.warm_start, self.warm_start)
+        return self.sim_config().replace(
+            control=law, g=float(self.warm_start_g), lam=float(self.warm_start_lam)
+        )
+
+    @property
+    def warm_start_steps(self) -> int:
+        """Thermalisation steps ``round(warm_start_time / dt)``."""
+        return int(round(self.warm_start_time / self.dt))
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> FlockEnvConfig:
+        """Build from a mapping (YAML-like); unknown keys raise :class:`ConfigError`."""
+        data = dict(data)
+        for key in ("box", "features"):
+            if data.get(key) is not None and not isinstance(data[key], str | tuple):
+                if not isinstance(data[key], Sequence):
+                    raise ConfigError(f"{key}={data[key]!r}: must be a list")
+                data[key] = tuple(data[key])
+        return dataclass_from_dict(cls, data)
+
+    @classmethod
+    def from_yaml(
+        cls, path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
+    ) -> FlockEnvConfig:
+        """Load a YAML mapping (optionally under an ``env:`` key) plus ``key=value`` overrides."""
+        data: dict[str, Any] = {}
+        if path is not None:
+            data = load_yaml_mapping(path)
+            if "env" in data and isinstance(data["env"], Mapping):
+                data = dict(data["env"])
+        data.update(parse_overrides(overrides))
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data view (YAML/JSON-serialisable)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["features"] = list(out["features"])
+        if out["box"] is not None:
+            out["box"] = list(out["box"])
+        return out
+
+    def replace(self, **changes: Any) -> FlockEnvConfig:
+        """A validated copy with some fields changed."""
+        return FlockEnvConfig.from_dict({**self.to_dict(), **changes})

@@ -1,0 +1,617 @@
+r"""Flock (``flock_v0``): speed control of a 3D self-propelled-particle flock.
+
+================  ==================================================================
+Import            ``from flockenv import flock_v0``
+Actions           continuous, one scalar per bird
+Parallel API      yes (``flock_v0.parallel_env``); AEC via ``flock_v0.env``
+Manual control    no
+Agents            ``agents = ["bird_0", ..., "bird_{N-1}"]``, ``N = L**3``
+Action shape      ``(1,)``
+Action values     ``[-a_max, a_max]`` (default ``a_max = 5``)
+Observation shape ``(k,)``, ``k = 2 + len(features)`` (default 5)
+Observation values bounded, see the index table
+================  ==================================================================
+
+Description
+-----------
+``N`` birds fly in a periodic cube at density 1 with the dynamics of Cavagna et
+al., *Marginal speed confinement* (Methods, eq. 18)::
+
+    v_i(t+dt) = v_i + dt [F_int + F_sc] + sqrt(2 T dt) zeta_i,     x_i(t+dt) = x_i + dt v_i(t)
+    F_int     = -J sum_j n_ij (v_i - v_j),     n_ij = 1 iff r_ij < r_c (metric) or j in the n_c nearest
+
+Alignment and noise are the environment; each bird (agent) controls only its
+speed, through the speed-control force ``F_sc = f_i v_hat_i``. The paper's laws
+are policies in this action space (``baselines/``): linear ``f = 2 g (v0 - |v|)``,
+marginal ``f = 8 lam |v| (v0^2 - |v|^2)^3 / v0^6``. The team is rewarded for what
+real starling flocks achieve: scale-free speed correlations (``xi ~ L``) *and*
+a group speed that stays at ``v0`` whatever the flock size -- the pair of traits
+linear control cannot have at once (weak ``g``: the mean speed drifts up in small
+flocks, eq. 7; stiff ``g``: ``xi`` saturates at ``sqrt(J n_c / g)``, eq. 5).
+
+Action Space
+------------
+``Box(-a_max, a_max, (1,), float32)`` per bird: the scalar force ``f_i`` along the
+bird's own velocity, in the units of the paper's ``F_sc`` (speed per time).
+Out-of-range values are clipped to ``[-a_max, a_max]``. NaN/inf values, a shape
+other than ``(1,)`` (a 0-d scalar is accepted), and missing or unknown agents raise
+``ValueError`` naming the agent. The force is held for ``substeps`` physics
+steps (sample-and-hold); its direction follows ``v_hat_i`` at every substep. A
+force larger than ``|v_i| / dt`` reverses the bird (no error).
+
+Observation Space
+-----------------
+``Box(low, high, (k,), obs_dtype)`` per bird, dimensionless (speeds in units of
+the bird's own ``v0_i``). Columns 0 and 1 are always ``speed`` and ``ref_speed``;
+the rest are ``features`` in the order given (default
+``("nbr_speed", "alignment", "nbr_count")``):
+
+======  ==============  =============================================================  =========================
+index   feature         definition                                                     bounds
+======  ==============  =============================================================  =========================
+[0, 1)  ``speed``       ``|v_i| / v0_i``                                               ``[0, speed_obs_max]``
+[1, 2)  ``ref_speed``   ``v0_i / v0``                                                  ``[0, 4]``
+[2, 3)  ``nbr_speed``   ``mean_j |v_j| / v0_i`` over interacting neighbours            ``[0, speed_obs_max]``
+[3, 4)  ``alignment``   cosine between ``v_i`` and ``sum_j v_j``                         ``[-1, 1]``
+[4, 5)  ``nbr_count``   ``min(n_i, 64) / 64``                                          ``[0, 1]``
+======  ==============  =============================================================  =========================
+
+Further optional features: ``speed_diff`` ``(|v_i| - mean_j |v_j|) / v0_i``,
+``mean_speed`` ``s / v0``, ``polarization`` ``Phi``, ``time`` ``cycle / max_cycles``
+(see :mod:`flockenv.env.spaces`). Values are clipped to the bounds.
+
+Rewards
+-------
+Every bird receives the shared team reward, minus an optional individual term:
+
+.. math::
+
+    r_i = w_\mathrm{corr}\,\frac{\xi}{L} - w_\mathrm{drift}\left(\frac{s_t - \bar v_0}{\bar v_0}\right)^2
+          - w_\mathrm{ind}\left(\frac{|v_i| - v_{0,i}}{v_{0,i}}\right)^2
+
+``s_t`` is the group mean speed after this step, ``xi`` the eq. (17) correlation
+length of the speed fluctuations (``C(r)`` of eq. 15 over all pairs, bins
+``corr_dr``) refreshed every ``corr_every`` steps, ``L`` the longest box side.
+Defaults ``w_corr = 1, w_drift = 3, w_ind = 0``: under them, averaged over flock
+sizes, the marginal law earns more than the linear law at every
+``g in {1e-3, 1e-2, 1e-1, 1}`` (README, ``flockenv evaluate``). A step that ends
+on a numerical instability also subtracts ``unstable_penalty``. ``infos[agent]``
+(one dict object shared by all birds when ``w_ind = 0``) holds every term:
+``corr_term, drift_term, drift_penalty, individual_term`` (mean over birds),
+``team_reward, xi, xi_over_L, xi_lower_bound, xi_age, mean_speed, s_over_v0,
+polarization, t, cycle, unstable``.
+
+Starting State
+--------------
+``init="lattice"`` (default): the paper's start, a cubic lattice of spacing 1 with
+every velocity ``v0_i x_hat``. ``init="random"``: uniform positions, isotropic
+directions. ``warm_start="marginal"`` (or ``"linear"``, ``"quartic"``, ``"zero"``):
+a state thermalised for ``warm_start_time`` under that built-in law, computed once
+per ``(physics, law, seed)`` and cached on disk (:mod:`flockenv.env.snapshots`);
+a reset draws one of ``n_snapshots`` and gives it a fresh noise stream from the
+reset seed. ``reset(options={"state": SimState})`` starts from a given state,
+``options={"snapshot_index": k}`` picks a snapshot; other option keys are
+ignored.
+
+Episode End
+-----------
+Truncation after ``max_cycles`` env steps. Termination when the integration
+becomes unstable (a speed above ``max_speed_factor * max(v0)`` or non-finite);
+``infos[agent]["unstable"]`` is then ``True`` and the state is the last good one.
+All agents leave together.
+
+Arguments
+---------
+``parallel_env(**kwargs)``, ``env(**kwargs)``, ``raw_env(**kwargs)``; every argument
+is a field of :class:`~flockenv.env.config.FlockEnvConfig` and a YAML key
+(``configs/env/*.yaml``). Physics units: lengths in lattice spacings, time in
+``1/J``.
+
+=====================  =============  ======================================================
+argument               default        meaning
+=====================  =============  ======================================================
+``L`` / ``box``        8 / None       cube side (``N = L^3``) / box ``(L1, L2, L3)``
+``J``                  1.0            alignment strength
+``interaction``        "metric"       or "topological" (``n_c`` nearest)
+``r_c``, ``n_c``       1.2, 6         metric radius, topological count
+``v0``, ``v0_spread``  1.0, 0.0       reference speed, relative spread of per-bird ``v0_i``
+``T``                  0.01           effective temperature
+``dt``                 0.01           physics time step
+``init``               "lattice"      "lattice", "random" or "snapshot" (``init_file``)
+``neighbours``         "auto"         neighbour method (speed only)
+``max_speed_factor``   20.0           instability threshold
+``substeps``           1              physics steps per env step (sample-and-hold)
+``max_cycles``         1000           env steps per episode
+``a_max``              5.0            action clip
+``features``           see above      optional observation features
+``speed_obs_max``      4.0            clip of speed-like observations
+``obs_dtype``          "float32"      or "float64"
+``w_corr``             1.0            weight of ``xi / L``
+``w_drift``            3.0            weight of ``((s - v0)/v0)^2``
+``w_ind``              0.0            weight of ``((|v_i| - v0_i)/v0_i)^2``
+``corr_every``         50             env steps between ``xi`` refreshes
+``corr_dr``            0.25           ``C(r)`` bin width
+``corr_method``        "auto"         exact pairs up to N = 4000, FFT above
+``unstable_penalty``   1.0            reward subtracted on an unstable step
+``warm_start``         "none"         thermalising law of the snapshots
+``warm_start_time``    100.0          thermalisation time
+``warm_start_g/lam``   1.0 / 1.0      parameters of the thermalising law
+``warm_start_seed``    0              seed of snapshot 0
+``n_snapshots``        1              snapshot pool size
+``snapshot_dir``       None           cache folder
+``render_mode``        None           "human" or "rgb_array"
+``render_size``        320            image side (pixels)
+=====================  =============  ======================================================
+
+Version History
+---------------
+* v0: initial release (flockenv 0.1.0).
+
+Fast path
+---------
+Trainers should use :meth:`FlockParallelEnv.reset_array` and
+:meth:`FlockParallelEnv.step_array` (``(N,)`` actions in, ``(N, k)`` observations
+and ``(N,)`` rewards out); the dict API is a thin edge over them.
+
+Example:
+    >>> from flockenv.env.flock import parallel_env
+    >>> env = parallel_env(L=4, max_cycles=3)
+    >>> obs, infos = env.reset(seed=0)
+    >>> len(env.agents), obs["bird_0"].shape
+    (64, (5,))
+    >>> actions = {a: env.action_space(a).sample() for a in env.agents}
+    >>> obs, rewards, terms, truncs, infos = env.step(actions)
+    >>> sorted(infos["bird_0"])[:3]
+    ['corr_term', 'cycle', 'drift_penalty']
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import EzPickle, seeding
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec, wrappers
+
+from flockenv.env import rewards as R
+from flockenv.env.config import FlockEnvConfig
+from flockenv.env.features import COLUMNS, NeighbourFeatures
+from flockenv.env.render import HumanViewer, render_frame
+from flockenv.env.snapshots import thermalised_state
+from flockenv.env.spaces import action_space
+from flockenv.observables.correlation import correlation_length, speed_correlation
+from flockenv.sim import Simulation, SimulationUnstableError, SimState
+from flockenv.sim.rng import noise_key
+
+AgentID = str
+ObsArray = NDArray[np.floating]
+
+__all__ = ["FlockParallelEnv", "env", "parallel_env", "raw_env"]
+
+
+class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
+    """PettingZoo parallel env over one flock (the module docstring is its doc page).
+
+    Args:
+        config: a :class:`~flockenv.env.config.FlockEnvConfig` (optional).
+        **kwargs: fields of :class:`~flockenv.env.config.FlockEnvConfig`; they
+            override ``config``. Unknown names raise ``ConfigError``.
+
+    Attributes:
+        config: the validated configuration.
+        layout: the observation layout (:class:`~flockenv.env.spaces.ObservationLayout`).
+        sim: the running :class:`~flockenv.sim.Simulation` (after ``reset``).
+        n_birds: ``N``.
+    """
+
+    metadata: dict[str, Any] = {
+        "name": "flock_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 15,
+    }
+
+    def __init__(self, config: FlockEnvConfig | None = None, **kwargs: Any) -> None:
+        EzPickle.__init__(self, config, **kwargs)
+        base = config.to_dict() if config is not None else {}
+        self.config = FlockEnvConfig.from_dict({**base, **kwargs})
+        c = self.config
+        self.render_mode = c.render_mode
+        self._sim_config = c.sim_config()
+        self.layout = c.layout
+        self.n_birds = self._sim_config.N
+        self.box = self._sim_config.box_array
+        self.length = float(np.max(self.box))
+        self.possible_agents: list[AgentID] = [f"bird_{i}" for i in range(self.n_birds)]
+        self._possible_set = frozenset(self.possible_agents)
+        self.agents: list[AgentID] = []
+        # One space object for every bird, built once: PettingZoo checks identity.
+        self._obs_space = self.layout.bird_space()
+        self._act_space = action_space(c.a_max)
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
+        self._cols = self.layout.features
+        self._lo = self.layout.low.astype(np.float64)
+        self._hi = self.layout.high.astype(np.float64)
+        self._features = (
+            NeighbourFeatures(self.box, c.r_c, c.skin, self.n_birds)
+            if self.layout.needs_neighbours
+            else None
+        )
+        self.sim: Simulation | None = None
+        self._cycle = 0
+        self._done = True
+        self._xi = 0.0
+        self._xi_lower = False
+        self._xi_age = 0
+        self._force = np.zeros(self.n_birds)
+        self._viewer: HumanViewer | None = None
+        self._np_random: np.random.Generator | None = None
+        self._last_info: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: AgentID):
+        """The (shared) observation space of ``agent``."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: AgentID):
+        """The (shared) action space of ``agent``."""
+        return self.action_spaces[agent]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's generator (seeded by ``reset(seed=...)``)."""
+        if self._np_random is None:
+            self._np_random, _ = seeding.np_random()
+        return self._np_random
+
+    # ------------------------------------------------------------------- reset
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[AgentID, ObsArray], dict[AgentID, dict]]:
+        """Start an episode; returns per-agent observations and infos."""
+        obs, info = self.reset_array(seed=seed, options=options)
+        return dict(zip(self.agents, obs, strict=True)), dict.fromkeys(self.agents, info)
+
+    def reset_array(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Array form of :meth:`reset`: ``(obs (N, k), team info)``.
+
+        Args:
+            seed: seeds the env generator and the physics; the trajectory of the
+                lattice start equals ``Simulation(config, seed)``.
+            options: optional ``{"state": SimState}`` or ``{"snapshot_index": k}``.
+        """
+        c = self.config
+        if seed is not None:
+            self._np_random, _ = seeding.np_random(seed)
+            sim_seed = int(seed)
+        else:
+            sim_seed = int(self.np_random.integers(2**63 - 1))
+        options = dict(options or {})
+        state = options.get("state")
+        if state is not None:
+            if not isinstance(state, SimState):
+                raise ValueError(f"options['state']: expected a SimState, got {type(state).__name__}")
+            self.sim = Simulation(self._sim_config, state=state.copy())
+        elif c.warm_start != "none":
+            k = options.get("snapshot_index")
+            if k is None:
+                k = int(self.np_random.integers(c.n_snapshots)) if c.n_snapshots > 1 else 0
+            if not 0 <= int(k) < c.n_snapshots:
+                raise ValueError(f"options['snapshot_index']={k}: must be in [0, {c.n_snapshots})")
+            snap = self.snapshot(int(k))
+            key = noise_key(np.random.SeedSequence(sim_seed).spawn(2)[1])
+            fresh = SimState(snap.pos, snap.vel, snap.v0, np.zeros(self.n_birds), 0, key)
+            self.sim = Simulation(self._sim_config, state=fresh)
+        else:
+            self.sim = Simulation(self._sim_config, seed=sim_seed)
+        self._tune_stepping(self.sim)
+        self._sim_seed = sim_seed
+        self._v0 = np.array(self.sim.v0)
+        self._v0_bar = float(self._v0.mean())
+        self._force[:] = 0.0
+        self._cycle = 0
+        self._done = False
+        self.agents = list(self.possible_agents)
+        if self._features is not None:
+            self._features.invalidate()
+        speed = self._speeds()
+        self._refresh_xi()
+        obs = self._observe(speed)
+        _, info = self._rewards(speed, False)
+        self._last_info = info
+        return obs, info
+
+    def snapshot(self, index: int = 0) -> SimState:
+        """Warm-start snapshot ``index`` (computed on first use, then read from the cache)."""
+        c = self.config
+        if c.warm_start == "none":
+            raise ValueError("snapshot: this env has warm_start='none'")
+        return thermalised_state(
+            c.warm_sim_config(), c.warm_start_steps, c.warm_start_seed + index, c.snapshot_dir
+        )
+
+    def _tune_stepping(self, sim: Simulation) -> None:
+        # Simulation advances small metric flocks (N <= 1000) with a single-threaded
+        # driver that rebuilds its Verlet list on every call; with one physics step
+        # per env step that costs up to 8x a step. The per-step path keeps its list
+        # across calls and gives bitwise the same trajectory (the engine's
+        # guarantee; tests/env check it against the built-in law), so use it unless
+        # each call batches many substeps of a tiny flock.
+        if getattr(sim, "_serial", False) and (self.n_birds > 128 or self.config.substeps < 4):
+            sim._serial = False
+
+    # -------------------------------------------------------------------- step
+    def step(
+        self, actions: Mapping[AgentID, Any]
+    ) -> tuple[
+        dict[AgentID, ObsArray],
+        dict[AgentID, float],
+        dict[AgentID, bool],
+        dict[AgentID, bool],
+        dict[AgentID, dict],
+    ]:
+        """Advance one env step with one action per live agent (see the doc page)."""
+        force = self._actions_from_dict(actions)
+        agents = self.agents
+        obs, rew, term, trunc, info = self.step_array(force)
+        obs_d = dict(zip(agents, obs, strict=True))
+        rew_d = dict(zip(agents, rew.tolist(), strict=True))
+        term_d = dict.fromkeys(agents, term)
+        trunc_d = dict.fromkeys(agents, trunc)
+        if self.config.w_ind > 0:
+            ind = self._last_individual.tolist()
+            info_d = {a: {**info, "individual_penalty": x} for a, x in zip(agents, ind, strict=True)}
+        else:
+            info_d = dict.fromkeys(agents, info)
+        return obs_d, rew_d, term_d, trunc_d, info_d
+
+    def step_array(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, bool, bool, dict[str, Any]]:
+        """Array form of :meth:`step`.
+
+        Args:
+            actions: ``(N,)`` or ``(N, 1)`` speed forces (clipped to ``a_max``).
+
+        Returns:
+            ``(obs (N, k), rewards (N,) float64, terminated, truncated, team info)``.
+
+        Raises:
+            ValueError: wrong shape or a non-finite action (naming the bird).
+            RuntimeError: no episode running (call ``reset``).
+        """
+        if self.sim is None or self._done:
+            raise RuntimeError("step: no episode is running; call reset() first")
+        a = np.asarray(actions, dtype=np.float64)
+        n = self.n_birds
+        if a.shape not in ((n,), (n, 1)):
+            raise ValueError(f"actions: expected shape ({n},) or ({n}, 1), got {a.shape}")
+        a = a.reshape(n)
+        finite = np.isfinite(a)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite)[0])
+            raise ValueError(f"action of {self.possible_agents[i]} is not finite: {a[i]!r}")
+        np.clip(a, -self.config.a_max, self.config.a_max, out=self._force)
+        self.sim.set_speed_force(self._force)
+        terminated = False
+        try:
+            self.sim.step(self.config.substeps)
+        except SimulationUnstableError as exc:
+            terminated = True
+            self._unstable_reason = str(exc)
+        self._cycle += 1
+        truncated = not terminated and self._cycle >= self.config.max_cycles
+        speed = self._speeds()
+        self._xi_age += 1
+        if self._cycle % self.config.corr_every == 0:
+            self._refresh_xi()
+        obs = self._observe(speed)
+        rew, info = self._rewards(speed, terminated)
+        self._last_info = info
+        if terminated or truncated:
+            self._done = True
+            self.agents = []
+        return obs, rew, terminated, truncated, info
+
+    def _actions_from_dict(self, actions: Mapping[AgentID, Any]) -> np.ndarray:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions: expected a dict agent -> action, got {type(actions).__name__}")
+        if self._done:
+            raise RuntimeError("step: no episode is running; call reset() first")
+        agents = self.agents
+        if len(actions) != len(agents) or actions.keys() != self._possible_set:
+            live = set(agents)
+            unknown = [a for a in actions if a not in live]
+            if unknown:
+                raise ValueError(f"actions: unknown agent {unknown[0]!r} (agents are bird_0..bird_{self.n_birds - 1})")
+            missing = [a for a in agents if a not in actions]
+            raise ValueError(f"actions: missing action for agent {missing[0]!r}")
+        vals = [actions[a] for a in agents]
+        try:
+            arr = np.asarray(vals, dtype=np.float64)
+        except (TypeError, ValueError):
+            arr = None
+        n = self.n_birds
+        if arr is None or arr.shape not in ((n,), (n, 1)):
+            for a, v in zip(agents, vals, strict=True):
+                shape = np.shape(v)
+                if shape not in ((), (1,)):
+                    raise ValueError(f"action of {a}: expected shape (1,), got {shape}")
+                try:
+                    float(np.asarray(v, dtype=np.float64).reshape(()))
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f"action of {a}: not a number ({v!r})") from exc
+            arr = np.array([np.asarray(v, dtype=np.float64).reshape(()) for v in vals])
+        arr = arr.reshape(n)
+        finite = np.isfinite(arr)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite)[0])
+            raise ValueError(f"action of {agents[i]} is not finite: {arr[i]!r}")
+        return arr
+
+    # ----------------------------------------------------------- observations
+    def _speeds(self) -> np.ndarray:
+        v = self.sim.vel
+        vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+        # Same expression (and rounding) as the engine's kernels, so a controller
+        # acting on these speeds reproduces the built-in laws bit for bit.
+        return np.sqrt(vx * vx + vy * vy + vz * vz)
+
+    def _observe(self, speed: np.ndarray) -> np.ndarray:
+        n = self.n_birds
+        c = self.config
+        out = np.empty((n, self.layout.size), dtype=np.float64)
+        local = None
+        if self._features is not None:
+            adj = self.sim.adjacency() if c.interaction == "topological" else None
+            local = self._features.compute(self.sim.pos, self.sim.vel, speed, self._v0, adj)
+        for k, name in enumerate(self._cols):
+            if name == "speed":
+                out[:, k] = speed / self._v0
+            elif name == "ref_speed":
+                out[:, k] = self._v0 / c.v0
+            elif name in COLUMNS:
+                out[:, k] = local[:, COLUMNS.index(name)]
+            elif name == "mean_speed":
+                out[:, k] = speed.mean() / c.v0
+            elif name == "polarization":
+                out[:, k] = self._polarization(speed)
+            elif name == "time":
+                out[:, k] = self._cycle / c.max_cycles
+        np.clip(out, self._lo, self._hi, out=out)
+        return out.astype(self.layout.dtype, copy=False)
+
+    def _polarization(self, speed: np.ndarray) -> float:
+        v = self.sim.vel
+        ok = speed > 0
+        u = v[ok] / speed[ok, None]
+        return float(np.linalg.norm(u.sum(axis=0)) / self.n_birds)
+
+    # ----------------------------------------------------------------- reward
+    def _refresh_xi(self) -> None:
+        c = self.config
+        r, C = speed_correlation(self.sim.pos, self.sim.vel, self.box, dr=c.corr_dr, method=c.corr_method)
+        xi, r0 = correlation_length(r, C)
+        self._xi = float(xi) if math.isfinite(xi) else 0.0
+        self._xi_lower = bool(not math.isfinite(r0))
+        self._xi_age = 0
+
+    def _rewards(self, speed: np.ndarray, terminated: bool) -> tuple[np.ndarray, dict[str, Any]]:
+        c = self.config
+        s = float(speed.mean())
+        drift = R.drift_penalty(s, self._v0_bar)
+        xi_l = R.correlation_term(self._xi, self.length)
+        team = R.team_reward(xi_l, drift, c.w_corr, c.w_drift)
+        if terminated:
+            team -= c.unstable_penalty
+        rew = np.full(self.n_birds, team)
+        ind_mean = 0.0
+        if c.w_ind > 0:
+            ind = R.individual_penalty(speed, self._v0)
+            self._last_individual = ind
+            rew -= c.w_ind * ind
+            ind_mean = float(ind.mean())
+        info = {
+            "t": self.sim.t,
+            "cycle": self._cycle,
+            "mean_speed": s,
+            "s_over_v0": s / self._v0_bar,
+            "polarization": self._polarization(speed),
+            "xi": self._xi,
+            "xi_over_L": xi_l,
+            "xi_lower_bound": self._xi_lower,
+            "xi_age": self._xi_age,
+            "corr_term": c.w_corr * xi_l,
+            "drift_penalty": drift,
+            "drift_term": -c.w_drift * drift,
+            "individual_term": -c.w_ind * ind_mean,
+            "team_reward": team,
+            "unstable": bool(terminated),
+        }
+        return rew, info
+
+    # -------------------------------------------------------------- rendering
+    def frame(self) -> np.ndarray:
+        """``(H, W, 3)`` uint8 image of the current flock (whatever ``render_mode``)."""
+        if self.sim is None:
+            raise RuntimeError("render: call reset() first")
+        return render_frame(self.sim.pos, self.sim.vel, self.box, self.config.render_size)
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: the frame; ``human``: show it (no-op without a display); else None."""
+        if self.render_mode is None:
+            return None
+        if self.render_mode == "rgb_array":
+            return self.frame()
+        if self._viewer is None:
+            self._viewer = HumanViewer()
+        if self._viewer.available and self.sim is not None:
+            info = self._last_info
+            self._viewer.show(
+                self.frame(),
+                f"t = {self.sim.t:.2f}   s/v0 = {info.get('s_over_v0', 1.0):.4f}   "
+                f"xi/L = {info.get('xi_over_L', 0.0):.3f}",
+            )
+        return None
+
+    def close(self) -> None:
+        """Close the viewer (if any)."""
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    # ---------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict[str, Any]:
+        d = EzPickle.__getstate__(self)
+        if self.sim is not None:
+            d["_episode"] = {
+                "state": self.sim.get_state(),
+                "np_random": self._np_random,
+                "cycle": self._cycle,
+                "done": self._done,
+                "agents": list(self.agents),
+                "xi": (self._xi, self._xi_lower, self._xi_age),
+                "sim_seed": self._sim_seed,
+            }
+        return d
+
+    def __setstate__(self, d: dict[str, Any]) -> None:
+        EzPickle.__setstate__(self, d)
+        ep = d.get("_episode")
+        if ep is None:
+            return
+        self.sim = Simulation(self._sim_config, state=ep["state"])
+        self._tune_stepping(self.sim)
+        self._np_random = ep["np_random"]
+        self._cycle, self._done, self.agents = ep["cycle"], ep["done"], ep["agents"]
+        self._xi, self._xi_lower, self._xi_age = ep["xi"]
+        self._sim_seed = ep["sim_seed"]
+        self._v0 = np.array(self.sim.v0)
+        self._v0_bar = float(self._v0.mean())
+        self._force[:] = ep["state"].speed_force
+
+    def __repr__(self) -> str:
+        c = self.config
+        return f"FlockParallelEnv(N={self.n_birds}, T={c.T}, substeps={c.substeps}, features={self._cols})"
+
+
+def parallel_env(**kwargs: Any) -> FlockParallelEnv:
+    """The parallel env (see the module doc page for the arguments)."""
+    return FlockParallelEnv(**kwargs)
+
+
+def raw_env(**kwargs: Any):
+    """The AEC env without wrappers (``parallel_to_aec`` of :func:`parallel_env`)."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any):
+    """The AEC env with PettingZoo's order-enforcing wrapper."""
+    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
