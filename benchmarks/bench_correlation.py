@@ -11,9 +11,13 @@ at N = 262144 only with ``--full``, ~2.5 min per snapshot) and freud's
 ``CorrelationFunction`` where installed (``pip install freud-analysis``; N <= 32768,
 r_max = L/2 - dr because freud refuses L/2; only N = 4096 with ``--quick``).
 
+``--sweep`` instead measures the error statistics of the fast estimator quoted
+in :mod:`flockenv.observables.correlation` (N = 4096: 10 seeds, N = 32768: 3
+seeds; position jitter 0.1, 0.3 and 5 (~uniform); both speed fields; ~2 min).
+
 Usage::
 
-    .venv/bin/python benchmarks/bench_correlation.py [--quick | --full] [--seed S]
+    .venv/bin/python benchmarks/bench_correlation.py [--quick | --full | --sweep] [--seed S]
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import numpy as np
 
 from flockenv.observables.correlation import (
     correlation_length,
-    speed_correlation,
+    speed_correlation_counts,
     speed_fluctuations,
 )
 from flockenv.observables.synthetic import synthetic_flock
@@ -50,8 +54,9 @@ def _timed(fn, repeat: int, *args) -> tuple[float, float, object]:
 
 
 def _ours(pos, vel, box, method: str) -> tuple[float, float]:
-    r, c = speed_correlation(pos, vel, box, dr=DR, method=method)
-    return correlation_length(r, c)
+    edges, num, cnt = speed_correlation_counts(pos, vel, box, dr=DR, method=method)
+    c = np.divide(num, cnt, out=np.full(num.shape, np.nan), where=cnt > 0)
+    return correlation_length(0.5 * (edges[1:] + edges[:-1]), c, cnt)
 
 
 def _freud(pos, vel, box) -> tuple[float, float]:
@@ -64,8 +69,10 @@ def _freud(pos, vel, box) -> tuple[float, float]:
     cf = freud.density.CorrelationFunction(bins=bins, r_max=r_max)
     cf.compute(system=(fbox, pos - 0.5 * box), values=speed_fluctuations(vel))
     c = np.real(np.asarray(cf.correlation, dtype=complex))
-    c[np.asarray(cf.bin_counts) == 0] = np.nan
-    return correlation_length(np.asarray(cf.bin_centers), c)
+    counts = np.asarray(cf.bin_counts)
+    c[counts == 0] = np.nan
+    # freud's bin_counts are ordered-pair counts, like ours (checked equal at N = 4096).
+    return correlation_length(np.asarray(cf.bin_centers), c, counts)
 
 
 def _have_freud() -> bool:
@@ -76,13 +83,43 @@ def _have_freud() -> bool:
     return True
 
 
+def sweep() -> None:
+    """Error statistics of ``fast`` against ``exact`` over many snapshots."""
+    print("| N | snapshot | jitter | snapshots | max abs error | mean error |")
+    print("|---|---|---|---|---|---|")
+    for side, seeds in ((16, 10), (32, 3)):
+        errs_all = []
+        for kind in KINDS:
+            for jitter in (0.1, 0.3, 5.0):
+                errs = []
+                for seed in range(seeds):
+                    pos, vel, box = synthetic_flock(side, kind=kind, seed=seed, jitter=jitter)
+                    xi_exact, _ = _ours(pos, vel, box, "exact")
+                    if not xi_exact > 0.0:
+                        continue  # C(first bin) <= 0: xi = 0, no relative error
+                    errs.append(_ours(pos, vel, box, "fast")[0] / xi_exact - 1.0)
+                errs_all += errs
+                print(
+                    f"| {side**3} | {kind} | {jitter} | {len(errs)} | "
+                    f"{np.max(np.abs(errs)):.1e} | {np.mean(errs):+.1e} |",
+                    flush=True,
+                )
+        e = np.asarray(errs_all)
+        rms = np.sqrt(np.mean(e * e))
+        print(f"| {side**3} | all | | {e.size} | {np.max(np.abs(e)):.1e} | rms {rms:.1e} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="under a minute: freud at N=4096 only")
     mode.add_argument("--full", action="store_true", help="also exact at N=262144 (~5 min)")
+    mode.add_argument("--sweep", action="store_true", help="error statistics only (~2 min)")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
+    if args.sweep:
+        sweep()
+        return
 
     have_freud = _have_freud()
     if have_freud:

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from flockenv import __version__
-from flockenv.observables.correlation import correlation_length, speed_correlation
+from flockenv.observables.correlation import SpeedCorrelation
 from flockenv.observables.order import neighbour_count_distribution, polarization
 from flockenv.sim import ConfigError, SimConfig, SimState, Simulation
 from flockenv.sim.config import dataclass_from_dict, field_names, load_yaml_mapping
@@ -58,7 +58,7 @@ ARRAY_DOCS = {
     "step": "global step counter of each sample (includes thermalisation)",
     "s": "group mean speed s = mean_i |v_i| (length/time)",
     "phi": "polarization |mean_i v_i/|v_i|| (dimensionless)",
-    "xi": "correlation length of eq. (17) (length)",
+    "xi": "correlation length of eq. (17) (length; bins with < run.min_pairs pairs skipped)",
     "r0": "first zero of C(r) (length; NaN if C has no zero)",
     "nn_mean": "mean number of interacting neighbours per bird",
     "nn_hist": "neighbour-count distribution P(n), n = 0..max_neighbours (last bin: >=)",
@@ -66,6 +66,7 @@ ARRAY_DOCS = {
     "corr_t": "times of the C(r) / speed-histogram samples",
     "corr_r": "bin centres of C(r) (length)",
     "corr_C": "C(r) of eq. (15) per sample (speed^2; NaN in empty bins)",
+    "corr_n": "ordered pairs per C(r) bin per sample",
     "speed_edges": "bin edges of the single-bird speed histograms, in units of v0",
     "speed_hist": "histogram counts of |v_i|/v0 per sample",
     "pos": "final positions (N, 3)",
@@ -74,7 +75,7 @@ ARRAY_DOCS = {
     "v0": "per-bird reference speeds (N,)",
 }
 _SERIES = ("t", "step", "s", "phi", "xi", "r0", "nn_mean", "nn_hist", "speed_std")
-_CORR = ("corr_t", "corr_C", "speed_hist")
+_CORR = ("corr_t", "corr_C", "corr_n", "speed_hist")
 
 
 #: The embedded default run (``flockenv simulate`` with no config file). A marginal
@@ -103,6 +104,8 @@ class RunConfig:
             (multiple of ``sample_every``).
         checkpoint_every: steps between checkpoints (multiple of ``sample_every``).
         dr: bin width of ``C(r)`` (length).
+        min_pairs: bins with fewer ordered pairs are skipped by eq. (17) (see
+            :func:`flockenv.observables.correlation_length`).
         corr_method: ``"auto"``, ``"exact"`` or ``"fast"`` (see observables.correlation).
         speed_bins: number of bins of the speed histograms on ``[0, speed_max] * v0``.
         speed_max: upper edge of the speed histograms in units of ``v0``.
@@ -117,6 +120,7 @@ class RunConfig:
     corr_every: int = 1000
     checkpoint_every: int = 5000
     dr: float = 0.25
+    min_pairs: int = 100
     corr_method: str = "auto"
     speed_bins: int = 200
     speed_max: float = 2.5
@@ -136,6 +140,7 @@ class RunConfig:
             "checkpoint_every",
             "speed_bins",
             "max_neighbours",
+            "min_pairs",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -252,20 +257,21 @@ class _Recorder:
         self.run = run
         self.sim = sim
         self.series: dict[str, list] = {k: [] for k in _SERIES}
-        self.corr: dict[str, list] = {k: [] for k in _CORR}
+        self.samples: dict[str, list] = {k: [] for k in _CORR}
+        # Bins with fewer than min_pairs pairs are ignored by eq. (17): a sparse
+        # first bin fluctuating below zero would otherwise end the integral at r ~ 0.
+        self.corr = SpeedCorrelation(dr=run.dr, method=run.corr_method, min_pairs=run.min_pairs)
         # Bin centres depend only on the box and dr; computing them once up front
         # keeps checkpoints written before the first C(r) sample well-formed.
-        self.corr_r, _ = speed_correlation(
-            sim.pos, sim.vel, sim.box, dr=run.dr, method=run.corr_method
-        )
+        self.corr_r = self.corr.compute(sim.pos, sim.vel, sim.box).r
         self.edges = np.linspace(0.0, run.speed_max, run.speed_bins + 1)
 
     def sample(self, t: float, with_corr: bool) -> None:
         sim, run = self.sim, self.run
         vel = np.asarray(sim.vel)
         speeds = np.linalg.norm(vel, axis=1)
-        r, C = speed_correlation(sim.pos, vel, sim.box, dr=run.dr, method=run.corr_method)
-        xi, r0 = correlation_length(r, C)
+        sc = self.corr.compute(sim.pos, vel, sim.box)
+        xi, r0 = sc.xi, sc.r0
         counts = sim.neighbour_counts
         self.series["t"].append(t)
         self.series["step"].append(sim.step_count)
@@ -277,10 +283,11 @@ class _Recorder:
         self.series["nn_hist"].append(neighbour_count_distribution(counts, run.max_neighbours))
         self.series["speed_std"].append(speeds.std())
         if with_corr:
-            self.corr["corr_t"].append(t)
-            self.corr["corr_C"].append(C)
+            self.samples["corr_t"].append(t)
+            self.samples["corr_C"].append(sc.C)
+            self.samples["corr_n"].append(sc.n_pairs)
             hist, _ = np.histogram(speeds / sim.v0, bins=self.edges)
-            self.corr["speed_hist"].append(hist)
+            self.samples["speed_hist"].append(hist)
 
     def arrays(self) -> dict[str, np.ndarray]:
         run = self.run
@@ -292,12 +299,12 @@ class _Recorder:
                 out[k] = np.array(v, dtype=np.int64)
             else:
                 out[k] = np.array(v, dtype=np.float64)
-        out["corr_t"] = np.array(self.corr["corr_t"], dtype=np.float64)
-        out["corr_C"] = np.array(self.corr["corr_C"], dtype=np.float64).reshape(
-            -1, len(self.corr_r)
-        )
+        nb = len(self.corr_r)
+        out["corr_t"] = np.array(self.samples["corr_t"], dtype=np.float64)
+        out["corr_C"] = np.array(self.samples["corr_C"], dtype=np.float64).reshape(-1, nb)
+        out["corr_n"] = np.array(self.samples["corr_n"], dtype=np.int64).reshape(-1, nb)
         out["corr_r"] = self.corr_r
-        out["speed_hist"] = np.array(self.corr["speed_hist"], dtype=np.int64).reshape(
+        out["speed_hist"] = np.array(self.samples["speed_hist"], dtype=np.int64).reshape(
             -1, run.speed_bins
         )
         out["speed_edges"] = self.edges
@@ -307,7 +314,7 @@ class _Recorder:
         for k in _SERIES:
             self.series[k] = list(data[k])
         for k in _CORR:
-            self.corr[k] = list(data[k])
+            self.samples[k] = list(data[k])
 
 
 class _StopFlag:

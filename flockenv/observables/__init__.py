@@ -1,0 +1,43 @@
+"""Observables of flock snapshots: pure functions and freud-style ``compute()`` classes.
+
+Everything here works on saved ``(pos, vel, box)`` arrays as well as on a live
+:class:`flockenv.sim.Simulation`.
+"""
+
+from flockenv.observables.correlation import (
+    MIN_PAIRS,
+    SpeedCorrelation,
+    correlation_length,
+    scalar_correlation_counts,
+    speed_correlation,
+    speed_correlation_counts,
+    speed_fluctuations,
+)
+from flockenv.observables.order import (
+    adjacency,
+    energy,
+    mean_speed,
+    neighbour_count_distribution,
+    neighbour_counts,
+    polarization,
+    speed_potential,
+    speeds,
+)
+
+__all__ = [
+    "MIN_PAIRS",
+    "SpeedCorrelation",
+    "adjacency",
+    "correlation_length",
+    "energy",
+    "mean_speed",
+    "neighbour_count_distribution",
+    "neighbour_counts",
+    "polarization",
+    "scalar_correlation_counts",
+    "speed_correlation",
+    "speed_correlation_counts",
+    "speed_fluctuations",
+    "speed_potential",
+    "speeds",
+]

@@ -13,9 +13,9 @@ identical for any number of threads and any scheduling.
 
 The binning function :func:`bin_index` is shared by all kernels, and grid
 displacements are always squared through the same per-axis tables
-(``tx[kx] + ty[ky] + tz[kz]``), so a pair moved from its grid bin to its true
-bin by :func:`grid_correction` is removed from exactly the bin in which
-:func:`grid_histogram` put it.
+(``tx[kx] + ty[ky] + tz[kz]``, also behind :func:`grid_bin_table`), so a pair
+moved from its grid bin to its true bin by :func:`grid_correction` is removed
+from exactly the bin in which :func:`grid_histogram` put it.
 """
 
 from __future__ import annotations
@@ -213,107 +213,6 @@ def grid_histogram(
     return out_num, out_cnt, dev.max()
 
 
-@njit(cache=True, parallel=True)
-def grid_correction(
-    pos: np.ndarray,
-    w: np.ndarray,
-    box: np.ndarray,
-    gidx: np.ndarray,
-    ngrid: np.ndarray,
-    tx: np.ndarray,
-    ty: np.ndarray,
-    tz: np.ndarray,
-    inv_dr: float,
-    nbins: int,
-    r_hi2: float,
-    r_exact2: float,
-    reach2: float,
-    cell_start: np.ndarray,
-    table: np.ndarray,
-    count: np.ndarray,
-    cell_bounds: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Move short pairs from their grid bin to their exact bin.
-
-    For every unordered pair with true distance ``r < r_exact`` or grid
-    displacement length ``< r_exact``, subtract ``2 w_i w_j`` and 2 counts from
-    the bin of the grid displacement and add them to the bin of the true
-    distance. A grid displacement differs from the true one by less than one
-    cell per axis, so all such pairs have ``r^2 < reach2 = (r_exact + |h|)^2``
-    (``|h|`` the cell diagonal); the cell list must have cells at least
-    ``sqrt(reach2)`` wide.
-
-    Args:
-        pos: ``(N, 3)`` positions SORTED BY CELL: row ``k`` belongs to the cell
-            ``c`` with ``cell_start[c] <= k < cell_start[c + 1]`` (contiguous
-            memory in the pair loop).
-        w: ``(N,)`` values, sorted like ``pos``.
-        box: box sides.
-        gidx: ``(N, 3)`` int64 grid cell of each particle, sorted like ``pos``.
-        ngrid: grid points per axis.
-        tx: ``(nx // 2 + 1,)`` squared length of ``k`` grid steps along x.
-        ty: the same along y.
-        tz: the same along z.
-        inv_dr: ``1 / dr``.
-        nbins: number of bins.
-        r_hi2: squared inclusion limit (see :func:`bin_index`).
-        r_exact2: squared exact-binning distance.
-        reach2: squared candidate distance.
-        cell_start: ``(n_cells + 1,)`` cell ranges in the sorted arrays.
-        table: neighbour cells (from ``neighbour_cell_table``).
-        count: number of neighbour cells of each cell.
-        cell_bounds: ``(n_chunks + 1,)`` cell ranges of the work chunks.
-
-    Returns:
-        ``(d_numerator, d_n_pairs)``: corrections to add to the grid histogram.
-    """
-    n_chunks = cell_bounds.shape[0] - 1
-    num = np.zeros((n_chunks, nbins))
-    cnt = np.zeros((n_chunks, nbins), dtype=np.int64)
-    lx, ly, lz = box[0], box[1], box[2]
-    hx, hy, hz = 0.5 * lx, 0.5 * ly, 0.5 * lz
-    nx, ny, nz = ngrid[0], ngrid[1], ngrid[2]
-    for ch in prange(n_chunks):
-        for c in range(cell_bounds[ch], cell_bounds[ch + 1]):
-            for m in range(count[c]):
-                o = table[c, m]
-                # Each unordered pair of cells once: the table is symmetric.
-                if o < c:
-                    continue
-                for i in range(cell_start[c], cell_start[c + 1]):
-                    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-                    j0 = i + 1 if o == c else cell_start[o]
-                    for j in range(j0, cell_start[o + 1]):
-                        dx = fold(pos[j, 0] - xi, lx, hx)
-                        dy = fold(pos[j, 1] - yi, ly, hy)
-                        dz = fold(pos[j, 2] - zi, lz, hz)
-                        r2 = dx * dx + dy * dy + dz * dz
-                        # Cheap reject first: most candidates are far.
-                        if r2 >= reach2:
-                            continue
-                        kx = abs(gidx[j, 0] - gidx[i, 0])
-                        ky = abs(gidx[j, 1] - gidx[i, 1])
-                        kz = abs(gidx[j, 2] - gidx[i, 2])
-                        kx = min(kx, nx - kx)
-                        ky = min(ky, ny - ky)
-                        kz = min(kz, nz - kz)
-                        g2 = tx[kx] + ty[ky] + tz[kz]
-                        if r2 >= r_exact2 and g2 >= r_exact2:
-                            continue
-                        bt = bin_index(r2, inv_dr, nbins, r_hi2)
-                        bg = bin_index(g2, inv_dr, nbins, r_hi2)
-                        if bt == bg:
-                            continue
-                        ww = 2.0 * w[i] * w[j]
-                        if bt >= 0:
-                            num[ch, bt] += ww
-                            cnt[ch, bt] += 2
-                        if bg >= 0:
-                            num[ch, bg] -= ww
-                            cnt[ch, bg] -= 2
-    return reduce_rows(num, cnt)
-
-
 @njit(cache=True)
 def grid_bin_table(
     tx: np.ndarray,
@@ -341,7 +240,7 @@ def grid_bin_table(
 
 
 @njit(cache=True, parallel=True)
-def grid_correction_shifted(
+def grid_correction(
     xs: np.ndarray,
     ys: np.ndarray,
     zs: np.ndarray,
@@ -366,18 +265,30 @@ def grid_correction_shifted(
     cell_bounds: np.ndarray,
     max_occupancy: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Same result as :func:`grid_correction`, faster, for ``ncell >= 3`` per axis.
+    """Move short pairs from their grid bin to their exact bin.
 
-    With at least three cells per axis each of the 27 neighbour cells is a
-    distinct cell reached through one definite periodic image, so the image
-    shift is applied once per cell pair instead of a minimum-image fold per
-    pair; the distance loop then has no branch and vectorises (it writes the
-    squared distances to a per-chunk buffer, one allocation per chunk). Grid
+    For every unordered pair with true distance ``r < r_exact`` or grid
+    displacement length ``< r_exact``, subtract ``2 w_i w_j`` and 2 counts from
+    the bin of the grid displacement and add them to the bin of the true
+    distance. A grid displacement differs from the true one by less than one
+    cell per axis, so all such pairs have ``r^2 < reach2 = (r_exact + |h|)^2``
+    (``|h|`` the cell diagonal).
+
+    Requirements: cells at least ``sqrt(reach2)`` wide and every box side at
+    least ``2 sqrt(reach2)``. The 27 neighbour offsets of a cell are then 27
+    distinct periodic IMAGES (with 2 cells along an axis, offsets -1 and +1 reach
+    the same cell through different images), and no pair is closer than
+    ``reach`` in two images, so each pair within reach is met exactly once, at
+    its minimum-image distance. The image shift is applied once per cell pair,
+    so the distance loop has no branch and vectorises (it writes squared
+    distances to a per-chunk buffer, one allocation per chunk). Grid
     displacement lengths and bins come from tables (``g2tab``, ``gbtab`` from
     :func:`grid_bin_table`), with the ``t*`` tables as fallback beyond them.
 
     Args:
-        xs: ``(N,)`` x coordinates SORTED BY CELL (as in :func:`grid_correction`).
+        xs: ``(N,)`` x coordinates SORTED BY CELL: entry ``k`` belongs to the cell
+            ``c`` with ``cell_start[c] <= k < cell_start[c + 1]`` (contiguous
+            memory in the pair loop).
         ys: y coordinates, sorted alike.
         zs: z coordinates, sorted alike.
         w: ``(N,)`` values, sorted alike.
@@ -396,7 +307,7 @@ def grid_correction_shifted(
         r_hi2: squared inclusion limit (see :func:`bin_index`).
         r_exact2: squared exact-binning distance.
         reach2: squared candidate distance (cells must be at least this wide).
-        ncell: ``(3,)`` cells per axis, each ``>= 3``.
+        ncell: ``(3,)`` cells per axis (each ``>= 2`` by the requirements).
         cell_start: ``(n_cells + 1,)`` cell ranges in the sorted arrays.
         cell_bounds: ``(n_chunks + 1,)`` cell ranges of the work chunks.
         max_occupancy: largest number of particles in one cell.
@@ -444,7 +355,8 @@ def grid_correction_shifted(
                             oz -= nz
                             sz = box[2]
                         o = (ox * ny + oy) * nz + oz
-                        # Each unordered pair of cells once.
+                        # Each unordered pair of cells once (with all its images);
+                        # within one cell, j > i covers both signs of an image shift.
                         if o < c:
                             continue
                         o0 = cell_start[o]

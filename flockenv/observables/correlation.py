@@ -28,7 +28,7 @@ Estimators (``method``):
   autocorrelations by FFT (``scipy.fft``), histogrammed by the length of the grid
   displacement in the SAME bins; the self-pairs are removed exactly from bin 0,
   and a cell-list pass moves every pair closer than ``r_exact`` (default
-  ``2.5 a``) -- in true distance or in grid displacement -- from its grid bin to
+  ``2.0 a``) -- in true distance or in grid displacement -- from its grid bin to
   its exact bin. Consequences:
 
   - bins below ``r_exact`` are EXACT (a cloud-in-cell estimator's errors sit at
@@ -38,24 +38,32 @@ Estimators (``method``):
     pair count see the same smoothing of ``C(r)`` over about one grid cell;
   - pair counts are exact integers (each pair lands in exactly one bin), and the
     sum rule holds for ``"fast"`` too, to FFT rounding (~1e-14 relative at
-    N = 4096).
+    N = 4096);
+  - a box with a side shorter than ``2 (r_exact + |h|)`` (``|h|`` the grid cell
+    diagonal; 5.4 at density 1) is binned exactly instead.
 
   Measured ``|xi_fast / xi_exact - 1|`` on synthetic ordered flocks
   (:func:`flockenv.observables.synthetic.synthetic_flock`: cubic lattice of
   spacing 1 jittered by sigma in {0.1, 0.3, 5 (~uniform)}, scale-free and
   short-range speed fields, polarization 0.998; dr = 0.25; default options):
 
-  ==========  ===========  ==========  ======  ========================
-  N           snapshots    max         rms     wall time (2 threads)
-  ==========  ===========  ==========  ======  ========================
-  4096        60           1.9e-3      5.2e-4  ~0.1 s (FFT of 160^3)
-  32768       18           8.3e-4      3.0e-4  ~0.15 s
-  262144      2 (sigma .2) 1.8e-4      --      ~0.45 s idle (0.85 s CPU)
-  ==========  ===========  ==========  ======  ========================
+  ======  =========  =======  ======  ===========================  ==============
+  N       snapshots  max      rms     fast: wall s (CPU s), 2 thr  exact: CPU s
+  ======  =========  =======  ======  ===========================  ==============
+  4096    60         1.9e-3   5.3e-4  0.2-0.3 (0.3)                0.08
+  32768   18         9.4e-4   3.2e-4  0.25-0.5 (0.4)               2.7
+  262144  2          1.4e-4   --      0.4-0.55 (0.8); 0.9-1.1 busy 190
+  ======  =========  =======  ======  ===========================  ==============
 
-  ``r0`` moves more (up to 1.2 % for the short-range field, whose zero crossing
-  is flat and noisy). Commands: ``benchmarks/bench_correlation.py [--full]``
-  and the accuracy sweep described there. With a coarser grid the error grows
+  (N = 262144: sigma = 0.2, seed 1, errors -1.4e-4 scale-free and +6e-5
+  short-range; "busy": while other jobs shared the 2 cores. The sweeps used
+  seeds 0-9 at N = 4096 and 0-2 at N = 32768, and ``correlation_length`` with
+  the pair counts, i.e. as :class:`SpeedCorrelation` computes it.)
+
+  ``r0`` moves more (up to ~2 % for the short-range field, whose zero crossing
+  is flat and noisy). Commands: ``benchmarks/bench_correlation.py --full``
+  (timings, N = 262144) and ``--sweep`` (the error statistics). With a coarser
+  grid the error grows
   roughly like ``h``; ``h = dr`` exactly is a poor choice (grid displacement
   lengths pile up on bin edges: a +2e-3 bias was measured at h = dr = 0.25).
 * ``"auto"``: exact for ``N <= 4000``, fast above.
@@ -69,11 +77,12 @@ import numpy as np
 import scipy.fft
 
 from flockenv.observables import _correlation_kernels as _k
-from flockenv.sim.cells import build_cell_list, cell_grid, neighbour_cell_table
+from flockenv.sim.cells import build_cell_list, cell_grid
 from flockenv.sim.space import wrap_into
 
 __all__ = [
     "AUTO_EXACT_MAX_N",
+    "MIN_PAIRS",
     "SpeedCorrelation",
     "correlation_length",
     "scalar_correlation_counts",
@@ -88,10 +97,15 @@ AUTO_EXACT_MAX_N = 4000
 #: distance ``a = (V/N)^(1/3)`` (an upper bound; the grid is fitted to the box).
 FAST_GRID_SPACING = 0.5
 #: Default distance below which the fast estimator bins every pair exactly, in units of ``a``.
-FAST_R_EXACT = 2.5
+FAST_R_EXACT = 4.0
 #: The default grid has at least this many points along the longest box side: below
-#: N ~ 500k a finer grid costs little (FFT of 160^3 points ~ 0.1 s) and halves the error.
+#: N ~ 500k a finer grid costs little (160^3 points: ~0.25 s CPU for FFTs and histogram)
+#: and cuts the error at N = 4096 from 1.3e-2 (h = 0.5) to 2e-3 (h = 0.1).
 FAST_MIN_GRID = 160
+#: ``correlation_length`` ignores bins with fewer ordered pairs when given the counts.
+MIN_PAIRS = 100
+#: Largest FFT grid of the fast estimator (2^28 points: ~2 GiB per float64 field).
+_MAX_GRID_POINTS = 2**28
 #: Number of work chunks of the parallel kernels (fixed, so results do not depend on threads).
 _N_CHUNKS = 64
 
@@ -219,89 +233,71 @@ def _fast_counts(
         [scipy.fft.next_fast_len(int(math.ceil(L / grid_spacing)), real=True) for L in box],
         dtype=np.int64,
     )
+    h = box / ngrid
+    # A grid displacement is off the true one by < h_a per axis, so every pair to
+    # correct is closer than r_exact + |h|.
+    reach = r_exact + float(np.sqrt(np.sum(h * h))) * (1.0 + 1e-9) + 1e-12
+    if 2.0 * reach > float(box.min()):
+        # The image-shift cell loop needs L_a >= 2 reach; such boxes are small
+        # (or thin): bin every pair exactly.
+        return _exact_counts(pos, w, box, edges, r_hi2)
     tx, ty, tz = _grid_tables(box, ngrid)
     rho_w, rho_1, gidx = _k.deposit_ngp(pos, w, box, ngrid)
     if workers is None:
         workers = max(1, _numba_threads())
     shape = tuple(int(n) for n in ngrid)
-    a = []
+    # Periodic autocorrelations sum_x rho(x) rho(x + k) = IFFT |FFT rho|^2.
+    acf = []
     for rho in (rho_w, rho_1):
         f = scipy.fft.rfftn(rho, workers=workers, overwrite_x=True)
         _k.power_in_place(f)
-        a.append(scipy.fft.irfftn(f, s=shape, workers=workers, overwrite_x=True))
+        acf.append(scipy.fft.irfftn(f, s=shape, workers=workers, overwrite_x=True))
         del f
-    num, cnt, dev = _k.grid_histogram(a[0], a[1], tx, ty, tz, inv_dr, nbins, r_hi2)
-    del a
+    num, cnt, dev = _k.grid_histogram(acf[0], acf[1], tx, ty, tz, inv_dr, nbins, r_hi2)
+    del acf
     if dev > 0.05:
         # Counts are integers; a large residue means the FFT lost precision.
         raise RuntimeError(f"FFT pair counts are off an integer by {dev:.3g}")
     # Self-pairs all have displacement 0, i.e. bin 0, in the grid histogram.
     num[0] -= float(np.dot(w, w))
     cnt[0] -= pos.shape[0]
-    # Short pairs: exact bins instead of grid bins.
-    h_diag = float(np.sqrt(np.sum((box / ngrid) ** 2)))
-    reach = r_exact + h_diag * (1.0 + 1e-9) + 1e-12
     ncell = cell_grid(box, reach)
     _, cell_start, order = build_cell_list(pos, box, ncell)
     n_cells = int(np.prod(ncell))
     cell_bounds = np.linspace(0, n_cells, min(_N_CHUNKS, n_cells) + 1).astype(np.int64)
-    # Cell-sorted copies: the pair loops then read contiguous memory.
-    ps, ws, gs = pos[order], w[order], gidx[order]
-    r_exact2, reach2 = r_exact * r_exact, reach * reach
-    if np.all(ncell >= 3):
-        h = box / ngrid
-        # Grid steps a pair within reach can have: k_a h_a < reach + h_a.
-        km = np.minimum(np.floor(reach / h).astype(np.int64) + 2, ngrid // 2 + 1)
-        g2tab, gbtab = _k.grid_bin_table(tx, ty, tz, km, inv_dr, nbins, r_hi2)
-        xs, ys, zs = (np.ascontiguousarray(ps[:, a]) for a in range(3))
-        gx, gy, gz = (np.ascontiguousarray(gs[:, a]) for a in range(3))
-        d_num, d_cnt = _k.grid_correction_shifted(
-            xs,
-            ys,
-            zs,
-            ws,
-            box,
-            gx,
-            gy,
-            gz,
-            ngrid,
-            g2tab,
-            gbtab,
-            tx,
-            ty,
-            tz,
-            inv_dr,
-            nbins,
-            r_hi2,
-            r_exact2,
-            reach2,
-            ncell,
-            cell_start,
-            cell_bounds,
-            int(np.diff(cell_start).max()),
-        )
-    else:
-        # Small box: neighbour cells repeat, fold each pair to its minimum image.
-        table, count = neighbour_cell_table(ncell)
-        d_num, d_cnt = _k.grid_correction(
-            ps,
-            ws,
-            box,
-            gs,
-            ngrid,
-            tx,
-            ty,
-            tz,
-            inv_dr,
-            nbins,
-            r_hi2,
-            r_exact2,
-            reach2,
-            cell_start,
-            table,
-            count,
-            cell_bounds,
-        )
+    # Cell-sorted copies: the pair loop then reads contiguous memory.
+    xs, ys, zs = (np.ascontiguousarray(pos[order, a]) for a in range(3))
+    ws = w[order]
+    gx, gy, gz = (np.ascontiguousarray(gidx[order, a]) for a in range(3))
+    # Grid steps a pair within reach can have: k_a h_a < reach + h_a.
+    km = np.minimum(np.floor(reach / h).astype(np.int64) + 2, ngrid // 2 + 1)
+    g2tab, gbtab = _k.grid_bin_table(tx, ty, tz, km, inv_dr, nbins, r_hi2)
+    # Short pairs: exact bins instead of grid bins.
+    d_num, d_cnt = _k.grid_correction(
+        xs,
+        ys,
+        zs,
+        ws,
+        box,
+        gx,
+        gy,
+        gz,
+        ngrid,
+        g2tab,
+        gbtab,
+        tx,
+        ty,
+        tz,
+        inv_dr,
+        nbins,
+        r_hi2,
+        r_exact * r_exact,
+        reach * reach,
+        ncell,
+        cell_start,
+        cell_bounds,
+        int(np.diff(cell_start).max()),
+    )
     return num + d_num, cnt + d_cnt
 
 
@@ -341,7 +337,7 @@ def scalar_correlation_counts(
             ``min(FAST_GRID_SPACING * a, max(box) / FAST_MIN_GRID)`` with
             ``a = (V/N)^(1/3)`` (0.4 at L = 64, 0.2 at L = 32, density 1).
         r_exact: fast only: pairs closer than this (length units) are binned
-            exactly; default ``FAST_R_EXACT * a`` (2.5 at density 1).
+            exactly; default ``FAST_R_EXACT * a`` (4.0 at density 1).
         workers: fast only: FFT threads (default: numba's thread count).
 
     Returns:
@@ -364,21 +360,27 @@ def scalar_correlation_counts(
     if not np.all(np.isfinite(w)):
         raise ValueError("values contains NaN or inf")
     w = np.ascontiguousarray(w)
+    a = float(np.prod(b) / p.shape[0]) ** (1.0 / 3.0)  # mean interparticle distance
+    if grid_spacing is None:
+        grid_spacing = min(FAST_GRID_SPACING * a, float(b.max()) / FAST_MIN_GRID)
+    if r_exact is None:
+        r_exact = FAST_R_EXACT * a
+    if not (math.isfinite(grid_spacing) and grid_spacing > 0):
+        raise ValueError(f"grid_spacing must be a finite number > 0, got {grid_spacing!r}")
+    if not (math.isfinite(r_exact) and r_exact >= 0):
+        raise ValueError(f"r_exact must be a finite number >= 0, got {r_exact!r}")
+    n_grid = float(np.prod(np.ceil(b / grid_spacing)))
+    if n_grid > _MAX_GRID_POINTS:
+        raise ValueError(
+            f"grid_spacing {grid_spacing!r} gives a grid of {n_grid:.3g} points "
+            f"(limit {_MAX_GRID_POINTS:.3g}); use a larger grid_spacing"
+        )
     edges, r_hi2 = _bins(b, float(dr), r_max)
     if method == "auto":
         method = "exact" if p.shape[0] <= AUTO_EXACT_MAX_N else "fast"
     if method == "exact":
         num, cnt = _exact_counts(p, w, b, edges, r_hi2)
     else:
-        a = float(np.prod(b) / p.shape[0]) ** (1.0 / 3.0)
-        if grid_spacing is None:
-            grid_spacing = min(FAST_GRID_SPACING * a, float(b.max()) / FAST_MIN_GRID)
-        if r_exact is None:
-            r_exact = FAST_R_EXACT * a
-        if not (math.isfinite(grid_spacing) and grid_spacing > 0):
-            raise ValueError(f"grid_spacing must be a finite number > 0, got {grid_spacing!r}")
-        if not (math.isfinite(r_exact) and r_exact >= 0):
-            raise ValueError(f"r_exact must be a finite number >= 0, got {r_exact!r}")
         num, cnt = _fast_counts(p, w, b, edges, r_hi2, grid_spacing, r_exact, workers)
     return edges, num, cnt
 
@@ -397,7 +399,8 @@ def speed_correlation_counts(
     """Numerator and pair counts of eq. (15) per distance bin.
 
     ``C = numerator / n_pairs``. With the default ``r_max=None`` the bins cover
-    all pairs and ``numerator.sum() == -sum_i dv_i^2`` (to ~1e-13 relative).
+    all pairs and ``numerator.sum() == -sum_i dv_i^2`` (measured: 1e-14 relative
+    at N = 4096, 1e-12 with ``"fast"`` at N = 262144).
 
     Args:
         pos: ``(N, 3)`` positions.
@@ -457,7 +460,9 @@ def speed_correlation(
 
     Returns:
         ``(r, C)``: bin centres ``(b + 1/2) dr`` and ``C`` (speed^2); ``NaN`` in
-        bins without pairs.
+        bins without pairs. For ``xi`` prefer :class:`SpeedCorrelation` (or pass
+        the counts of :func:`speed_correlation_counts` to
+        :func:`correlation_length`), which ignores bins with very few pairs.
     """
     edges, num, cnt = speed_correlation_counts(
         pos, vel, box, dr, r_max, method, values=values, **fast_options
@@ -469,13 +474,23 @@ def speed_correlation(
 # Correlation length
 
 
-def correlation_length(r: np.ndarray, C: np.ndarray) -> tuple[float, float]:
+def correlation_length(
+    r: np.ndarray,
+    C: np.ndarray,
+    n_pairs: np.ndarray | None = None,
+    min_pairs: int = MIN_PAIRS,
+) -> tuple[float, float]:
     """Correlation length of eq. (17), ``xi = int_0^r0 r C dr / int_0^r0 C dr``.
 
     Discretisation (all of it exact for the function it integrates):
 
     * NaN samples (empty bins) are dropped, i.e. ``C`` is interpolated
-      linearly across them.
+      linearly across them; so are bins with fewer than ``min_pairs`` ordered
+      pairs when ``n_pairs`` is given. Why: the noise of ``C`` in a bin of ``n``
+      ordered pairs is ``var(dv) sqrt(2/n)``, and the sparse bins below the
+      nearest-neighbour shell then decide the sign of the first sample. On a
+      jittered lattice (sigma = 0.1, N = 4096) a first bin holding ONE pair made
+      ``xi = 0`` in 2 of 10 snapshots; at ``n = 100``, ``sqrt(2/n) = 0.14``.
     * ``C(r)`` is the piecewise-linear interpolant of the remaining samples,
       held constant at the first sample's value on ``[0, r_first]`` (for bin
       centres this is the midpoint rule on the first half bin; no data exist
@@ -498,13 +513,17 @@ def correlation_length(r: np.ndarray, C: np.ndarray) -> tuple[float, float]:
     Args:
         r: ``(n,)`` increasing sample positions (e.g. bin centres), >= 0.
         C: ``(n,)`` correlation values (NaN allowed).
+        n_pairs: optional ``(n,)`` ordered-pair counts of the bins (from
+            :func:`speed_correlation_counts`; :class:`SpeedCorrelation` passes
+            them). Without it every finite sample is used.
+        min_pairs: bins with fewer pairs are ignored (only with ``n_pairs``).
 
     Returns:
         ``(xi, r0)`` in the length units of ``r``.
 
     Raises:
         ValueError: if shapes differ, ``r`` is not 1-D, finite and strictly
-            increasing, or ``r < 0``.
+            increasing, or ``r < 0``, or ``C`` holds inf.
     """
     r = np.asarray(r, dtype=np.float64)
     C = np.asarray(C, dtype=np.float64)
@@ -515,6 +534,11 @@ def correlation_length(r: np.ndarray, C: np.ndarray) -> tuple[float, float]:
     ok = np.isfinite(C)
     if np.any(np.isinf(C)):
         raise ValueError("C contains inf")
+    if n_pairs is not None:
+        n_pairs = np.asarray(n_pairs)
+        if n_pairs.shape != r.shape:
+            raise ValueError(f"n_pairs must have shape {r.shape}, got {n_pairs.shape}")
+        ok &= n_pairs >= min_pairs
     rr, cc = r[ok], C[ok]
     if rr.size == 0:
         return math.nan, math.nan
@@ -553,13 +577,16 @@ class SpeedCorrelation:
         C: ``(nbins,)`` eq. (15), NaN for empty bins.
         numerator: ``(nbins,)`` ``sum dv_i dv_j`` per bin.
         n_pairs: ``(nbins,)`` int64 ordered-pair counts.
-        xi: eq. (17) correlation length.
+        xi: eq. (17) correlation length (bins with fewer than ``min_pairs``
+            pairs ignored).
         r0: first zero of ``C`` (NaN if none).
 
     Args:
         dr: bin width.
         r_max: see :func:`speed_correlation`.
         method: ``"exact"``, ``"fast"`` or ``"auto"``.
+        min_pairs: bins with fewer ordered pairs are ignored by ``xi``, ``r0``
+            (see :func:`correlation_length`).
         **fast_options: ``grid_spacing``, ``r_exact``, ``workers``.
     """
 
@@ -568,6 +595,7 @@ class SpeedCorrelation:
         dr: float = 0.25,
         r_max: float | None = None,
         method: str = "auto",
+        min_pairs: int = MIN_PAIRS,
         **fast_options: float,
     ) -> None:
         _check_bins(dr, r_max)
@@ -576,6 +604,7 @@ class SpeedCorrelation:
         self.dr = float(dr)
         self.r_max = r_max
         self.method = method
+        self.min_pairs = int(min_pairs)
         self.fast_options = dict(fast_options)
         self.edges: np.ndarray | None = None
         self.r: np.ndarray | None = None
@@ -598,5 +627,5 @@ class SpeedCorrelation:
         )
         self.r = 0.5 * (self.edges[:-1] + self.edges[1:])
         self.C = _ratio(self.numerator, self.n_pairs)
-        self.xi, self.r0 = correlation_length(self.r, self.C)
+        self.xi, self.r0 = correlation_length(self.r, self.C, self.n_pairs, self.min_pairs)
         return self

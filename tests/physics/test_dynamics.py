@@ -7,7 +7,7 @@ samples or batch means), not from tuning. Each test's docstring gives the theory
 import numpy as np
 import pytest
 
-from flockenv.observables.correlation import correlation_length, speed_correlation
+from flockenv.observables.correlation import SpeedCorrelation
 from flockenv.observables.order import adjacency, polarization
 from flockenv.sim import SimConfig, Simulation
 from flockenv.sim.space import minimum_image
@@ -124,8 +124,7 @@ def test_linear_stiff_control_bulk_correlation_length():
     for _ in range(8):
         sim.step(200)
         pos = np.asarray(sim.pos)
-        r, C = speed_correlation(pos, sim.vel, sim.box, dr=0.25)
-        xis.append(correlation_length(r, C)[0])
+        xis.append(SpeedCorrelation(dr=0.25).compute(pos, sim.vel, sim.box).xi)
         off, nb = adjacency(pos, sim.box, cfg.r_c)
         rows = np.repeat(np.arange(sim.N), np.diff(off))
         m2s.append((minimum_image(pos[nb] - pos[rows], sim.box) ** 2).sum() / sim.N)

@@ -61,16 +61,31 @@ def test_fast_is_exact_below_r_exact(box):
     b = np.broadcast_to(np.asarray(box, dtype=float), (3,))
     pos = rng.uniform(0, 1, size=(300, 3)) * b
     w = rng.normal(size=300)
+    # reach = r_exact + |h| = 1.93 < L/2: the grid path runs, with 2 cells along some axes.
     edges, num, cnt = scalar_correlation_counts(
-        pos, w, box, dr=0.25, method="fast", grid_spacing=0.5, r_exact=1.5
+        pos, w, box, dr=0.25, method="fast", grid_spacing=0.25, r_exact=1.5
     )
     ref_num, ref_cnt = _numpy_pairs(pos, w, box, 0.25)
     below = edges[1:] <= 1.5
     np.testing.assert_array_equal(cnt[below], ref_cnt[below])
     np.testing.assert_allclose(num[below], ref_num[below], rtol=1e-10, atol=1e-10)
+    # Above r_exact pairs are binned by grid displacement: counts differ somewhere.
+    assert np.any(cnt[~below] != ref_cnt[~below])
     # Every pair lands in exactly one bin.
     assert cnt.sum() == 300 * 299
     assert np.all(cnt >= 0)
+
+
+def test_fast_falls_back_to_exact_in_small_boxes():
+    # A side below 2 (r_exact + |h|) = 2 (2 + 0.1) cannot use the image-shift cell loop.
+    rng = np.random.default_rng(8)
+    pos = rng.uniform(0, 1, size=(150, 3)) * np.array([4.0, 6.0, 6.0])
+    w = rng.normal(size=150)
+    box = (4.0, 6.0, 6.0)
+    fast = scalar_correlation_counts(pos, w, box, method="fast", r_exact=2.0)
+    exact = scalar_correlation_counts(pos, w, box, method="exact")
+    np.testing.assert_array_equal(fast[2], exact[2])
+    np.testing.assert_array_equal(fast[1], exact[1])
 
 
 @pytest.mark.parametrize("method", ["exact", "fast"])
@@ -177,11 +192,39 @@ def test_correlation_length_special_cases():
         correlation_length(r, c[:-1])
 
 
-@pytest.mark.parametrize("kind", ["scale_free", "short_range"])
-@pytest.mark.parametrize("n_side", [16, 32])
+def test_correlation_length_ignores_sparse_bins_given_counts():
+    r = np.arange(40) * 0.25 + 0.125
+    c = 1.0 - r / 6.0
+    c[:2] = np.nan  # empty core
+    c[2] = -0.3  # one pair, negative product
+    cnt = np.full(40, 5000)
+    cnt[:2], cnt[2] = 0, 2
+    assert correlation_length(r, c) == (0.0, 0.0)
+    xi, r0 = correlation_length(r, c, cnt)
+    assert r0 == pytest.approx(6.0, rel=1e-12)
+    xi_ref, _ = correlation_length(r[3:], c[3:])
+    assert xi == pytest.approx(xi_ref, rel=1e-12)
+    # min_pairs = 0 restores the plain reading.
+    assert correlation_length(r, c, cnt, min_pairs=0) == (0.0, 0.0)
+
+
+def test_speed_correlation_class_on_jittered_lattice_is_robust():
+    # Seed 5: the first non-empty bin holds one pair with dv_i dv_j < 0 (xi = 0 read plainly).
+    pos, vel, box = synthetic_flock(16, kind="short_range", seed=5, jitter=0.1)
+    r, c = speed_correlation(pos, vel, box, method="exact")
+    assert correlation_length(r, c) == (0.0, 0.0)
+    sc = SpeedCorrelation(method="exact").compute(pos, vel, box)
+    assert 1.0 < sc.xi < 2.0 and 4.0 < sc.r0 < 8.0
+
+
+@pytest.mark.parametrize(
+    ("kind", "n_side"),
+    [("scale_free", 16), ("short_range", 16), ("scale_free", 32), ("short_range", 24)],
+)
 def test_fast_matches_exact_xi_on_ordered_flocks(kind, n_side):
-    # N = 4096 and 32768. Measured |xi_fast/xi_exact - 1| <= 6e-3 (seeds 11-13, see the
-    # module docstring of flockenv.observables.correlation).
+    # N = 4096, 13824 and 32768 (the exact reference costs ~1 s at 32768). Measured
+    # |xi_fast/xi_exact - 1| <= 2e-3 over 78 snapshots at N = 4096 and 32768 (module
+    # docstring of flockenv.observables.correlation).
     pos, vel, box = synthetic_flock(n_side, kind=kind, seed=11)
     r, ce = speed_correlation(pos, vel, box, method="exact")
     _, cf = speed_correlation(pos, vel, box, method="fast")
@@ -201,7 +244,7 @@ def test_scale_free_snapshot_crosses_zero_near_l_over_3():
     pos, vel, box = synthetic_flock(16, kind="scale_free", seed=11)
     sc = SpeedCorrelation(method="exact").compute(pos, vel, box)
     assert 16 / 5 < sc.r0 < 16 / 2
-    assert sc.xi == pytest.approx(correlation_length(sc.r, sc.C)[0])
+    assert sc.xi == pytest.approx(correlation_length(sc.r, sc.C, sc.n_pairs)[0], rel=1e-12)
     np.testing.assert_array_equal(sc.C, sc.numerator / sc.n_pairs)
 
 
@@ -275,5 +318,11 @@ def test_bad_input_raises_naming_the_argument():
         speed_correlation(pos, None, box, values=np.zeros(3))
     with pytest.raises(ValueError, match="grid_spacing"):
         speed_correlation(pos, vel, box, method="fast", grid_spacing=0.0)
+    with pytest.raises(ValueError, match="grid_spacing"):
+        speed_correlation(pos, vel, box, method="fast", grid_spacing=1e-3)
+    with pytest.raises(ValueError, match="r_exact"):
+        speed_correlation(pos, vel, box, method="fast", r_exact=-1.0)
+    with pytest.raises(ValueError, match="n_pairs"):
+        correlation_length(np.arange(3.0), np.ones(3), n_pairs=np.ones(2))
     with pytest.raises(ValueError, match="dr"):
         SpeedCorrelation(dr=0.0)
