@@ -1,4 +1,4 @@
-"""Command line: ``flockenv simulate CONFIG [key=value ...]``."""
+"""Command line: ``flockenv simulate | sweep | reproduce | evaluate ...``."""
 
 from __future__ import annotations
 
@@ -39,6 +39,16 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``flockenv`` command."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # These subcommands own their parsers (and their --help).
+    delegated = {
+        "sweep": "flockenv.sweep.cli",
+        "reproduce": "flockenv.paper.reproduce",
+    }
+    if argv[:1] and argv[0] in delegated:
+        import importlib
+
+        return int(importlib.import_module(delegated[argv[0]]).main(argv[1:]) or 0)
     parser = argparse.ArgumentParser(prog="flockenv", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="run one simulation from a YAML config")
@@ -54,6 +64,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--overwrite", action="store_true", help="recompute even if the output exists")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    sub.add_parser("sweep", help="run a parameter grid into a result store: flockenv sweep CONFIG")
+    sub.add_parser(
+        "reproduce", help="reproduce the paper's Fig. 3/4: flockenv reproduce fig3 --scale quick"
+    )
     args = parser.parse_args(argv)
     if args.config is not None and "=" in args.config:
         # `flockenv simulate T=0.02` : an override, not a file.
