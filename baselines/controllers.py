@@ -63,7 +63,9 @@ def _speeds(obs: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
 def _check(name: str, value: float, positive: bool = False) -> float:
     v = float(value)
     if not np.isfinite(v) or v < 0 or (positive and v == 0):
-        raise ValueError(f"{name}={value!r}: must be a finite number {'> 0' if positive else '>= 0'}")
+        raise ValueError(
+            f"{name}={value!r}: must be a finite number {'> 0' if positive else '>= 0'}"
+        )
     return v
 
 
@@ -92,7 +94,9 @@ class LinearController:
 
 
 class MarginalController:
-    r"""Marginal speed control (eq. 11): :math:`f_i = 8\lambda |v_i| (v_{0,i}^2 - |v_i|^2)^3 / v_{0,i}^6`.
+    r"""Marginal speed control (eq. 11).
+
+    :math:`f_i = 8\lambda |v_i| (v_{0,i}^2 - |v_i|^2)^3 / v_{0,i}^6`.
 
     Args:
         lam: amplitude (1/time).
@@ -183,7 +187,9 @@ def make_controller(spec: Mapping[str, Any], v0: float = 1.0) -> Policy:
     allowed = {"linear": {"g"}, "marginal": {"lam"}, "quartic": {"g"}, "zero": set()}[name]
     extra = sorted(set(spec) - allowed)
     if extra:
-        raise ValueError(f"controller {name!r}: unknown parameter(s) {extra}; allowed {sorted(allowed)}")
+        raise ValueError(
+            f"controller {name!r}: unknown parameter(s) {extra}; allowed {sorted(allowed)}"
+        )
     missing = sorted(allowed - set(spec))
     if missing:
         raise ValueError(f"controller {name!r}: missing parameter(s) {missing}")

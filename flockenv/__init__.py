@@ -1,3 +1,26 @@
-"""flockenv: 3D self-propelled-particle flocks with speed control, for physics and RL."""
+"""flockenv: 3D self-propelled-particle flocks with speed control, for physics and RL.
+
+``import flockenv.sim`` (the engine) never loads gymnasium or pettingzoo; the env
+names below are imported lazily on first use.
+"""
 
 __version__ = "0.1.0"
+_ENV_NAMES = ("flock_v0", "parallel_env", "raw_env", "register_envs")
+__all__ = ["__version__", *_ENV_NAMES]
+
+
+def __getattr__(name: str):
+    """Lazy access to the env layer (PEP 562)."""
+    if name in _ENV_NAMES:
+        import importlib
+
+        v0 = importlib.import_module("flockenv.flock_v0")
+        from flockenv.env.gym_env import register_envs
+
+        return {
+            "flock_v0": v0,
+            "parallel_env": v0.parallel_env,
+            "raw_env": v0.raw_env,
+            "register_envs": register_envs,
+        }[name]
+    raise AttributeError(f"module 'flockenv' has no attribute {name!r}")

@@ -44,6 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     delegated = {
         "sweep": "flockenv.sweep.cli",
         "reproduce": "flockenv.paper.reproduce",
+        "evaluate": "baselines.evaluate",
     }
     if argv[:1] and argv[0] in delegated:
         import importlib
@@ -67,6 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub.add_parser("sweep", help="run a parameter grid into a result store: flockenv sweep CONFIG")
     sub.add_parser(
         "reproduce", help="reproduce the paper's Fig. 3/4: flockenv reproduce fig3 --scale quick"
+    )
+    sub.add_parser(
+        "evaluate",
+        help="rank the baseline speed controllers: flockenv evaluate [configs/eval/baselines.yaml]",
     )
     args = parser.parse_args(argv)
     if args.config is not None and "=" in args.config:

@@ -58,7 +58,7 @@ ARRAY_DOCS = {
     "step": "global step counter of each sample (includes thermalisation)",
     "s": "group mean speed s = mean_i |v_i| (length/time)",
     "phi": "polarization |mean_i v_i/|v_i|| (dimensionless)",
-    "xi": "correlation length of eq. (17) (length; bins with < run.min_pairs pairs skipped)",
+    "xi": "correlation length of eq. (17) (length; sparse bins skipped, run.min_pairs_per_bird)",
     "r0": "first zero of C(r) (length; NaN if C has no zero)",
     "nn_mean": "mean number of interacting neighbours per bird",
     "nn_hist": "neighbour-count distribution P(n), n = 0..max_neighbours (last bin: >=)",
@@ -104,8 +104,10 @@ class RunConfig:
             (multiple of ``sample_every``).
         checkpoint_every: steps between checkpoints (multiple of ``sample_every``).
         dr: bin width of ``C(r)`` (length).
-        min_pairs: bins with fewer ordered pairs are skipped by eq. (17) (see
-            :func:`flockenv.observables.correlation_length`).
+        min_pairs_per_bird: bins with fewer than ``ceil(min_pairs_per_bird * N)``
+            ordered pairs are skipped by eq. (17) (see
+            :func:`flockenv.observables.correlation_length`); relative to N so that
+            small flocks keep their bins.
         corr_method: ``"auto"``, ``"exact"`` or ``"fast"`` (see observables.correlation).
         speed_bins: number of bins of the speed histograms on ``[0, speed_max] * v0``.
         speed_max: upper edge of the speed histograms in units of ``v0``.
@@ -120,7 +122,7 @@ class RunConfig:
     corr_every: int = 1000
     checkpoint_every: int = 5000
     dr: float = 0.25
-    min_pairs: int = 100
+    min_pairs_per_bird: float = 0.1
     corr_method: str = "auto"
     speed_bins: int = 200
     speed_max: float = 2.5
@@ -140,7 +142,6 @@ class RunConfig:
             "checkpoint_every",
             "speed_bins",
             "max_neighbours",
-            "min_pairs",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -160,6 +161,8 @@ class RunConfig:
             raise bad("dr", "bin width must be > 0")
         if self.corr_method not in ("auto", "exact", "fast"):
             raise bad("corr_method", "must be auto, exact or fast")
+        if not 0 <= self.min_pairs_per_bird < 1e3:
+            raise bad("min_pairs_per_bird", "must be in [0, 1000)")
         if not self.speed_max > 0:
             raise bad("speed_max", "must be > 0")
         if not self.output or not str(self.output).endswith(".npz"):
@@ -260,7 +263,8 @@ class _Recorder:
         self.samples: dict[str, list] = {k: [] for k in _CORR}
         # Bins with fewer than min_pairs pairs are ignored by eq. (17): a sparse
         # first bin fluctuating below zero would otherwise end the integral at r ~ 0.
-        self.corr = SpeedCorrelation(dr=run.dr, method=run.corr_method, min_pairs=run.min_pairs)
+        min_pairs = max(1, math.ceil(run.min_pairs_per_bird * sim.N))
+        self.corr = SpeedCorrelation(dr=run.dr, method=run.corr_method, min_pairs=min_pairs)
         # Bin centres depend only on the box and dr; computing them once up front
         # keeps checkpoints written before the first C(r) sample well-formed.
         self.corr_r = self.corr.compute(sim.pos, sim.vel, sim.box).r

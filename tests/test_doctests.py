@@ -1,4 +1,4 @@
-"""Every ``>>>`` example in the library's docstrings is run (examples that are never run go stale)."""
+"""Every ``>>>`` example in the library docstrings is run (unrun examples go stale)."""
 
 import doctest
 import importlib

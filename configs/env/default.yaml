@@ -31,7 +31,8 @@ env:
   w_ind: 0.0
   corr_every: 50        # env steps between xi refreshes
   corr_dr: 0.25         # C(r) bin width (length)
-  corr_method: auto     # exact pairs up to N = 4000, FFT estimator above
+  corr_min_pairs: 0.1   # C(r) bins with < 0.1 N ordered pairs count as empty (noise)
+  corr_method: auto     # all pairs up to N = 8192, FFT estimator above
   unstable_penalty: 1.0
   # warm start from cached thermalised snapshots
   warm_start: none      # none | linear | marginal | quartic | zero

@@ -11,7 +11,7 @@ controllers:
   - {name: marginal, lam: 0.1}
   - {name: quartic, g: 1.0e-1}
   - {name: zero}
-sizes: [3, 4]
+sizes: [3, [6, 3, 3]]
 seeds: [0]
 episode:
   min_steps: 400

@@ -22,8 +22,20 @@ from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_ov
 
 #: SimConfig fields forwarded unchanged.
 SIM_FIELDS = (
-    "L", "box", "J", "interaction", "r_c", "n_c", "v0", "v0_spread", "T", "dt", "init",
-    "init_file", "skin", "max_speed_factor",
+    "L",
+    "box",
+    "J",
+    "interaction",
+    "r_c",
+    "n_c",
+    "v0",
+    "v0_spread",
+    "T",
+    "dt",
+    "init",
+    "init_file",
+    "skin",
+    "max_speed_factor",
 )
 WARM_LAWS = ("none", "linear", "marginal", "quartic", "zero")
 RENDER_MODES = (None, "human", "rgb_array")
@@ -75,8 +87,11 @@ class FlockEnvConfig:
         w_ind: weight of the per-bird penalty ``((|v_i| - v0_i) / v0_i)^2``.
         corr_every: env steps between refreshes of ``xi`` (held in between).
         corr_dr: bin width of ``C(r)`` (length).
-        corr_method: ``"auto"``, ``"exact"`` or ``"fast"`` (see
-            :mod:`flockenv.observables.correlation`).
+        corr_min_pairs: bins with fewer than ``corr_min_pairs * N`` ordered pairs are
+            treated as empty (the sparse bins below the nearest-neighbour distance;
+            without this a noisy negative first bin gives ``xi = 0``).
+        corr_method: ``"exact"``, ``"fast"`` (see :mod:`flockenv.observables.correlation`)
+            or ``"auto"``: exact up to ``N = 8192``, fast above.
         unstable_penalty: subtracted from the reward of the step that terminates
             on a numerical instability.
 
@@ -129,6 +144,7 @@ class FlockEnvConfig:
     w_ind: float = 0.0
     corr_every: int = 50
     corr_dr: float = 0.25
+    corr_min_pairs: float = 0.1
     corr_method: str = "auto"
     unstable_penalty: float = 1.0
     # warm start
@@ -162,15 +178,31 @@ class FlockEnvConfig:
         if isinstance(self.warm_start_seed, bool) or not isinstance(self.warm_start_seed, int):
             raise bad("warm_start_seed", "must be an integer")
         for name in (
-            "a_max", "w_corr", "w_drift", "w_ind", "corr_dr", "unstable_penalty",
-            "warm_start_time", "warm_start_g", "warm_start_lam", "speed_obs_max",
+            "a_max",
+            "w_corr",
+            "w_drift",
+            "w_ind",
+            "corr_dr",
+            "corr_min_pairs",
+            "unstable_penalty",
+            "warm_start_time",
+            "warm_start_g",
+            "warm_start_lam",
+            "speed_obs_max",
         ):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
                 raise bad(name, "must be a finite number")
         if self.a_max <= 0:
             raise bad("a_max", "action bound must be > 0")
-        for name in ("w_corr", "w_drift", "w_ind", "unstable_penalty", "warm_start_time"):
+        for name in (
+            "w_corr",
+            "w_drift",
+            "w_ind",
+            "corr_min_pairs",
+            "unstable_penalty",
+            "warm_start_time",
+        ):
             if getattr(self, name) < 0:
                 raise bad(name, "must be >= 0")
         if self.corr_dr <= 0:

@@ -217,11 +217,22 @@ class NeighbourFeatures:
         if adjacency is not None:
             offsets, nbrs = adjacency
             local_features_csr(
-                pos, vel, speed, v0, self.box, math.inf, offsets, nbrs, float(NBR_COUNT_CAP), self.out
+                pos,
+                vel,
+                speed,
+                v0,
+                self.box,
+                math.inf,
+                offsets,
+                nbrs,
+                float(NBR_COUNT_CAP),
+                self.out,
             )
             return self.out
         if self.brute:
-            local_features_brute(pos, vel, speed, v0, self.box, self.r_c2, float(NBR_COUNT_CAP), self.out)
+            local_features_brute(
+                pos, vel, speed, v0, self.box, self.r_c2, float(NBR_COUNT_CAP), self.out
+            )
             return self.out
         if self._list is None:
             self._rebuild(pos)
@@ -239,3 +250,44 @@ class NeighbourFeatures:
         self._disp[:] = 0.0
         self.n_rebuilds += 1
 
+
+@njit(cache=True)
+def speed_summary(vel: np.ndarray, speed: np.ndarray) -> tuple[float, float]:
+    """Speeds, mean speed and polarization in one pass.
+
+    Args:
+        vel: ``(N, 3)`` velocities.
+        speed: ``(N,)`` output, ``|v_i|`` computed as ``sqrt(vx*vx + vy*vy + vz*vz)``,
+            the engine's own expression (same rounding), so controllers acting on it
+            reproduce the built-in laws exactly.
+
+    Returns:
+        ``(s, Phi)``: mean speed and ``|sum_i v_i / |v_i|| / N`` (birds at zero speed
+        contribute nothing).
+    """
+    n = vel.shape[0]
+    total = 0.0
+    ux = 0.0
+    uy = 0.0
+    uz = 0.0
+    for i in range(n):
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        s = math.sqrt(vx * vx + vy * vy + vz * vz)
+        speed[i] = s
+        total += s
+        if s > 0.0:
+            ux += vx / s
+            uy += vy / s
+            uz += vz / s
+    return total / n, math.sqrt(ux * ux + uy * uy + uz * uz) / n
+
+
+@njit(cache=True)
+def clip_actions(actions: np.ndarray, a_max: float, out: np.ndarray) -> int:
+    """Clip ``actions`` into ``out`` (``[-a_max, a_max]``); index of the first non-finite or -1."""
+    for i in range(actions.shape[0]):
+        a = actions[i]
+        if not math.isfinite(a):
+            return i
+        out[i] = min(a_max, max(-a_max, a))
+    return -1

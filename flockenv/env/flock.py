@@ -17,8 +17,10 @@ Description
 ``N`` birds fly in a periodic cube at density 1 with the dynamics of Cavagna et
 al., *Marginal speed confinement* (Methods, eq. 18)::
 
-    v_i(t+dt) = v_i + dt [F_int + F_sc] + sqrt(2 T dt) zeta_i,     x_i(t+dt) = x_i + dt v_i(t)
-    F_int     = -J sum_j n_ij (v_i - v_j),     n_ij = 1 iff r_ij < r_c (metric) or j in the n_c nearest
+    v_i(t+dt) = v_i + dt [F_int + F_sc] + sqrt(2 T dt) zeta_i,   x_i(t+dt) = x_i + dt v_i(t)
+    F_int     = -J sum_j n_ij (v_i - v_j)
+
+with ``n_ij = 1`` iff ``r_ij < r_c`` (metric) or ``j`` is one of the ``n_c`` nearest.
 
 Alignment and noise are the environment; each bird (agent) controls only its
 speed, through the speed-control force ``F_sc = f_i v_hat_i``. The paper's laws
@@ -46,15 +48,15 @@ the bird's own ``v0_i``). Columns 0 and 1 are always ``speed`` and ``ref_speed``
 the rest are ``features`` in the order given (default
 ``("nbr_speed", "alignment", "nbr_count")``):
 
-======  ==============  =============================================================  =========================
-index   feature         definition                                                     bounds
-======  ==============  =============================================================  =========================
-[0, 1)  ``speed``       ``|v_i| / v0_i``                                               ``[0, speed_obs_max]``
-[1, 2)  ``ref_speed``   ``v0_i / v0``                                                  ``[0, 4]``
-[2, 3)  ``nbr_speed``   ``mean_j |v_j| / v0_i`` over interacting neighbours            ``[0, speed_obs_max]``
-[3, 4)  ``alignment``   cosine between ``v_i`` and ``sum_j v_j``                         ``[-1, 1]``
-[4, 5)  ``nbr_count``   ``min(n_i, 64) / 64``                                          ``[0, 1]``
-======  ==============  =============================================================  =========================
+======  ==============  ===============================================  =======================
+index   feature         definition                                       bounds
+======  ==============  ===============================================  =======================
+[0, 1)  ``speed``       ``|v_i| / v0_i``                                 ``[0, speed_obs_max]``
+[1, 2)  ``ref_speed``   ``v0_i / v0``                                    ``[0, 4]``
+[2, 3)  ``nbr_speed``   ``mean_j |v_j| / v0_i`` over the neighbours      ``[0, speed_obs_max]``
+[3, 4)  ``alignment``   cosine between ``v_i`` and ``sum_j v_j``         ``[-1, 1]``
+[4, 5)  ``nbr_count``   ``min(n_i, 64) / 64``                            ``[0, 1]``
+======  ==============  ===============================================  =======================
 
 Further optional features: ``speed_diff`` ``(|v_i| - mean_j |v_j|) / v0_i``,
 ``mean_speed`` ``s / v0``, ``polarization`` ``Phi``, ``time`` ``cycle / max_cycles``
@@ -66,12 +68,14 @@ Every bird receives the shared team reward, minus an optional individual term:
 
 .. math::
 
-    r_i = w_\mathrm{corr}\,\frac{\xi}{L} - w_\mathrm{drift}\left(\frac{s_t - \bar v_0}{\bar v_0}\right)^2
+    r_i = w_\mathrm{corr}\,\frac{\xi}{L}
+          - w_\mathrm{drift}\left(\frac{s_t - \bar v_0}{\bar v_0}\right)^2
           - w_\mathrm{ind}\left(\frac{|v_i| - v_{0,i}}{v_{0,i}}\right)^2
 
 ``s_t`` is the group mean speed after this step, ``xi`` the eq. (17) correlation
 length of the speed fluctuations (``C(r)`` of eq. 15 over all pairs, bins
-``corr_dr``) refreshed every ``corr_every`` steps, ``L`` the longest box side.
+``corr_dr``; bins with fewer than ``corr_min_pairs * N`` ordered pairs count as
+empty) refreshed every ``corr_every`` steps, ``L`` the longest box side.
 Defaults ``w_corr = 1, w_drift = 3, w_ind = 0``: under them, averaged over flock
 sizes, the marginal law earns more than the linear law at every
 ``g in {1e-3, 1e-2, 1e-1, 1}`` (README, ``flockenv evaluate``). A step that ends
@@ -100,7 +104,7 @@ becomes unstable (a speed above ``max_speed_factor * max(v0)`` or non-finite);
 ``infos[agent]["unstable"]`` is then ``True`` and the state is the last good one.
 All agents leave together.
 
-Arguments
+Arguments:
 ---------
 ``parallel_env(**kwargs)``, ``env(**kwargs)``, ``raw_env(**kwargs)``; every argument
 is a field of :class:`~flockenv.env.config.FlockEnvConfig` and a YAML key
@@ -131,7 +135,7 @@ argument               default        meaning
 ``w_ind``              0.0            weight of ``((|v_i| - v0_i)/v0_i)^2``
 ``corr_every``         50             env steps between ``xi`` refreshes
 ``corr_dr``            0.25           ``C(r)`` bin width
-``corr_method``        "auto"         exact pairs up to N = 4000, FFT above
+``corr_method``        "auto"         all pairs up to N = 8192, FFT estimator above
 ``unstable_penalty``   1.0            reward subtracted on an unstable step
 ``warm_start``         "none"         thermalising law of the snapshots
 ``warm_start_time``    100.0          thermalisation time
@@ -179,13 +183,16 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from flockenv.env import rewards as R
 from flockenv.env.config import FlockEnvConfig
-from flockenv.env.features import COLUMNS, NeighbourFeatures
+from flockenv.env.features import COLUMNS, NeighbourFeatures, clip_actions, speed_summary
 from flockenv.env.render import HumanViewer, render_frame
 from flockenv.env.snapshots import thermalised_state
 from flockenv.env.spaces import action_space
-from flockenv.observables.correlation import correlation_length, speed_correlation
-from flockenv.sim import Simulation, SimulationUnstableError, SimState
+from flockenv.observables.correlation import correlation_length, speed_correlation_counts
+from flockenv.sim import SimState, Simulation, SimulationUnstableError
 from flockenv.sim.rng import noise_key
+
+#: ``corr_method="auto"`` computes C(r) over all pairs up to this many birds.
+EXACT_XI_MAX_N = 8192
 
 AgentID = str
 ObsArray = NDArray[np.floating]
@@ -263,6 +270,15 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         return self.action_spaces[agent]
 
     @property
+    def max_cycles(self) -> int:
+        """Env steps per episode (settable: PettingZoo's API test assigns it)."""
+        return self.config.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        self.config = self.config.replace(max_cycles=int(value))
+
+    @property
     def np_random(self) -> np.random.Generator:
         """The env's generator (seeded by ``reset(seed=...)``)."""
         if self._np_random is None:
@@ -297,7 +313,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         state = options.get("state")
         if state is not None:
             if not isinstance(state, SimState):
-                raise ValueError(f"options['state']: expected a SimState, got {type(state).__name__}")
+                raise ValueError(
+                    f"options['state']: expected a SimState, got {type(state).__name__}"
+                )
             self.sim = Simulation(self._sim_config, state=state.copy())
         elif c.warm_start != "none":
             k = options.get("snapshot_index")
@@ -338,13 +356,14 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         )
 
     def _tune_stepping(self, sim: Simulation) -> None:
-        # Simulation advances small metric flocks (N <= 1000) with a single-threaded
-        # driver that rebuilds its Verlet list on every call; with one physics step
-        # per env step that costs up to 8x a step. The per-step path keeps its list
-        # across calls and gives bitwise the same trajectory (the engine's
-        # guarantee; tests/env check it against the built-in law), so use it unless
-        # each call batches many substeps of a tiny flock.
-        if getattr(sim, "_serial", False) and (self.n_birds > 128 or self.config.substeps < 4):
+        # Simulation may advance small metric flocks with a single-threaded driver
+        # that builds a fresh Verlet list on every call: with one physics step per
+        # env step that costs several steps. The per-step path keeps its list across
+        # calls and gives bitwise the same trajectory (the engine's guarantee;
+        # tests/baselines check the env against the built-in laws), so use it unless
+        # each call batches several substeps. `_serial` is the engine's private
+        # switch (no public option yet).
+        if getattr(sim, "_serial", False) and self.config.substeps < 4:
             sim._serial = False
 
     # -------------------------------------------------------------------- step
@@ -367,7 +386,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         trunc_d = dict.fromkeys(agents, trunc)
         if self.config.w_ind > 0:
             ind = self._last_individual.tolist()
-            info_d = {a: {**info, "individual_penalty": x} for a, x in zip(agents, ind, strict=True)}
+            info_d = {
+                a: {**info, "individual_penalty": x} for a, x in zip(agents, ind, strict=True)
+            }
         else:
             info_d = dict.fromkeys(agents, info)
         return obs_d, rew_d, term_d, trunc_d, info_d
@@ -393,12 +414,11 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         n = self.n_birds
         if a.shape not in ((n,), (n, 1)):
             raise ValueError(f"actions: expected shape ({n},) or ({n}, 1), got {a.shape}")
-        a = a.reshape(n)
-        finite = np.isfinite(a)
-        if not finite.all():
-            i = int(np.flatnonzero(~finite)[0])
-            raise ValueError(f"action of {self.possible_agents[i]} is not finite: {a[i]!r}")
-        np.clip(a, -self.config.a_max, self.config.a_max, out=self._force)
+        bad = clip_actions(a.reshape(n), float(self.config.a_max), self._force)
+        if bad >= 0:
+            raise ValueError(
+                f"action of {self.possible_agents[bad]} is not finite: {a.reshape(n)[bad]!r}"
+            )
         self.sim.set_speed_force(self._force)
         terminated = False
         try:
@@ -422,7 +442,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
 
     def _actions_from_dict(self, actions: Mapping[AgentID, Any]) -> np.ndarray:
         if not isinstance(actions, Mapping):
-            raise ValueError(f"actions: expected a dict agent -> action, got {type(actions).__name__}")
+            raise ValueError(
+                f"actions: expected a dict agent -> action, got {type(actions).__name__}"
+            )
         if self._done:
             raise RuntimeError("step: no episode is running; call reset() first")
         agents = self.agents
@@ -430,7 +452,10 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             live = set(agents)
             unknown = [a for a in actions if a not in live]
             if unknown:
-                raise ValueError(f"actions: unknown agent {unknown[0]!r} (agents are bird_0..bird_{self.n_birds - 1})")
+                raise ValueError(
+                    f"actions: unknown agent {unknown[0]!r} "
+                    f"(agents are bird_0 ... bird_{self.n_birds - 1})"
+                )
             missing = [a for a in agents if a not in actions]
             raise ValueError(f"actions: missing action for agent {missing[0]!r}")
         vals = [actions[a] for a in agents]
@@ -458,11 +483,11 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
 
     # ----------------------------------------------------------- observations
     def _speeds(self) -> np.ndarray:
-        v = self.sim.vel
-        vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
-        # Same expression (and rounding) as the engine's kernels, so a controller
-        # acting on these speeds reproduces the built-in laws bit for bit.
-        return np.sqrt(vx * vx + vy * vy + vz * vz)
+        # One pass gives |v_i| (with the engine's rounding, so controllers acting on
+        # it reproduce the built-in laws bit for bit), s and Phi.
+        speed = np.empty(self.n_birds)
+        self._s, self._phi = speed_summary(self.sim.vel, speed)
+        return speed
 
     def _observe(self, speed: np.ndarray) -> np.ndarray:
         n = self.n_birds
@@ -480,32 +505,39 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             elif name in COLUMNS:
                 out[:, k] = local[:, COLUMNS.index(name)]
             elif name == "mean_speed":
-                out[:, k] = speed.mean() / c.v0
+                out[:, k] = self._s / c.v0
             elif name == "polarization":
-                out[:, k] = self._polarization(speed)
+                out[:, k] = self._phi
             elif name == "time":
                 out[:, k] = self._cycle / c.max_cycles
         np.clip(out, self._lo, self._hi, out=out)
         return out.astype(self.layout.dtype, copy=False)
 
-    def _polarization(self, speed: np.ndarray) -> float:
-        v = self.sim.vel
-        ok = speed > 0
-        u = v[ok] / speed[ok, None]
-        return float(np.linalg.norm(u.sum(axis=0)) / self.n_birds)
-
     # ----------------------------------------------------------------- reward
     def _refresh_xi(self) -> None:
         c = self.config
-        r, C = speed_correlation(self.sim.pos, self.sim.vel, self.box, dr=c.corr_dr, method=c.corr_method)
-        xi, r0 = correlation_length(r, C)
+        method = c.corr_method
+        if method == "auto":
+            # All pairs beat the FFT estimator here up to ~10^4 birds (0.06 s vs 0.45 s
+            # at N = 4096 on 2 cores) and are exact.
+            method = "exact" if self.n_birds <= EXACT_XI_MAX_N else "fast"
+        edges, num, cnt = speed_correlation_counts(
+            self.sim.pos, self.sim.vel, self.box, dr=c.corr_dr, method=method
+        )
+        # Bins holding fewer than corr_min_pairs ordered pairs per bird (r below the
+        # nearest-neighbour distance) are treated as empty: their C(r) is noise, and a
+        # negative first bin would make eq. (17) return xi = 0 for the whole snapshot.
+        C = np.full(num.shape, np.nan)
+        np.divide(num, cnt, out=C, where=cnt > 0)
+        min_pairs = max(1, math.ceil(c.corr_min_pairs * self.n_birds))
+        xi, r0 = correlation_length(0.5 * (edges[:-1] + edges[1:]), C, cnt, min_pairs)
         self._xi = float(xi) if math.isfinite(xi) else 0.0
         self._xi_lower = bool(not math.isfinite(r0))
         self._xi_age = 0
 
     def _rewards(self, speed: np.ndarray, terminated: bool) -> tuple[np.ndarray, dict[str, Any]]:
         c = self.config
-        s = float(speed.mean())
+        s = self._s
         drift = R.drift_penalty(s, self._v0_bar)
         xi_l = R.correlation_term(self._xi, self.length)
         team = R.team_reward(xi_l, drift, c.w_corr, c.w_drift)
@@ -523,7 +555,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             "cycle": self._cycle,
             "mean_speed": s,
             "s_over_v0": s / self._v0_bar,
-            "polarization": self._polarization(speed),
+            "polarization": self._phi,
             "xi": self._xi,
             "xi_over_L": xi_l,
             "xi_lower_bound": self._xi_lower,
@@ -569,7 +601,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
 
     # ---------------------------------------------------------------- pickling
     def __getstate__(self) -> dict[str, Any]:
-        d = EzPickle.__getstate__(self)
+        # Rebuilt from the current config (which includes a reassigned max_cycles),
+        # then the running episode, if any, is restored exactly.
+        d = {"_ezpickle_args": (self.config,), "_ezpickle_kwargs": {}}
         if self.sim is not None:
             d["_episode"] = {
                 "state": self.sim.get_state(),
@@ -599,7 +633,10 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
 
     def __repr__(self) -> str:
         c = self.config
-        return f"FlockParallelEnv(N={self.n_birds}, T={c.T}, substeps={c.substeps}, features={self._cols})"
+        return (
+            f"FlockParallelEnv(N={self.n_birds}, T={c.T}, substeps={c.substeps}, "
+            f"features={self._cols})"
+        )
 
 
 def parallel_env(**kwargs: Any) -> FlockParallelEnv:

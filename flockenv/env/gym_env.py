@@ -86,6 +86,14 @@ class FlockGymEnv(gym.Env):
 
 
 def register_envs() -> None:
-    """Register ``flockenv/Flock-v0`` with Gymnasium (idempotent)."""
+    """Register ``flockenv/Flock-v0`` with Gymnasium (idempotent).
+
+    Importing :mod:`flockenv.env` already calls it, so both
+    ``import flockenv.env; gymnasium.make("flockenv/Flock-v0")`` and
+    ``gymnasium.make("flockenv.env:flockenv/Flock-v0")`` work.
+    """
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="flockenv.env.gym_env:FlockGymEnv")
+
+
+register_envs()

@@ -89,8 +89,12 @@ def render_frame(pos: np.ndarray, vel: np.ndarray, box: np.ndarray, size: int = 
     order = np.argsort(depth)[::-1]
     x, y, rgb = x[order], y[order], rgb[order]
     radius = max(1, int(round(0.18 * scale)))
-    offs = [(dx, dy) for dx in range(-radius, radius + 1) for dy in range(-radius, radius + 1)
-            if dx * dx + dy * dy <= radius * radius]
+    offs = [
+        (dx, dy)
+        for dx in range(-radius, radius + 1)
+        for dy in range(-radius, radius + 1)
+        if dx * dx + dy * dy <= radius * radius
+    ]
     for dx, dy in offs:
         xx, yy = x + dx, y + dy
         ok = (xx >= 0) & (xx < size) & (yy >= 0) & (yy < size)
@@ -139,7 +143,9 @@ def _interactive_backend() -> bool:
     except ImportError:  # pragma: no cover - matplotlib is a dependency
         return False
     backend = matplotlib.get_backend().lower()
-    return backend not in ("agg", "pdf", "ps", "svg", "cairo", "template") and "inline" not in backend
+    return (
+        backend not in ("agg", "pdf", "ps", "svg", "cairo", "template") and "inline" not in backend
+    )
 
 
 def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 15.0) -> Path:

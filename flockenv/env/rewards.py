@@ -5,7 +5,7 @@ The reward of bird ``i`` after an env step is
 .. math::
 
     r_i = \underbrace{w_\mathrm{corr}\,\frac{\xi}{L}
-          - w_\mathrm{drift}\left(\frac{s - \bar v_0}{\bar v_0}\right)^2}_{\text{shared team reward}}
+          - w_\mathrm{drift}\left(\frac{s - \bar v_0}{\bar v_0}\right)^2}_{\text{team reward}}
           - w_\mathrm{ind}\left(\frac{|\mathbf v_i| - v_{0,i}}{v_{0,i}}\right)^2
 
 with ``s = (1/N) sum_i |v_i|`` the group mean speed at this step, ``v0_bar`` the
@@ -60,8 +60,6 @@ def individual_penalty(speed: np.ndarray, v0: np.ndarray) -> np.ndarray:
     return d * d
 
 
-def team_reward(
-    xi_over_l: float, drift: float, w_corr: float, w_drift: float
-) -> float:
+def team_reward(xi_over_l: float, drift: float, w_corr: float, w_drift: float) -> float:
     r"""Shared reward :math:`w_\mathrm{corr}\,\xi/L - w_\mathrm{drift}\,\mathrm{drift}`."""
     return float(w_corr * xi_over_l - w_drift * drift)

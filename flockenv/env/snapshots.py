@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flockenv.sim import SimConfig, Simulation, SimState
+from flockenv.sim import SimConfig, SimState, Simulation
 
 #: Bumped when the way snapshots are produced changes (invalidates old caches).
 SNAPSHOT_FORMAT = 1
@@ -55,8 +55,13 @@ def snapshot_key(config: SimConfig, steps: int, seed: int) -> str:
     from flockenv import __version__
 
     blob = json.dumps(
-        {"cfg": config.to_dict(), "steps": int(steps), "seed": int(seed),
-         "format": SNAPSHOT_FORMAT, "version": __version__},
+        {
+            "cfg": config.to_dict(),
+            "steps": int(steps),
+            "seed": int(seed),
+            "format": SNAPSHOT_FORMAT,
+            "version": __version__,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(blob.encode()).hexdigest()[:24]

@@ -3,20 +3,21 @@ r"""The single place that defines the observation layout and the space bounds.
 Every bird observes a float vector of ``k`` features. The first two columns are
 always present (the baselines read them, so their position is fixed); the others
 are chosen with the env's ``features`` argument, in the order given.
+Each feature is one column (bird ``i``; neighbours ``j`` are those with ``n_ij = 1``):
 
-==============  =====  ==================================================================  ==============
-feature         width  definition (bird ``i``, neighbours ``j`` with ``n_ij = 1``)           bounds
-==============  =====  ==================================================================  ==============
-``speed``       1      own speed over own reference speed, :math:`u_i = |v_i| / v_{0,i}`    ``[0, speed_obs_max]``
-``ref_speed``   1      own reference speed over the nominal one, :math:`v_{0,i} / v_0`      ``[0, 4]``
-``nbr_speed``   1      neighbours' mean speed over own reference, :math:`\langle|v_j|\rangle_j / v_{0,i}`  ``[0, speed_obs_max]``
-``speed_diff``  1      :math:`(|v_i| - \langle|v_j|\rangle_j) / v_{0,i}`                    ``[-speed_obs_max, speed_obs_max]``
-``alignment``   1      :math:`\hat v_i \cdot \widehat{\sum_j v_j}` (cosine to the local mean velocity)  ``[-1, 1]``
-``nbr_count``   1      :math:`\min(n_i, 64) / 64`, :math:`n_i = \sum_j n_{ij}`               ``[0, 1]``
-``mean_speed``  1      group mean speed over the nominal reference, :math:`s / v_0` (global)  ``[0, speed_obs_max]``
-``polarization`` 1     :math:`\Phi = |\sum_i \hat v_i| / N` (global)                         ``[0, 1]``
-``time``        1      elapsed fraction of the episode, ``cycle / max_cycles``               ``[0, 1]``
-==============  =====  ==================================================================  ==============
+================  ===================================================  ========================
+feature           definition                                           bounds
+================  ===================================================  ========================
+``speed``         own speed over own reference, ``|v_i| / v0_i``       ``[0, speed_obs_max]``
+``ref_speed``     own reference over the nominal one, ``v0_i / v0``    ``[0, 4]``
+``nbr_speed``     neighbours' mean speed, ``mean_j |v_j| / v0_i``      ``[0, speed_obs_max]``
+``speed_diff``    ``(|v_i| - mean_j |v_j|) / v0_i``                    ``±speed_obs_max``
+``alignment``     cosine between ``v_i`` and ``sum_j v_j``             ``[-1, 1]``
+``nbr_count``     ``min(n_i, 64) / 64`` with ``n_i = sum_j n_ij``      ``[0, 1]``
+``mean_speed``    group mean speed ``s / v0`` (global)                 ``[0, speed_obs_max]``
+``polarization``  ``Phi = |sum_i v_i / |v_i|| / N`` (global)           ``[0, 1]``
+``time``          elapsed fraction ``cycle / max_cycles``              ``[0, 1]``
+================  ===================================================  ========================
 
 A bird without neighbours gets ``nbr_speed = 0``, ``speed_diff = speed`` and
 ``alignment = 0``. Values outside the bounds are clipped (only ``speed``-like
@@ -167,7 +168,9 @@ class ObservationLayout:
     def flock_space(self, n: int) -> spaces.Box:
         """The whole-flock observation space ``Box((n, k))`` (Gymnasium view)."""
         return spaces.Box(
-            np.tile(self.low, (n, 1)), np.tile(self.high, (n, 1)), (n, self.size),
+            np.tile(self.low, (n, 1)),
+            np.tile(self.high, (n, 1)),
+            (n, self.size),
             np.dtype(self.dtype),
         )
 

@@ -28,7 +28,7 @@ Estimators (``method``):
   autocorrelations by FFT (``scipy.fft``), histogrammed by the length of the grid
   displacement in the SAME bins; the self-pairs are removed exactly from bin 0,
   and a cell-list pass moves every pair closer than ``r_exact`` (default
-  ``2.0 a``) -- in true distance or in grid displacement -- from its grid bin to
+  ``4.0 a``) -- in true distance or in grid displacement -- from its grid bin to
   its exact bin. Consequences:
 
   - bins below ``r_exact`` are EXACT (a cloud-in-cell estimator's errors sit at
@@ -66,7 +66,8 @@ Estimators (``method``):
   grid the error grows
   roughly like ``h``; ``h = dr`` exactly is a poor choice (grid displacement
   lengths pile up on bin edges: a +2e-3 bias was measured at h = dr = 0.25).
-* ``"auto"``: exact for ``N <= 4000``, fast above.
+* ``"auto"``: exact for ``N <= 8192`` (:data:`AUTO_EXACT_MAX_N`; below that the O(N^2)
+  kernel is faster than the grid), fast above.
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ __all__ = [
 ]
 
 #: ``method="auto"`` uses the exact O(N^2) kernel up to this many particles.
-AUTO_EXACT_MAX_N = 4000
+AUTO_EXACT_MAX_N = 8192
 #: Default grid spacing of the fast estimator, in units of the mean interparticle
 #: distance ``a = (V/N)^(1/3)`` (an upper bound; the grid is fitted to the box).
 FAST_GRID_SPACING = 0.5

@@ -18,8 +18,9 @@ from flockenv.sim.neighbors import (
 )
 from flockenv.sim.state import SimState, initial_state
 
-#: Metric flocks up to this size use the single-threaded multi-step driver.
-SERIAL_MAX_N = 1000
+#: Metric flocks up to this size use the single-threaded multi-step driver (measured
+#: crossover, benchmarks/bench_sim.py: 1.2x faster at N = 27, 0.7x at N = 64).
+SERIAL_MAX_N = 32
 
 
 class SimulationUnstableError(RuntimeError):
