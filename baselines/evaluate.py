@@ -394,6 +394,10 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     log = open(out_dir / "runs.jsonl", "w")  # noqa: SIM115 - closed below
     records = []
     bar = tqdm(total=len(jobs), desc="evaluate", unit="run", disable=not progress, file=sys.stderr)
+    import numba
+
+    threads_before = numba.get_num_threads()
+    env_before = os.environ.get("NUMBA_NUM_THREADS")
     try:
         if cfg.workers == 1:
             _init_worker(cfg.threads_per_worker)
@@ -401,11 +405,17 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
             pool = None
         else:
             # Spawned workers: numba's OpenMP layer is not fork-safe once threads ran.
+            # They read NUMBA_NUM_THREADS at import; the parent's value is restored
+            # below (numba refuses a changed value once its own threads exist).
             os.environ["NUMBA_NUM_THREADS"] = str(cfg.threads_per_worker)
             ctx = mp.get_context("spawn")
             pool = ctx.Pool(
                 cfg.workers, initializer=_init_worker, initargs=(cfg.threads_per_worker,)
             )
+            if env_before is None:
+                os.environ.pop("NUMBA_NUM_THREADS", None)
+            else:
+                os.environ["NUMBA_NUM_THREADS"] = env_before
             results = pool.imap_unordered(run_one, jobs, chunksize=1)
         for rec in results:
             records.append(rec)
@@ -419,6 +429,11 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     finally:
         bar.close()
         log.close()
+        if env_before is None:
+            os.environ.pop("NUMBA_NUM_THREADS", None)
+        else:
+            os.environ["NUMBA_NUM_THREADS"] = env_before
+        numba.set_num_threads(threads_before)
     return records
 
 

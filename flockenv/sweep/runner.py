@@ -59,11 +59,14 @@ class SweepReport:
 
 
 def _set_threads(threads: int) -> None:
-    os.environ["NUMBA_NUM_THREADS"] = str(threads)
-    if "numba" in sys.modules:  # already imported (e.g. a forked or reused worker)
+    if "numba" in sys.modules:
+        # Already imported (in-process run, or a reused worker): numba refuses a
+        # changed NUMBA_NUM_THREADS once its threads exist, so only set the count.
         import numba
 
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    else:
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
 
 
 def run_point_task(
@@ -156,8 +159,14 @@ class LocalBackend(_Backend):
 
     def run(self, points, store, threads):  # noqa: D102
         if self.workers == 0:
-            for p in points:
-                yield p, run_point_task(*_args(p, store, threads))
+            import numba
+
+            before = numba.get_num_threads()
+            try:
+                for p in points:
+                    yield p, run_point_task(*_args(p, store, threads))
+            finally:
+                numba.set_num_threads(before)  # in-process: leave the caller's setting
             return
         import multiprocessing as mp
 
