@@ -329,7 +329,6 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             self.sim = Simulation(self._sim_config, state=fresh)
         else:
             self.sim = Simulation(self._sim_config, seed=sim_seed)
-        self._tune_stepping(self.sim)
         self._sim_seed = sim_seed
         self._v0 = np.array(self.sim.v0)
         self._v0_bar = float(self._v0.mean())
@@ -354,17 +353,6 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         return thermalised_state(
             c.warm_sim_config(), c.warm_start_steps, c.warm_start_seed + index, c.snapshot_dir
         )
-
-    def _tune_stepping(self, sim: Simulation) -> None:
-        # Simulation may advance small metric flocks with a single-threaded driver
-        # that builds a fresh Verlet list on every call: with one physics step per
-        # env step that costs several steps. The per-step path keeps its list across
-        # calls and gives bitwise the same trajectory (the engine's guarantee;
-        # tests/baselines check the env against the built-in laws), so use it unless
-        # each call batches several substeps. `_serial` is the engine's private
-        # switch (no public option yet).
-        if getattr(sim, "_serial", False) and self.config.substeps < 4:
-            sim._serial = False
 
     # -------------------------------------------------------------------- step
     def step(
@@ -622,7 +610,6 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         if ep is None:
             return
         self.sim = Simulation(self._sim_config, state=ep["state"])
-        self._tune_stepping(self.sim)
         self._np_random = ep["np_random"]
         self._cycle, self._done, self.agents = ep["cycle"], ep["done"], ep["agents"]
         self._xi, self._xi_lower, self._xi_age = ep["xi"]

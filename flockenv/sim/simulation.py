@@ -21,6 +21,9 @@ from flockenv.sim.state import SimState, initial_state
 #: Metric flocks up to this size use the single-threaded multi-step driver (measured
 #: crossover, benchmarks/bench_sim.py: 1.2x faster at N = 27, 0.7x at N = 64).
 SERIAL_MAX_N = 32
+#: ... and only for calls of at least this many steps: the driver builds a fresh Verlet
+#: list per call, which a single step does not repay (the per-step path keeps its list).
+SERIAL_MIN_STEPS = 4
 
 
 class SimulationUnstableError(RuntimeError):
@@ -222,7 +225,7 @@ class Simulation:
         c = self.config
         law = c.control_code
         n = int(n)
-        if self._serial and n > 0:
+        if self._serial and n >= SERIAL_MIN_STEPS:
             self._step_serial(n, law)
             return self
         half_skin2 = (0.5 * c.skin) ** 2
