@@ -78,6 +78,8 @@ class Simulation:
             self._geom = CellGeometry(self.box, c.r_c)
         else:
             self._geom = None
+        # Grid for adjacency() (exact n_ij at r_c); shared with the "cells" list.
+        self._adj_geom = self._geom if c.neighbours == "cells" else None
         # Topological search: cells of ~1.5 hold ~3 birds at density 1, so the
         # first 27-cell shell usually contains the n_c = 6 nearest.
         self._topo_ncell = cell_grid(self.box, 1.5)
@@ -210,7 +212,9 @@ class Simulation:
             return csr_from_table(
                 topological_neighbours_cells(self._pos, self.box, c.n_c, self._topo_ncell)
             )
-        return CellGeometry(self.box, c.r_c).verlet(self._pos)
+        if self._adj_geom is None:  # the cell table depends only on box and r_c: build once
+            self._adj_geom = CellGeometry(self.box, c.r_c)
+        return self._adj_geom.verlet(self._pos)
 
     # ------------------------------------------------------------------- step
     def step(self, n: int = 1) -> Simulation:
