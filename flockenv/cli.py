@@ -45,6 +45,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "sweep": "flockenv.sweep.cli",
         "reproduce": "flockenv.paper.reproduce",
         "evaluate": "baselines.evaluate",
+        "train": "agents.train_ppo",
+        "search-law": "agents.search_law",
+        "analyze": "agents.analyze",
+        "experiment": "agents.experiment",
     }
     if argv[:1] and argv[0] in delegated:
         import importlib
@@ -72,6 +76,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub.add_parser(
         "evaluate",
         help="rank the baseline speed controllers: flockenv evaluate [configs/eval/baselines.yaml]",
+    )
+    sub.add_parser("train", help="train a shared PPO speed controller: flockenv train CONFIG")
+    sub.add_parser(
+        "search-law", help="CMA-ES search of a parametric speed law: flockenv search-law CONFIG"
+    )
+    sub.add_parser(
+        "analyze",
+        help="is a controller marginal? flockenv analyze MODEL_OR_LAW (or baseline:linear:g=0.01)",
+    )
+    sub.add_parser(
+        "experiment",
+        help="train PPO + search laws + analyse both: flockenv experiment [CONFIG]",
     )
     args = parser.parse_args(argv)
     if args.config is not None and "=" in args.config:

@@ -1,0 +1,189 @@
+r"""One loader for every kind of speed controller: baselines, searched laws, PPO models.
+
+:func:`load_policy` accepts
+
+=================================  ===================================================
+spec                               controller
+=================================  ===================================================
+``baseline:linear:g=0.001``        :class:`baselines.controllers.LinearController`
+``baseline:marginal:lam=1``        :class:`baselines.controllers.MarginalController`
+``baseline:quartic:g=0.1``         :class:`baselines.controllers.QuarticController`
+``baseline:zero``                  :class:`baselines.controllers.ZeroController`
+``path/to/law.json``               a law of :mod:`agents.laws` (``search_law`` output)
+``path/to/run`` or ``.../model.zip``  an SB3 PPO model written by :mod:`agents.train_ppo`
+=================================  ===================================================
+
+and returns a :class:`LoadedPolicy`: the batch policy (observations ``(N, k)`` to
+forces ``(N, 1)``), the observation features it expects (``None``: only the two
+mandatory columns, so any env layout works) and the env arguments it was trained
+with (a PPO policy must see the observation layout it was trained on).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Env arguments a PPO policy depends on (its observation layout, action bounds, timing).
+POLICY_ENV_KEYS = ("features", "speed_obs_max", "a_max", "substeps", "obs_dtype")
+
+
+@dataclass
+class LoadedPolicy:
+    """A controller ready to drive the env's array path.
+
+    Attributes:
+        policy: ``obs (N, k) -> forces (N, 1)`` float64, deterministic.
+        label: short human-readable name (plots, tables).
+        kind: ``"baseline"``, ``"law"`` or ``"ppo"``.
+        features: optional observation features the policy expects after
+            ``speed, ref_speed`` (``None``: it reads only those two columns).
+        env_kwargs: env arguments the policy was trained with (PPO: ``features``,
+            ``a_max``, ``substeps``, ...); an evaluation env must use them.
+        spec: the string it was loaded from.
+        meta: provenance (training/search config, code version), if any.
+    """
+
+    policy: Callable[[np.ndarray], np.ndarray]
+    label: str
+    kind: str
+    features: tuple[str, ...] | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    spec: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Forces ``(N, 1)`` for observations ``(N, k)``."""
+        return self.policy(obs)
+
+
+def parse_baseline(spec: str) -> dict[str, Any]:
+    """``"baseline:linear:g=0.001"`` -> ``{"name": "linear", "g": 0.001}``.
+
+    Raises:
+        ValueError: not of the form ``baseline:NAME[:key=value[,key=value]]``.
+    """
+    parts = spec.split(":")
+    if parts[0] != "baseline" or len(parts) not in (2, 3) or not parts[1]:
+        raise ValueError(
+            f"{spec!r}: expected 'baseline:NAME[:key=value,...]', e.g. 'baseline:linear:g=0.001'"
+        )
+    out: dict[str, Any] = {"name": parts[1]}
+    if len(parts) == 3 and parts[2]:
+        for item in parts[2].split(","):
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise ValueError(f"{spec!r}: parameter {item!r} is not key=value")
+            try:
+                out[key.strip()] = float(value)
+            except ValueError:
+                raise ValueError(f"{spec!r}: parameter {key}={value!r} is not a number") from None
+    return out
+
+
+class PPOPolicy:
+    """Deterministic action (the Gaussian mean, clipped to the action bounds) of an SB3 model."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Forces ``(N, 1)`` float64."""
+        obs = np.asarray(obs, dtype=self.model.observation_space.dtype)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(action, dtype=np.float64).reshape(len(obs), 1)
+
+
+def _ppo_paths(path: Path) -> tuple[Path, Path]:
+    """(model zip, run directory) for a run directory or a model file."""
+    if path.is_dir():
+        for name in ("model.zip", "final_model.zip"):
+            if (path / name).exists():
+                return path / name, path
+        raise ValueError(f"{path}: a run directory must hold model.zip (agents/train_ppo.py)")
+    return path, path.parent
+
+
+def load_ppo(path: str | Path, v0: float = 1.0) -> LoadedPolicy:
+    """Load a PPO model and the env arguments saved beside it (``run.json``)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)  # inference of a small MLP: one thread is fastest here
+    zip_path, run_dir = _ppo_paths(Path(path))
+    model = PPO.load(zip_path, device="cpu")
+    meta: dict[str, Any] = {}
+    env_kwargs: dict[str, Any] = {}
+    run_json = run_dir / "run.json"
+    if run_json.exists():
+        meta = json.loads(run_json.read_text())
+        env = dict(meta.get("env") or {})
+        env_kwargs = {k: env[k] for k in POLICY_ENV_KEYS if k in env}
+    features = tuple(env_kwargs["features"]) if "features" in env_kwargs else None
+    k = int(np.prod(model.observation_space.shape))
+    if features is not None and k != 2 + len(features):
+        raise ValueError(
+            f"{zip_path}: the model observes {k} columns but run.json lists features "
+            f"{list(features)} ({2 + len(features)} columns)"
+        )
+    return LoadedPolicy(
+        PPOPolicy(model),
+        label=f"PPO {run_dir.name}",
+        kind="ppo",
+        features=features,
+        env_kwargs=env_kwargs,
+        spec=str(path),
+        meta=meta,
+    )
+
+
+def load_policy(spec: str | Path, v0: float = 1.0) -> LoadedPolicy:
+    """Load any controller (see the module docstring).
+
+    Args:
+        spec: ``baseline:...``, a law ``.json`` or a PPO run directory / ``.zip``.
+        v0: nominal reference speed of the env the policy will drive.
+
+    Raises:
+        ValueError: unknown baseline or malformed spec.
+        FileNotFoundError: the path does not exist.
+    """
+    from baselines.controllers import controller_label, make_controller
+
+    s = str(spec)
+    if s.startswith("baseline:"):
+        params = parse_baseline(s)
+        ctrl = make_controller(params, v0=v0)
+        return LoadedPolicy(ctrl, label=controller_label(params), kind="baseline", spec=s)
+    path = Path(s)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"{s!r}: no such file or directory (expected baseline:NAME:..., a law .json "
+            "or a PPO run directory)"
+        )
+    if path.suffix == ".json":
+        from agents.laws import load_law
+
+        law = load_law(path)
+        if law.v0 != v0:
+            law.v0 = float(v0)
+        return LoadedPolicy(
+            law,
+            label=f"law {law.family} {path.stem}",
+            kind="law",
+            spec=s,
+            meta=getattr(law, "meta", {}),
+        )
+    return load_ppo(path, v0=v0)
+
+
+def describe(policy: LoadedPolicy | Mapping[str, Any]) -> str:
+    """One-line description (for logs)."""
+    if isinstance(policy, LoadedPolicy):
+        return f"{policy.label} ({policy.kind}, features={policy.features})"
+    return str(policy)
