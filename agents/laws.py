@@ -77,7 +77,7 @@ class SpeedLaw:
 
     # -- the law
     def force(self, speed: np.ndarray, v0_i: np.ndarray | float | None = None) -> np.ndarray:
-        """Force ``f`` for speeds ``|v|`` (same shape), reference speeds ``v0_i`` (default ``v0``)."""
+        """Force ``f`` at speeds ``|v|`` (any shape) and references ``v0_i`` (default ``v0``)."""
         raise NotImplementedError
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:

@@ -87,16 +87,21 @@ def parse_baseline(spec: str) -> dict[str, Any]:
 
 
 class PPOPolicy:
-    """Deterministic action (the Gaussian mean, clipped to the action bounds) of an SB3 model."""
+    """Deterministic force of an SB3 model.
 
-    def __init__(self, model: Any) -> None:
+    The Gaussian mean, clipped to the action bounds, times the ``action_scale`` the
+    model was trained with (``run.json``).
+    """
+
+    def __init__(self, model: Any, action_scale: float = 1.0) -> None:
         self.model = model
+        self.action_scale = float(action_scale)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Forces ``(N, 1)`` float64."""
+        """Forces ``(N, 1)`` float64: ``action_scale`` times the clipped mean action."""
         obs = np.asarray(obs, dtype=self.model.observation_space.dtype)
         action, _ = self.model.predict(obs, deterministic=True)
-        return np.asarray(action, dtype=np.float64).reshape(len(obs), 1)
+        return self.action_scale * np.asarray(action, dtype=np.float64).reshape(len(obs), 1)
 
 
 def _ppo_paths(path: Path) -> tuple[Path, Path]:
@@ -132,7 +137,7 @@ def load_ppo(path: str | Path, v0: float = 1.0) -> LoadedPolicy:
             f"{list(features)} ({2 + len(features)} columns)"
         )
     return LoadedPolicy(
-        PPOPolicy(model),
+        PPOPolicy(model, float(meta.get("action_scale", 1.0))),
         label=f"PPO {run_dir.name}",
         kind="ppo",
         features=features,

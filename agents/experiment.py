@@ -1,0 +1,201 @@
+r"""Does learning find marginal control? One config, one command (``flockenv experiment``).
+
+Runs, in order, under the env's default reward:
+
+1. ``train``: PPO with one shared policy across flock sizes (:mod:`agents.train_ppo`);
+2. ``search``: CMA-ES searches of parametric speed laws, one per config listed
+   (:mod:`agents.search_law`: the polynomial family ``sum_k c_k v (v0^2 - v^2)^k``
+   and a small MLP of the bird's own speed);
+3. ``analyze``: :mod:`agents.analyze` on the PPO model and every searched law,
+   beside the baselines: the probed force ``f(v)``, the marginality index, the
+   AIC/BIC model choice, and evaluation at flock sizes not used in training.
+
+Config (``configs/experiment/default.yaml``)::
+
+    output: runs/experiment/default
+    train:   {config: configs/train/default.yaml, overrides: [...]}
+    search:  [{name: poly, config: configs/search/default.yaml, overrides: [...]}, ...]
+    analyze: {config: configs/analyze/default.yaml, overrides: [...]}
+
+Every stage writes under ``output/<stage>/`` and is resumable: a rerun skips
+finished stages (each stage's own resume logic) and continues an interrupted
+one. ``--stages train,search`` runs a subset. The analysis JSON
+(``output/analysis/analysis.json``) and figures are the experiment's answer;
+``output/experiment.json`` records the stage wall times and the code version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flockenv.sim import ConfigError
+from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_CONFIG = ROOT / "configs" / "experiment" / "default.yaml"
+STAGES = ("train", "search", "analyze")
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """One stage: a config file of that stage's tool plus ``key=value`` overrides."""
+
+    config: str | None = None
+    overrides: tuple = ()
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The experiment (see the module docstring)."""
+
+    output: str = "runs/experiment/default"
+    train: StageSpec = field(default_factory=StageSpec)
+    search: tuple = ()
+    analyze: StageSpec = field(default_factory=StageSpec)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ExperimentConfig:
+        """Build from a mapping; unknown keys raise ConfigError naming them."""
+        data = dict(data)
+
+        def stage(value: Any, where: str) -> StageSpec:
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{where}: expected a mapping, got {type(value).__name__}")
+            v = dict(value)
+            v["overrides"] = tuple(str(x) for x in v.get("overrides") or ())
+            try:
+                return dataclass_from_dict(StageSpec, v)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {exc}") from None
+
+        if "train" in data:
+            data["train"] = stage(data["train"], "train")
+        if "analyze" in data:
+            data["analyze"] = stage(data["analyze"], "analyze")
+        if "search" in data:
+            items = data["search"] or []
+            specs = tuple(stage(s, f"search[{i}]") for i, s in enumerate(items))
+            names = [s.name for s in specs]
+            if any(not n for n in names) or len(set(names)) != len(names):
+                raise ConfigError(f"search: every entry needs a distinct name, got {names}")
+            data["search"] = specs
+        return dataclass_from_dict(cls, data)
+
+    def stage_dir(self, *parts: str) -> Path:
+        """``output/<parts>``."""
+        return Path(self.output).joinpath(*parts)
+
+
+def load_config(
+    path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
+) -> ExperimentConfig:
+    """Read the experiment YAML (top-level ``key=value`` overrides: ``output=...``)."""
+    data = load_yaml_mapping(path if path is not None else DEFAULT_CONFIG)
+    data.update(parse_overrides(overrides))
+    return ExperimentConfig.from_dict(data)
+
+
+def _resolve(path: str | None) -> str | None:
+    if path is None:
+        return None
+    p = Path(path)
+    return str(p if p.is_absolute() or p.exists() else ROOT / p)
+
+
+def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = False) -> Path:
+    """Run the stages; returns ``output/analysis/analysis.json``."""
+    from agents import analyze, search_law, train_ppo
+    from flockenv.simulate import code_version
+
+    out = Path(cfg.output)
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "experiment.json"
+    log = json.loads(log_path.read_text()) if log_path.exists() else {"stages": {}}
+    q = ["--quiet"] if quiet else []
+
+    def done(stage: str, t0: float, rc: int) -> None:
+        if rc != 0:
+            raise RuntimeError(f"experiment: stage {stage!r} failed with exit code {rc}")
+        log["stages"][stage] = {"wall_time": time.perf_counter() - t0, "finished": time.time()}
+        log["config"] = json.loads(json.dumps(asdict(cfg)))
+        log["code_version"] = code_version()
+        log_path.write_text(json.dumps(log, indent=2) + "\n")
+
+    model_dir = cfg.stage_dir("train")
+    if "train" in stages:
+        t0 = time.perf_counter()
+        argv = [x for x in [_resolve(cfg.train.config)] if x] + list(cfg.train.overrides)
+        rc = train_ppo.main([*argv, "--out", str(model_dir), *q])
+        done("train", t0, rc)
+    law_paths = []
+    for spec in cfg.search:
+        sdir = cfg.stage_dir("search", spec.name)
+        law_paths.append(sdir / "best_law.json")
+        if "search" in stages:
+            t0 = time.perf_counter()
+            argv = [x for x in [_resolve(spec.config)] if x] + list(spec.overrides)
+            rc = search_law.main([*argv, "--out", str(sdir), *q])
+            done(f"search:{spec.name}", t0, rc)
+    adir = cfg.stage_dir("analysis")
+    if "analyze" in stages:
+        t0 = time.perf_counter()
+        specs = []
+        if (model_dir / "model.zip").exists():
+            specs.append(str(model_dir))
+        specs += [str(p) for p in law_paths if p.exists()]
+        if not specs:
+            raise RuntimeError("experiment: nothing to analyse (no model.zip, no best_law.json)")
+        conf = _resolve(cfg.analyze.config)
+        argv = [*specs, *(["--config", conf] if conf else []), *cfg.analyze.overrides]
+        rc = analyze.main(
+            [
+                *argv,
+                "--out",
+                str(adir),
+                "--json",
+                str(adir / "analysis.json"),
+                "--plot",
+                str(adir / "force.png"),
+                *q,
+            ]
+        )
+        done("analyze", t0, rc)
+    return adir / "analysis.json"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv experiment [CONFIG] [output=DIR] [--stages train,search,analyze] [--quiet]``."""
+    p = argparse.ArgumentParser(prog="flockenv experiment", description=__doc__.split("\n\n")[0])
+    p.add_argument("config", nargs="?", default=None, help=f"YAML (default {DEFAULT_CONFIG})")
+    p.add_argument("overrides", nargs="*", help="top-level key=value (output=runs/x)")
+    p.add_argument("--stages", default=",".join(STAGES), help="comma list of stages to run")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    args = p.parse_args(argv)
+    if args.config is not None and "=" in args.config:
+        args.overrides.insert(0, args.config)
+        args.config = None
+    stages = [s.strip() for s in args.stages.split(",") if s.strip()]
+    bad = sorted(set(stages) - set(STAGES))
+    if bad:
+        print(f"flockenv experiment: unknown stage(s) {bad}; choose from {STAGES}", file=sys.stderr)
+        return 2
+    try:
+        cfg = load_config(args.config, args.overrides)
+        path = run(cfg, stages, quiet=args.quiet)
+    except ConfigError as exc:
+        print(f"flockenv experiment: configuration error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,479 @@
+r"""Train one shared PPO speed controller across flock sizes (``flockenv train CONFIG``).
+
+Every bird of every training flock is one slot of a
+:class:`flockenv.wrappers.sb3.FlockVecEnv` (parameter sharing: one policy for all
+birds of all sizes). The policy maps a bird's observation (the env's index table:
+``speed, ref_speed`` and the configured ``features``) to its speed force; the
+reward is the env's team reward (``w_corr xi / L - w_drift ((s - v0)/v0)^2``, the
+default weights unless ``env:`` overrides them), identical for every bird of a
+flock. Flocks of several sizes are trained together because the linear/marginal
+difference only shows across sizes (eq. 7: a weak linear law lets small flocks'
+group speed drift; a stiff one caps ``xi``, eq. 5).
+
+Config (YAML, rl-zoo style; every key below, unknown keys raise
+:class:`~flockenv.sim.ConfigError`; ``key=value`` overrides, dotted into sections)::
+
+    seed: 0                  # PPO, torch, the vec env and every episode seed
+    total_timesteps: 2.0e7   # agent-steps (one bird, one env step)
+    sizes: [4, 6, 8]         # training flocks: cubes L (N = L^3) or boxes [L1, L2, L3]
+    env: {...}               # flock_v0 arguments shared by all flocks (configs/env)
+    ppo: {...}               # stable_baselines3.PPO arguments (n_steps, batch_size, ...,
+                             # policy_kwargs: {net_arch: [64, 64], log_std_init: -3})
+    action_scale: 1.0        # force = action_scale * action (agents see O(1) actions)
+    actor_features: null     # optional: the features the actor sees (the critic sees all;
+                             # agents.ctde.MaskedActorPolicy), e.g. all but the global ones
+    critic_features: null    # optional: the columns the critic sees (default all), e.g.
+                             # only the global [mean_speed, polarization]
+    torch_threads: 1         # 2 threads collapse PPO throughput on this 2-core machine
+    checkpoint_every: 2.0e6  # agent-steps between checkpoints
+    output: runs/train/default
+
+Outputs in ``output/``:
+
+* ``model.zip`` -- the final model (SB3 format, ``PPO.load``);
+* ``run.json`` -- the full resolved config, the env arguments the policy needs
+  (``env``: features, a_max, substeps, ...; read by :func:`agents.policies.load_ppo`),
+  the training sizes, the code version, timesteps done and wall time;
+* ``checkpoints/ckpt_<timesteps>.zip`` -- periodic checkpoints;
+* ``episodes.csv`` -- one row per finished training episode (flock size, per-bird
+  return, ``s/v0``, ``Phi``, ``xi/L``, drift penalty);
+* ``tb/`` -- tensorboard scalars: SB3's ``train/*`` plus, per size ``N``,
+  ``size_N/return``, ``size_N/corr_term``, ``size_N/drift_penalty``,
+  ``size_N/s_over_v0``, ``size_N/polarization``, ``size_N/xi_over_L``.
+
+**Resume.** Rerunning the same command continues from the newest checkpoint
+(``--no-resume`` starts over; a changed config raises, naming the differing key).
+The flocks restart fresh episodes at the resume point, so a resumed run is not
+bitwise the uninterrupted one, but no finished work is lost: at most
+``checkpoint_every`` agent-steps are redone. A run that has reached
+``total_timesteps`` returns at once.
+
+**Reproducibility.** Same config and seed give the same model (PPO and torch
+seeded, torch on one thread, the env's noise counter-based): tested.
+
+**Action scale.** The force is ``action_scale`` times the policy's action
+(:class:`~flockenv.wrappers.sb3.ScaledActions`), clipped to ``[-a_max, a_max]``.
+The paper's laws need forces of order ``1e-3``--``1e-1`` at ``|v - v0| = 0.2 v0``,
+while an untrained SB3 policy outputs ``~0.01`` with unit exploration std; a
+constant force bias of ``0.01`` moves the group speed by ``0.5 v0`` in one
+50-time-unit episode (measured: untrained policies in raw force units sent
+``s / v0`` to 0.7 or 1.7 within a few episodes). The default config uses
+``action_scale = 0.02`` (action 1 = force 0.02), ``a_max = 0.5`` and
+``exp(log_std_init) = 0.5`` (force std 0.01: velocity kicks of ``1e-3`` per env
+step, far below the thermal ``sqrt(2 T 0.1) = 0.045``). :func:`agents.policies.load_ppo`
+applies the scale saved in ``run.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import inspect
+import json
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flockenv.env.config import FlockEnvConfig
+from flockenv.sim import ConfigError
+from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
+
+#: PPO defaults of this project (anything else of ``stable_baselines3.PPO`` may be set).
+PPO_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 3e-4,
+    "n_steps": 64,
+    "batch_size": 4224,
+    "n_epochs": 4,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "clip_range": 0.2,
+    "ent_coef": 0.0,
+    "vf_coef": 0.5,
+    "max_grad_norm": 0.5,
+    "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -3.0},
+}
+#: PPO arguments the trainer sets itself.
+PPO_RESERVED = {
+    "policy",
+    "env",
+    "seed",
+    "device",
+    "tensorboard_log",
+    "verbose",
+    "_init_setup_model",
+}
+EPISODE_FIELDS = (
+    "timesteps",
+    "flock",
+    "N",
+    "L",
+    "return",
+    "length",
+    "s_over_v0",
+    "polarization",
+    "xi_over_L",
+    "drift_penalty",
+    "corr_term",
+    "terminated",
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Validated training config (see the module docstring for the keys)."""
+
+    seed: int = 0
+    total_timesteps: float = 2.0e7
+    sizes: tuple = (4, 6, 8)
+    env: dict = field(default_factory=dict)
+    ppo: dict = field(default_factory=dict)
+    actor_features: tuple | None = None
+    critic_features: tuple | None = None
+    action_scale: float = 1.0
+    torch_threads: int = 1
+    checkpoint_every: float = 2.0e6
+    output: str = "runs/train/default"
+
+    def __post_init__(self) -> None:
+        if int(self.total_timesteps) < 1:
+            raise ConfigError(f"total_timesteps={self.total_timesteps}: must be >= 1")
+        if int(self.checkpoint_every) < 1:
+            raise ConfigError(f"checkpoint_every={self.checkpoint_every}: must be >= 1")
+        if not (math.isfinite(float(self.action_scale)) and float(self.action_scale) > 0):
+            raise ConfigError(f"action_scale={self.action_scale}: must be a finite number > 0")
+        if int(self.torch_threads) < 1:
+            raise ConfigError(f"torch_threads={self.torch_threads}: must be >= 1")
+        if not self.sizes:
+            raise ConfigError("sizes: need at least one training flock size")
+        import stable_baselines3
+
+        allowed = set(inspect.signature(stable_baselines3.PPO.__init__).parameters) - {"self"}
+        unknown = sorted(set(self.ppo) - (allowed - PPO_RESERVED))
+        if unknown:
+            raise ConfigError(
+                f"ppo: unknown or reserved key(s) {unknown}; allowed "
+                f"{sorted(allowed - PPO_RESERVED)} (seed/device/env are set by the trainer)"
+            )
+        # Fails early, naming the field, on a bad env key or value.
+        envs = self.env_configs()
+        if self.actor_features is not None:
+            from agents.ctde import actor_mask
+
+            try:
+                actor_mask(envs[0].features, self.actor_features)
+            except ValueError as exc:
+                raise ConfigError(f"actor_features: {exc}") from None
+        if self.critic_features is not None:
+            from agents.ctde import column_mask
+
+            try:
+                column_mask(envs[0].features, self.critic_features, "critic_features")
+            except ValueError as exc:
+                raise ConfigError(f"critic_features: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
+        """Build from a mapping (YAML); unknown keys raise ConfigError."""
+        data = dict(data)
+        if "sizes" in data:
+            data["sizes"] = tuple(
+                tuple(int(x) for x in s) if isinstance(s, (list, tuple)) else int(s)
+                for s in data["sizes"]
+            )
+        for key in ("actor_features", "critic_features"):
+            if data.get(key) is not None:
+                data[key] = tuple(str(f) for f in data[key])
+        for key in ("env", "ppo"):
+            if key in data:
+                value = data[key] or {}
+                if not isinstance(value, Mapping):
+                    raise ConfigError(f"{key}: expected a mapping, got {type(value).__name__}")
+                data[key] = dict(value)
+        return dataclass_from_dict(cls, data)
+
+    @property
+    def ppo_kwargs(self) -> dict[str, Any]:
+        """PPO arguments: project defaults, then the config's ``ppo:`` section."""
+        out = {**PPO_DEFAULTS, **self.ppo}
+        out["policy_kwargs"] = {
+            **PPO_DEFAULTS["policy_kwargs"],
+            **(self.ppo.get("policy_kwargs") or {}),
+        }
+        return out
+
+    def env_configs(self) -> list[FlockEnvConfig]:
+        """One validated env config per training flock."""
+        out = []
+        for size in self.sizes:
+            geo = {"box": list(size), "L": None} if isinstance(size, tuple) else {"L": int(size)}
+            env = {k: v for k, v in self.env.items() if k not in ("L", "box")}
+            try:
+                out.append(FlockEnvConfig.from_dict({**env, **geo}))
+            except ConfigError as exc:
+                raise ConfigError(f"env (size {size}): {exc}") from None
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (round-trips through :meth:`from_dict`)."""
+        d = asdict(self)
+        d["sizes"] = [list(s) if isinstance(s, tuple) else s for s in self.sizes]
+        for key in ("actor_features", "critic_features"):
+            if getattr(self, key) is not None:
+                d[key] = list(getattr(self, key))
+        return json.loads(json.dumps(d))
+
+
+def load_config(
+    path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
+) -> TrainConfig:
+    """Read a training YAML plus ``key=value`` overrides (``ppo.n_steps=32``, ``env.T=0.02``)."""
+    data = load_yaml_mapping(path) if path is not None else load_yaml_mapping(DEFAULT_CONFIG)
+    for key, value in parse_overrides(overrides).items():
+        parts = key.split(".")
+        node = data
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {key}: {p!r} is not a section")
+        node[parts[-1]] = value
+    return TrainConfig.from_dict(data)
+
+
+# ------------------------------------------------------------------- callbacks
+def _make_callback(vec: Any, out: Path, total: int, progress: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class FlockLogger(BaseCallback):
+        """Per-size episode physics to tensorboard and episodes.csv; checkpoints; progress."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.bar = None
+
+        def _on_training_start(self) -> None:
+            if progress:
+                from tqdm import tqdm
+
+                self.bar = tqdm(
+                    total=total,
+                    initial=self.model.num_timesteps,
+                    unit="agent-step",
+                    unit_scale=True,
+                    desc="PPO",
+                    file=sys.stderr,
+                )
+            new = not (out / "episodes.csv").exists()
+            self.csv_file = open(out / "episodes.csv", "a", newline="")  # noqa: SIM115
+            self.writer = csv.DictWriter(self.csv_file, fieldnames=EPISODE_FIELDS)
+            if new:
+                self.writer.writeheader()
+
+        def _on_step(self) -> bool:
+            if self.bar is not None:
+                self.bar.update(self.model.num_timesteps - self.bar.n)
+            return True
+
+        def _on_rollout_end(self) -> None:
+            by_size: dict[int, list[dict]] = {}
+            for ep in vec.pop_finished_episodes():
+                row = {k: ep.get(k) for k in EPISODE_FIELDS if k != "timesteps"}
+                self.writer.writerow({"timesteps": self.model.num_timesteps, **row})
+                by_size.setdefault(int(ep["N"]), []).append(ep)
+            self.csv_file.flush()
+            for n, eps in sorted(by_size.items()):
+                for key in (
+                    "return",
+                    "corr_term",
+                    "drift_penalty",
+                    "s_over_v0",
+                    "polarization",
+                    "xi_over_L",
+                ):
+                    vals = [float(e[key]) for e in eps if e.get(key) is not None]
+                    if vals:
+                        self.logger.record(f"size_{n}/{key}", float(np.mean(vals)))
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.close()
+            self.csv_file.close()
+
+    return FlockLogger()
+
+
+# ------------------------------------------------------------------------ run
+def _checkpoints(out: Path) -> list[tuple[int, Path]]:
+    found = []
+    for p in (out / "checkpoints").glob("ckpt_*.zip"):
+        try:
+            found.append((int(p.stem.split("_")[1]), p))
+        except (IndexError, ValueError):
+            continue
+    return sorted(found)
+
+
+def _diff_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _diff_keys(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    """The env arguments shared by the training flocks (all but the geometry)."""
+    env = cfg.env_configs()[0].to_dict()
+    for key in ("L", "box"):
+        env.pop(key, None)
+    return json.loads(json.dumps(env))
+
+
+def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
+    """Train (or resume) and return the path of ``model.zip``."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from flockenv.simulate import code_version
+    from flockenv.wrappers.sb3 import FlockVecEnv, ScaledActions
+
+    torch.set_num_threads(int(cfg.torch_threads))
+    out = Path(cfg.output)
+    out.mkdir(parents=True, exist_ok=True)
+    total = int(cfg.total_timesteps)
+    run_json = out / "run.json"
+    meta_cfg = cfg.to_dict()
+    if run_json.exists() and resume:
+        old = json.loads(run_json.read_text())
+        diff = [k for k in _diff_keys(old.get("config", {}), meta_cfg) if k not in ("output",)]
+        diff = [k for k in diff if k != "total_timesteps"]
+        if diff:
+            raise ConfigError(
+                f"{out}: holds a run with a different config (keys {diff}); use another "
+                "output, or --no-resume to start over"
+            )
+        if old.get("timesteps_done", 0) >= total and (out / "model.zip").exists():
+            return out / "model.zip"
+    elif not resume:
+        for _, p in _checkpoints(out):
+            p.unlink()
+        for name in ("episodes.csv", "model.zip"):
+            (out / name).unlink(missing_ok=True)
+
+    vec = FlockVecEnv(cfg.env_configs(), seed=int(cfg.seed))
+    env = VecMonitor(ScaledActions(vec, cfg.action_scale) if cfg.action_scale != 1 else vec)
+    ckpts = _checkpoints(out) if resume else []
+    t0 = time.perf_counter()
+    if ckpts:
+        steps0, path = ckpts[-1]
+        model = PPO.load(path, env=env, device="cpu", tensorboard_log=str(out / "tb"))
+        model.set_random_seed(int(cfg.seed) + steps0)
+        print(f"resuming from {path} ({steps0} agent-steps)", file=sys.stderr)
+    else:
+        kwargs = cfg.ppo_kwargs
+        policy: Any = "MlpPolicy"
+        if cfg.actor_features is not None or cfg.critic_features is not None:
+            from agents.ctde import MaskedActorPolicy, actor_mask, column_mask
+
+            policy = MaskedActorPolicy
+            feats = cfg.env_configs()[0].features
+            masks = {"actor_mask": actor_mask(feats, cfg.actor_features)}
+            if cfg.critic_features is not None:
+                masks["critic_mask"] = column_mask(feats, cfg.critic_features, "critic_features")
+            kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], **masks}
+        model = PPO(
+            policy,
+            env,
+            seed=int(cfg.seed),
+            device="cpu",
+            tensorboard_log=str(out / "tb"),
+            verbose=0,
+            **kwargs,
+        )
+    version = code_version()
+    wall0 = 0.0
+    if run_json.exists():
+        wall0 = float(json.loads(run_json.read_text()).get("wall_time", 0.0))
+
+    def write_meta(done: int) -> None:
+        meta = {
+            "config": meta_cfg,
+            "env": policy_env_kwargs(cfg),
+            "sizes": meta_cfg["sizes"],
+            "flock_sizes": list(vec.flock_sizes),
+            "code_version": version,
+            "timesteps_done": int(done),
+            "wall_time": wall0 + time.perf_counter() - t0,
+            "ppo": json.loads(json.dumps(cfg.ppo_kwargs)),
+            "actor_features": meta_cfg.get("actor_features"),
+            "critic_features": meta_cfg.get("critic_features"),
+            "action_scale": float(cfg.action_scale),
+        }
+        tmp = run_json.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        tmp.replace(run_json)
+
+    write_meta(model.num_timesteps)
+    callback = _make_callback(vec, out, total, progress)
+    every = int(cfg.checkpoint_every)
+    (out / "checkpoints").mkdir(exist_ok=True)
+    try:
+        while model.num_timesteps < total:
+            # Learn in chunks that end on a checkpoint; PPO rounds each chunk up to
+            # whole rollouts (n_steps * num_envs agent-steps).
+            target = min(total, (model.num_timesteps // every + 1) * every)
+            model.learn(
+                total_timesteps=target - model.num_timesteps,
+                callback=callback,
+                reset_num_timesteps=False,
+                tb_log_name="ppo",
+            )
+            ckpt = out / "checkpoints" / f"ckpt_{model.num_timesteps}.zip"
+            model.save(ckpt)
+            write_meta(model.num_timesteps)
+    finally:
+        env.close()
+    model.save(out / "model.zip")
+    write_meta(model.num_timesteps)
+    return out / "model.zip"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv train [CONFIG] [key=value ...] [--out DIR] [--no-resume] [--quiet]``."""
+    p = argparse.ArgumentParser(prog="flockenv train", description=__doc__.split("\n\n")[0])
+    p.add_argument("config", nargs="?", default=None, help=f"YAML (default {DEFAULT_CONFIG})")
+    p.add_argument("overrides", nargs="*", help="key=value (ppo.n_steps=32, env.T=0.02)")
+    p.add_argument("--out", help="output directory (overrides output=)")
+    p.add_argument("--no-resume", action="store_true", help="start over, discarding checkpoints")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    if args.config is not None and "=" in args.config:
+        args.overrides.insert(0, args.config)
+        args.config = None
+    try:
+        overrides = list(args.overrides) + ([f"output={args.out}"] if args.out else [])
+        cfg = load_config(args.config, overrides)
+        path = train(cfg, progress=not args.quiet, resume=not args.no_resume)
+    except ConfigError as exc:
+        print(f"flockenv train: configuration error: {exc}", file=sys.stderr)
+        return 2
+    meta = json.loads((path.parent / "run.json").read_text())
+    print(
+        f"wrote {path} ({meta['timesteps_done']} agent-steps, "
+        f"{meta['wall_time']:.0f} s; sizes N = {meta['flock_sizes']})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
