@@ -121,7 +121,8 @@ Each analysed controller runs on its env: the config's ``env`` with the controll
 minus the observation-only keys ``features``, ``speed_obs_max``, ``obs_dtype``; runs
 shared between controllers with the same physics are done once). For every size of
 ``evaluation.sizes`` (default ``5^3, 7^3, 10^3`` and the elongated ``40x5x5``: none
-of them a training size, 3, 4, 6 for the law search and 4, 6, 8 for PPO) and seed of
+of them a training size; the law search and PPO both train on ``3^3, 4^3`` and
+``32x4x4``) and seed of
 ``evaluation.seeds``:
 
 1. **Same start for everyone**: the env's warm start (default: the marginal law

@@ -193,7 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"flockenv experiment: configuration error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {path}")
+    if "analyze" in stages:
+        print(f"wrote {path}")
     return 0
 
 

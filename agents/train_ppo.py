@@ -25,6 +25,9 @@ Config (YAML, rl-zoo style; every key below, unknown keys raise
     critic_features: null    # optional: the columns the critic sees (default all), e.g.
                              # only the global [mean_speed, polarization]
     torch_threads: 1         # 2 threads collapse PPO throughput on this 2-core machine
+    numba_threads: 1         # physics threads: flocks of N <= 512 gain nothing from 2, and
+                             # 2 threads on a core shared with another job stall (measured:
+                             # 1.5 k instead of 20 k agent-steps/s)
     checkpoint_every: 2.0e6  # agent-steps between checkpoints
     output: runs/train/default
 
@@ -140,6 +143,7 @@ class TrainConfig:
     critic_features: tuple | None = None
     action_scale: float = 1.0
     torch_threads: int = 1
+    numba_threads: int = 1
     checkpoint_every: float = 2.0e6
     output: str = "runs/train/default"
 
@@ -150,6 +154,8 @@ class TrainConfig:
             raise ConfigError(f"checkpoint_every={self.checkpoint_every}: must be >= 1")
         if not (math.isfinite(float(self.action_scale)) and float(self.action_scale) > 0):
             raise ConfigError(f"action_scale={self.action_scale}: must be a finite number > 0")
+        if int(self.numba_threads) < 1:
+            raise ConfigError(f"numba_threads={self.numba_threads}: must be >= 1")
         if int(self.torch_threads) < 1:
             raise ConfigError(f"torch_threads={self.torch_threads}: must be >= 1")
         if not self.sizes:
@@ -347,7 +353,11 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     from flockenv.simulate import code_version
     from flockenv.wrappers.sb3 import FlockVecEnv, ScaledActions
 
+    import numba
+
     torch.set_num_threads(int(cfg.torch_threads))
+    # numba.set_num_threads, never the NUMBA_NUM_THREADS variable (README pitfall).
+    numba.set_num_threads(max(1, min(int(cfg.numba_threads), numba.config.NUMBA_NUM_THREADS)))
     out = Path(cfg.output)
     out.mkdir(parents=True, exist_ok=True)
     total = int(cfg.total_timesteps)

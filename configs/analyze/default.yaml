@@ -1,10 +1,10 @@
 # Controller analysis (flockenv analyze SPEC ... [--config configs/analyze/default.yaml]).
 # Shape of the force law (probe + AIC/BIC fits) and an evaluation on the paper's axes at
-# sizes used neither by the law search (L = 3, 4, 6) nor by PPO training (L = 4, 6, 8).
+# sizes used neither by the law search nor by PPO training (both: 3^3, 4^3, 32x4x4).
 # Cost: the 3 baselines alone take ~4 CPU-min (6 min wall on a loaded 2-core machine); 3
 # controllers + 3 baselines ~8 CPU-min, ~4-5 min with 2 workers on 2 idle cores (cached
 # warm starts are reused by later runs).
-env:                      # flock_v0 arguments (configs/env/train_warm.yaml physics); a PPO
+env:                      # flock_v0 arguments (configs/train/default.yaml physics); a PPO
   T: 0.01                 # model's own features / substeps / a_max go on top of these
   dt: 0.01
   substeps: 10            # 0.1 time units per decision
@@ -15,6 +15,7 @@ env:                      # flock_v0 arguments (configs/env/train_warm.yaml phys
   warm_start_lam: 0.1
   warm_start_time: 100.0
   n_snapshots: 1          # snapshot seed = the run's seed
+  a_max: 0.5              # the force cap of training (configs/train/default.yaml)
 probe:
   u_min: 0.5              # v / v0 range of the probe
   u_max: 1.5

@@ -1,9 +1,9 @@
-# PPO with one shared MLP policy for every bird of three flocks (N = 27, 64, 216) trained
+# PPO with one shared MLP policy for every bird of three flocks (N = 27, 64, 512) trained
 # together, under the env's default reward (w_corr = 1, w_drift = 3). About 15 min on this
 # 2-core machine (flockenv train configs/train/default.yaml).
 seed: 0
-total_timesteps: 3.0e7      # agent-steps: ~98 000 env steps (9 800 time units) per flock
-sizes: [3, 4, 6]            # cubes L: N = 27, 64, 216 (evaluation uses other sizes)
+total_timesteps: 3.0e7      # agent-steps: ~50 000 env steps (5 000 time units) per flock
+sizes: [3, 4, [32, 4, 4]]   # N = 27, 64 and the elongated 512 (L = 32); evaluation: others
 env:                        # the same env as configs/search/default.yaml
   T: 0.01
   dt: 0.01
@@ -18,8 +18,8 @@ env:                        # the same env as configs/search/default.yaml
   n_snapshots: 8
 ppo:
   learning_rate: 3.0e-5     # 1e-4 random-walked the output bias to -0.006 in 2.5e6 steps
-  n_steps: 128              # x 307 birds = 39 296 agent-steps per rollout
-  batch_size: 4912          # 39 296 / 8 minibatches
+  n_steps: 64               # x 603 birds = 38 592 agent-steps per rollout
+  batch_size: 4824          # 38 592 / 8 minibatches
   n_epochs: 4
   gamma: 0.99               # horizon ~100 decisions = 10 time units
   gae_lambda: 0.95
@@ -35,5 +35,6 @@ actor_features: [nbr_speed, speed_diff, alignment, nbr_count]  # the deployed co
 critic_features: [mean_speed, polarization]  # centralised critic of the global state only
                             # (agents/ctde.py: why not the local features)
 torch_threads: 1
+numba_threads: 1            # small flocks: one physics thread (see agents/train_ppo.py)
 checkpoint_every: 2.0e6
 output: runs/train/default
