@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 
 .DEFAULT_GOAL := help
-.PHONY: help setup demo test test-fast test-physics lint format bench bench-full clean
+.PHONY: help setup demo test test-fast test-physics lint format bench bench-full experiment clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-13s %s\n", $$1, $$2}'
@@ -38,6 +38,9 @@ lint: setup  ## ruff lint + format check
 format: setup  ## apply ruff fixes and formatting
 	$(VENV)/bin/ruff check --fix .
 	$(VENV)/bin/ruff format .
+
+experiment: setup  ## does learning find marginal control? PPO + law search + analysis (~1 h)
+	$(PY) -m flockenv experiment configs/experiment/default.yaml
 
 bench: setup  ## benchmarks (a few minutes); figures go in README/CHANGELOG
 	$(PY) benchmarks/run_all.py

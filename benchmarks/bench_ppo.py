@@ -46,7 +46,11 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import stable_baselines3  # noqa: E402
-import supersuit  # noqa: E402
+
+try:  # the `bench` extra; without it the SuperSuit column reports the missing package
+    import supersuit
+except ImportError:  # pragma: no cover - depends on the install
+    supersuit = None
 from stable_baselines3 import PPO  # noqa: E402
 
 from flockenv import flock_v0  # noqa: E402
@@ -63,6 +67,8 @@ def make_native(L: int) -> FlockVecEnv:
 
 def make_supersuit(L: int):
     env = flock_v0.parallel_env(L=L, **ENV_KW)
+    if supersuit is None:
+        raise ImportError("supersuit is not installed (pip install -e '.[bench]')")
     venv = supersuit.pettingzoo_env_to_vec_env_v1(env)
     return supersuit.concat_vec_envs_v1(venv, 1, num_cpus=0, base_class="stable_baselines3")
 
@@ -146,7 +152,8 @@ def main() -> int:
         print(json.dumps(row), flush=True)
     print(
         f"\nnumba threads: {numba.get_num_threads()}, torch threads: {torch.get_num_threads()}, "
-        f"SB3 {stable_baselines3.__version__}, SuperSuit {supersuit.__version__}, "
+        f"SB3 {stable_baselines3.__version__}, "
+        f"SuperSuit {getattr(supersuit, '__version__', 'not installed')}, "
         f"{platform.processor() or platform.machine()}"
     )
     print(f"PPO: {PPO_KW}; env: default features, {ENV_KW}")

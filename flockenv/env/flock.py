@@ -155,7 +155,11 @@ Fast path
 ---------
 Trainers should use :meth:`FlockParallelEnv.reset_array` and
 :meth:`FlockParallelEnv.step_array` (``(N,)`` actions in, ``(N, k)`` observations
-and ``(N,)`` rewards out); the dict API is a thin edge over them.
+and ``(N,)`` rewards out); the dict API is a thin edge over them. For
+Stable-Baselines3, :class:`flockenv.wrappers.sb3.FlockVecEnv` makes every bird of
+one or more flocks (of different sizes) one slot of a native ``VecEnv`` over this
+path (parameter sharing; seeding, ``terminal_observation`` and
+``TimeLimit.truncated`` as SB3 expects); ``agents/train_ppo.py`` trains on it.
 
 Example:
     >>> from flockenv.env.flock import parallel_env

@@ -43,9 +43,10 @@ def test_global_critic_ignores_local_columns():
         v1 = model.policy.predict_values(model.policy.obs_to_tensor(obs)[0])
         v2 = model.policy.predict_values(model.policy.obs_to_tensor(other)[0])
     torch.testing.assert_close(v1, v2, rtol=0, atol=0)
-    assert model.predict(obs, deterministic=True)[0].tolist() != model.predict(
-        other, deterministic=True
-    )[0].tolist()
+    assert (
+        model.predict(obs, deterministic=True)[0].tolist()
+        != model.predict(other, deterministic=True)[0].tolist()
+    )
 
 
 def _model(tmp_path=None):

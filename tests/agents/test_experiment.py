@@ -1,0 +1,67 @@
+"""The one-command experiment: config validation and an end-to-end smoke run (CLI)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents import experiment
+from flockenv.sim import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+SMOKE = ROOT / "configs" / "experiment" / "smoke.yaml"
+
+
+def test_experiment_configs_load():
+    for path in sorted((ROOT / "configs" / "experiment").glob("*.yaml")):
+        cfg = experiment.load_config(path)
+        assert cfg.train.config and cfg.search and cfg.analyze.config
+        for spec in (cfg.train, *cfg.search, cfg.analyze):
+            assert (ROOT / spec.config).exists(), spec.config
+
+
+def test_bad_experiment_config_names_the_key():
+    with pytest.raises(ConfigError, match="trian"):
+        experiment.load_config(SMOKE, ["trian={}"])
+    with pytest.raises(ConfigError, match="distinct name"):
+        experiment.ExperimentConfig.from_dict({"search": [{"config": "a"}, {"config": "b"}]})
+    with pytest.raises(ConfigError, match=r"search\[0\].*confg"):
+        experiment.ExperimentConfig.from_dict({"search": [{"name": "p", "confg": "a"}]})
+    assert experiment.main([str(SMOKE), "--stages", "train,bogus"]) == 2
+
+
+def test_experiment_smoke_end_to_end(tmp_path):
+    out = tmp_path / "exp"
+    env = {
+        **os.environ,
+        "NUMBA_NUM_THREADS": "1",
+        "FLOCKENV_CACHE": str(tmp_path / "cache"),  # warm starts of the smoke sizes
+    }
+    cmd = [sys.executable, "-m", "flockenv", "experiment", str(SMOKE), f"output={out}", "--quiet"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((out / "analysis" / "analysis.json").read_text())
+    kinds = sorted(c["kind"] for c in result["controllers"])
+    assert kinds == ["law", "ppo"]
+    for c in result["controllers"]:
+        for key in ("marginality_index", "slope_at_v0", "cubic_coefficient", "asymmetry"):
+            assert key in c
+        assert c["best_model"] in ("linear", "quartic", "marginal")
+    assert (out / "train" / "model.zip").exists()
+    assert (out / "search" / "poly" / "best_law.json").exists()
+    assert (out / "analysis" / "force.png").stat().st_size > 0
+    log = json.loads((out / "experiment.json").read_text())
+    assert {"train", "search:poly", "analyze"} <= set(log["stages"])
+    # A rerun resumes: training and search are finished and return at once.
+    stamps = [
+        (out / p).stat().st_mtime_ns for p in ("train/model.zip", "search/poly/best_law.json")
+    ]
+    proc = subprocess.run(
+        [*cmd, "--stages", "train,search"], cwd=ROOT, env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    again = [(out / p).stat().st_mtime_ns for p in ("train/model.zip", "search/poly/best_law.json")]
+    assert again == stamps
