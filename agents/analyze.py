@@ -217,7 +217,11 @@ from agents.rollout import SPEED_BINS, run_episode
 from baselines.evaluate import SizeSpec
 from flockenv.env.config import FlockEnvConfig
 from flockenv.sim import ConfigError
-from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.sim.config import (
+    apply_overrides,
+    dataclass_from_dict,
+    load_yaml_mapping,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "analyze" / "default.yaml"
@@ -446,14 +450,7 @@ def load_config(
 ) -> AnalyzeConfig:
     """Read an analysis YAML plus ``key=value`` overrides (dotted keys reach sections)."""
     data = load_yaml_mapping(path) if path is not None else {}
-    for key, value in parse_overrides(overrides).items():
-        parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {key}: {p!r} is not a section")
-        node[parts[-1]] = value
+    apply_overrides(data, overrides)
     return AnalyzeConfig.from_dict(data)
 
 

@@ -178,7 +178,6 @@ import math
 import multiprocessing as mp
 import os
 import pickle
-import subprocess
 import sys
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -192,7 +191,11 @@ from agents.laws import FAMILIES, MLPLaw, SpeedLaw, make_law, save_law
 from baselines.evaluate import SizeSpec
 from flockenv.env.config import FlockEnvConfig
 from flockenv.sim import ConfigError
-from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.sim.config import (
+    apply_overrides,
+    dataclass_from_dict,
+    load_yaml_mapping,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = REPO / "configs" / "search" / "default.yaml"
@@ -499,14 +502,7 @@ def load_config(
     Example overrides: ``workers=1``, ``cma.popsize=8``, ``env.T=0.02``, ``sizes=[3,4]``.
     """
     data = load_yaml_mapping(path) if path is not None else {}
-    for key, value in parse_overrides(overrides).items():
-        parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {key}: {p!r} is not a section")
-        node[parts[-1]] = value
+    apply_overrides(data, overrides)
     return SearchConfig.from_dict(data)
 
 
@@ -881,25 +877,11 @@ def _write_atomic(path: Path, data: bytes) -> None:
 
 
 def code_version() -> str:
-    """``git rev-parse HEAD`` of the repository (``+dirty`` if modified), else the version."""
-    from flockenv import __version__
+    """The git commit (``+dirty`` if modified) of the checkout, else the package version."""
+    from flockenv.simulate import code_version as versions
 
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=10
-        )
-        if sha.returncode == 0 and sha.stdout.strip():
-            dirty = subprocess.run(
-                ["git", "status", "--porcelain", "--untracked-files=no"],
-                cwd=REPO,
-                capture_output=True,
-                text=True,
-                timeout=10,
-            )
-            return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return f"flockenv {__version__}"
+    v = versions()
+    return v.get("git", v["flockenv"])
 
 
 # ---------------------------------------------------------------------------- search

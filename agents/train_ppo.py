@@ -85,7 +85,11 @@ import numpy as np
 
 from flockenv.env.config import FlockEnvConfig
 from flockenv.sim import ConfigError
-from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.sim.config import (
+    apply_overrides,
+    dataclass_from_dict,
+    load_yaml_mapping,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
@@ -243,14 +247,7 @@ def load_config(
 ) -> TrainConfig:
     """Read a training YAML plus ``key=value`` overrides (``ppo.n_steps=32``, ``env.T=0.02``)."""
     data = load_yaml_mapping(path) if path is not None else load_yaml_mapping(DEFAULT_CONFIG)
-    for key, value in parse_overrides(overrides).items():
-        parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {key}: {p!r} is not a section")
-        node[parts[-1]] = value
+    apply_overrides(data, overrides)
     return TrainConfig.from_dict(data)
 
 

@@ -56,7 +56,11 @@ import numpy as np
 from baselines.controllers import builtin_law, controller_label, make_controller
 from flockenv.env.config import FlockEnvConfig
 from flockenv.sim import ConfigError
-from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.sim.config import (
+    apply_overrides,
+    dataclass_from_dict,
+    load_yaml_mapping,
+)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "baselines.yaml"
 
@@ -265,14 +269,7 @@ def load_config(
     Example overrides: ``workers=1``, ``seeds=[0]``, ``episode.min_steps=2000``, ``env.T=0.02``.
     """
     data = load_yaml_mapping(path) if path is not None else {}
-    for key, value in parse_overrides(overrides).items():
-        parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {key}: {p!r} is not a section")
-        node[parts[-1]] = value
+    apply_overrides(data, overrides)
     return EvalConfig.from_dict(data)
 
 

@@ -332,3 +332,31 @@ def parse_overrides(overrides: Sequence[str] | Mapping[str, Any]) -> dict[str, A
         key, raw = item.split("=", 1)
         out[key.strip()] = yaml.safe_load(raw)
     return out
+
+
+def apply_overrides(
+    data: dict[str, Any], overrides: Sequence[str] | Mapping[str, Any]
+) -> dict[str, Any]:
+    """Apply ``key=value`` overrides to a config mapping in place; dotted keys reach sections.
+
+    ``"env.T=0.02"`` sets ``data["env"]["T"]`` (creating the section if missing).
+
+    Args:
+        data: the mapping read from YAML.
+        overrides: ``key=value`` strings (values parsed as YAML) or a mapping.
+
+    Returns:
+        ``data``.
+
+    Raises:
+        ConfigError: a malformed override, or a dotted key through a non-section value.
+    """
+    for key, value in parse_overrides(overrides).items():
+        parts = key.split(".")
+        node = data
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {key}: {p!r} is not a section")
+        node[parts[-1]] = value
+    return data
