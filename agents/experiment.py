@@ -21,7 +21,8 @@ Every stage writes under ``output/<stage>/`` and is resumable: a rerun skips
 finished stages (each stage's own resume logic) and continues an interrupted
 one. ``--stages train,search`` runs a subset. The analysis JSON
 (``output/analysis/analysis.json``) and figures are the experiment's answer;
-``output/experiment.json`` records the stage wall times and the code version.
+``output/experiment.json`` records, per stage, the wall time of the last invocation and
+the total over invocations, and the code version.
 """
 
 from __future__ import annotations
@@ -124,7 +125,14 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
     def done(stage: str, t0: float, rc: int) -> None:
         if rc != 0:
             raise RuntimeError(f"experiment: stage {stage!r} failed with exit code {rc}")
-        log["stages"][stage] = {"wall_time": time.perf_counter() - t0, "finished": time.time()}
+        wall = time.perf_counter() - t0
+        total = log["stages"].get(stage, {}).get("wall_time_total", 0.0) + wall
+        # wall_time: this invocation (a finished stage rerun takes ~0 s); the total sums all.
+        log["stages"][stage] = {
+            "wall_time": wall,
+            "wall_time_total": total,
+            "finished": time.time(),
+        }
         log["config"] = json.loads(json.dumps(asdict(cfg)))
         log["code_version"] = code_version()
         log_path.write_text(json.dumps(log, indent=2) + "\n")
@@ -193,6 +201,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"flockenv experiment: configuration error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # a stage failed; its own message was printed above
+        print(f"flockenv experiment: {exc}", file=sys.stderr)
+        return 1
     if "analyze" in stages:
         print(f"wrote {path}")
     return 0
