@@ -9,16 +9,18 @@ while the actor, which is what gets deployed and analysed, sees only local
 features. The critic may also be denied the local features: a value function
 of a bird's own speed, trained on a reward that does not depend on it, still
 learns its correlation with the group speed, and bootstrapping through that
-dependence credits each bird for its own speed change (measured: with a critic
-that saw every column, PPO learned a flat force bias of -0.006 that pushed
-``s / v0`` to 0.8). A critic of the global features alone gives every bird of a
-flock the same advantage: the unbiased team gradient.
+dependence can credit each bird for its own speed change. A critic of the
+global features alone gives every bird of a flock the same advantage: the
+unbiased (but noisy) team gradient. Measured on the flock task (README, "Does
+learning find marginal control?"): the choice made no difference there -- both
+critics let PPO's force bias random-walk (-0.0062 vs -0.0064 after 2.5e6 steps).
 
 :class:`MaskedActorPolicy` is SB3's ``ActorCriticPolicy`` with separate feature
-extractors: the critic's is the plain flatten; the actor's multiplies the
-observation by a fixed 0/1 mask, so masked columns (e.g. the global
-``mean_speed`` and ``polarization`` features) cannot influence the action --
-exactly, since their inputs are zero whatever their values (tested). The
+extractors, each of which multiplies the observation by a fixed 0/1 mask
+(``actor_mask``, ``critic_mask``; default: all ones). Columns masked for the actor
+(e.g. the global ``mean_speed`` and ``polarization`` features) cannot influence the
+action -- exactly, since their inputs are zero whatever their values (tested); the
+same holds for the critic's value. The
 layer sizes are unchanged (a column of zeros just carries no information), so the
 policy is saved and loaded by SB3 like any other (``PPO.load`` imports this class).
 """
