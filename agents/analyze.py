@@ -201,8 +201,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing as mp
-import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -216,6 +214,7 @@ from agents.policies import LoadedPolicy, load_policy
 from agents.rollout import SPEED_BINS, run_episode
 from baselines.evaluate import SizeSpec
 from flockenv.env.config import FlockEnvConfig
+from flockenv.parallel import spawn_pool
 from flockenv.sim import ConfigError
 from flockenv.sim.config import (
     apply_overrides,
@@ -886,10 +885,7 @@ def episode_job(job: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _init_worker(threads: int) -> None:
-    import numba
-
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+def _init_torch() -> None:
     try:
         import torch
 
@@ -911,18 +907,7 @@ def _map(cfg: AnalyzeConfig, fn: Any, items: Sequence[Any], progress: bool, desc
                 out.append(fn(item))
                 bar.update(1)
             return out
-        # Spawned workers read NUMBA_NUM_THREADS at import; the parent's value is restored
-        # at once (numba refuses a changed value once its own threads exist).
-        before = os.environ.get("NUMBA_NUM_THREADS")
-        os.environ["NUMBA_NUM_THREADS"] = str(cfg.threads_per_worker)
-        ctx = mp.get_context("spawn")
-        try:
-            pool = ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.threads_per_worker,))
-        finally:
-            if before is None:
-                os.environ.pop("NUMBA_NUM_THREADS", None)
-            else:
-                os.environ["NUMBA_NUM_THREADS"] = before
+        pool = spawn_pool(workers, cfg.threads_per_worker, initializer=_init_torch)
         with pool:
             for res in pool.imap_unordered(fn, items, chunksize=1):
                 out.append(res)

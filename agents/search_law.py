@@ -175,7 +175,6 @@ import csv
 import dataclasses
 import json
 import math
-import multiprocessing as mp
 import os
 import pickle
 import sys
@@ -190,6 +189,7 @@ import numpy as np
 from agents.laws import FAMILIES, MLPLaw, SpeedLaw, make_law, save_law
 from baselines.evaluate import SizeSpec
 from flockenv.env.config import FlockEnvConfig
+from flockenv.parallel import set_numba_threads, spawn_pool
 from flockenv.sim import ConfigError
 from flockenv.sim.config import (
     apply_overrides,
@@ -572,11 +572,8 @@ def objective_se(rewards: Sequence[Sequence[float]]) -> float:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(env_dicts: Sequence[Mapping[str, Any]], threads: int) -> None:
-    """Per-process setup: numba threads and the env configs of the sizes."""
-    import numba
-
-    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+def _init_worker(env_dicts: Sequence[Mapping[str, Any]]) -> None:
+    """Per-process setup: the env configs of the sizes (numba threads: set by the caller)."""
     _WORKER.clear()
     _WORKER["env_dicts"] = [dict(d) for d in env_dicts]
     _WORKER["envs"] = {}
@@ -649,33 +646,17 @@ class Evaluator:
         self.busy_s = 0.0
 
     def __enter__(self) -> Evaluator:
-        import numba
-
-        self._threads_before = numba.get_num_threads()
         threads = self.cfg.threads_per_worker
         if self.workers == 1:
-            _init_worker(self.env_dicts, threads)
+            self._threads_before = set_numba_threads(threads)
+            _init_worker(self.env_dicts)
             return self
-        # Spawned workers (numba's threading layer is not fork-safe once threads ran).
-        # They read NUMBA_NUM_THREADS at import; the parent's value is restored at
-        # once (numba refuses a changed value once its own threads exist).
-        env_before = os.environ.get("NUMBA_NUM_THREADS")
-        os.environ["NUMBA_NUM_THREADS"] = str(threads)
-        try:
-            ctx = mp.get_context("spawn")
-            self._pool = ctx.Pool(
-                self.workers, initializer=_init_worker, initargs=(self.env_dicts, threads)
-            )
-        finally:
-            if env_before is None:
-                os.environ.pop("NUMBA_NUM_THREADS", None)
-            else:
-                os.environ["NUMBA_NUM_THREADS"] = env_before
+        self._pool = spawn_pool(
+            self.workers, threads, initializer=_init_worker, initargs=(self.env_dicts,)
+        )
         return self
 
     def __exit__(self, exc_type: Any, *exc: Any) -> None:
-        import numba
-
         if self._pool is not None:
             if exc_type is None:
                 self._pool.close()
@@ -686,7 +667,8 @@ class Evaluator:
         else:
             _WORKER.clear()
         if self._threads_before is not None:
-            numba.set_num_threads(self._threads_before)
+            set_numba_threads(self._threads_before)
+            self._threads_before = None
 
     def _map(self, tasks: list[tuple]) -> Iterator[tuple]:
         if self._pool is None:

@@ -343,17 +343,17 @@ def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 
 def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     """Train (or resume) and return the path of ``model.zip``."""
-    import numba
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
 
+    from flockenv.parallel import set_numba_threads
     from flockenv.simulate import code_version
     from flockenv.wrappers.sb3 import FlockVecEnv, ScaledActions
 
     torch.set_num_threads(int(cfg.torch_threads))
     # numba.set_num_threads, never the NUMBA_NUM_THREADS variable (README pitfall).
-    numba.set_num_threads(max(1, min(int(cfg.numba_threads), numba.config.NUMBA_NUM_THREADS)))
+    set_numba_threads(cfg.numba_threads)
     out = Path(cfg.output)
     out.mkdir(parents=True, exist_ok=True)
     total = int(cfg.total_timesteps)

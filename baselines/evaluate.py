@@ -41,8 +41,6 @@ import argparse
 import csv
 import json
 import math
-import multiprocessing as mp
-import os
 import sys
 import tempfile
 import time
@@ -55,6 +53,7 @@ import numpy as np
 
 from baselines.controllers import builtin_law, controller_label, make_controller
 from flockenv.env.config import FlockEnvConfig
+from flockenv.parallel import set_numba_threads, spawn_pool
 from flockenv.sim import ConfigError
 from flockenv.sim.config import (
     apply_overrides,
@@ -375,12 +374,6 @@ def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
-def _init_worker(threads: int) -> None:
-    import numba
-
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-
-
 def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     """Run every job of ``cfg`` (in ``cfg.workers`` spawned processes when > 1)."""
     from tqdm import tqdm
@@ -391,28 +384,14 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     log = open(out_dir / "runs.jsonl", "w")  # noqa: SIM115 - closed below
     records = []
     bar = tqdm(total=len(jobs), desc="evaluate", unit="run", disable=not progress, file=sys.stderr)
-    import numba
-
-    threads_before = numba.get_num_threads()
-    env_before = os.environ.get("NUMBA_NUM_THREADS")
+    threads_before = None
     try:
         if cfg.workers == 1:
-            _init_worker(cfg.threads_per_worker)
+            threads_before = set_numba_threads(cfg.threads_per_worker)
             results = map(run_one, jobs)
             pool = None
         else:
-            # Spawned workers: numba's OpenMP layer is not fork-safe once threads ran.
-            # They read NUMBA_NUM_THREADS at import; the parent's value is restored
-            # below (numba refuses a changed value once its own threads exist).
-            os.environ["NUMBA_NUM_THREADS"] = str(cfg.threads_per_worker)
-            ctx = mp.get_context("spawn")
-            pool = ctx.Pool(
-                cfg.workers, initializer=_init_worker, initargs=(cfg.threads_per_worker,)
-            )
-            if env_before is None:
-                os.environ.pop("NUMBA_NUM_THREADS", None)
-            else:
-                os.environ["NUMBA_NUM_THREADS"] = env_before
+            pool = spawn_pool(cfg.workers, cfg.threads_per_worker)
             results = pool.imap_unordered(run_one, jobs, chunksize=1)
         for rec in results:
             records.append(rec)
@@ -426,11 +405,8 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     finally:
         bar.close()
         log.close()
-        if env_before is None:
-            os.environ.pop("NUMBA_NUM_THREADS", None)
-        else:
-            os.environ["NUMBA_NUM_THREADS"] = env_before
-        numba.set_num_threads(threads_before)
+        if threads_before is not None:
+            set_numba_threads(threads_before)
     return records
 
 

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from flockenv.parallel import numba_threads_for_children
 from flockenv.sweep.grid import RunPoint, SweepSpec, run_identity
 from flockenv.sweep.store import Store, make_entry
 
@@ -170,9 +171,8 @@ class LocalBackend(_Backend):
             return
         import multiprocessing as mp
 
-        old = os.environ.get("NUMBA_NUM_THREADS")
-        os.environ["NUMBA_NUM_THREADS"] = str(threads)  # inherited by the spawned workers
-        try:
+        # The executor may spawn workers at any submit: keep the variable set throughout.
+        with numba_threads_for_children(threads):
             with ProcessPoolExecutor(
                 max_workers=self.workers,
                 mp_context=mp.get_context("spawn"),
@@ -193,11 +193,6 @@ class LocalBackend(_Backend):
                         except Exception as exc:  # noqa: BLE001 - a crashed worker process
                             res = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
                         yield p, res
-        finally:
-            if old is None:
-                os.environ.pop("NUMBA_NUM_THREADS", None)
-            else:
-                os.environ["NUMBA_NUM_THREADS"] = old
 
 
 class RayBackend(_Backend):
