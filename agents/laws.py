@@ -47,17 +47,9 @@ from typing import Any
 
 import numpy as np
 
+from baselines.controllers import obs_speeds
+
 LAW_FORMAT = "flockenv-law/1"
-SPEED_COL = 0  # observation column ``speed`` = |v_i| / v0_i
-REF_COL = 1  # observation column ``ref_speed`` = v0_i / v0
-
-
-def _obs_speeds(obs: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
-    o = np.asarray(obs, dtype=np.float64)
-    if o.ndim != 2 or o.shape[1] < 2:
-        raise ValueError(f"obs: expected shape (N, k) with k >= 2, got {o.shape}")
-    v0_i = v0 * o[:, REF_COL]
-    return o[:, SPEED_COL] * v0_i, v0_i
 
 
 class SpeedLaw:
@@ -82,7 +74,7 @@ class SpeedLaw:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Batch policy: observations ``(N, k)`` to forces ``(N, 1)`` float64."""
-        speed, v0_i = _obs_speeds(obs, self.v0)
+        speed, v0_i = obs_speeds(obs, self.v0)
         return self.force(speed, v0_i)[:, None]
 
     # -- parameters and I/O

@@ -51,7 +51,12 @@ class Policy(Protocol):
         ...
 
 
-def _speeds(obs: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
+def obs_speeds(obs: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(|v_i|, v0_i)`` of every bird from observations ``(N, k)`` and the nominal ``v0``.
+
+    Raises:
+        ValueError: ``obs`` is not ``(N, k)`` with ``k >= 2``.
+    """
     o = np.asarray(obs)
     if o.ndim != 2 or o.shape[1] < 2:
         raise ValueError(f"obs: expected shape (N, k) with k >= 2, got {o.shape}")
@@ -85,7 +90,7 @@ class LinearController:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forces ``(N, 1)`` float64."""
-        speed, v0_i = _speeds(obs, self.v0)
+        speed, v0_i = obs_speeds(obs, self.v0)
         # Same operation order as the engine's kernel: 2 g (v0 - |v|).
         return (2.0 * self.g * (v0_i - speed))[:, None]
 
@@ -111,7 +116,7 @@ class MarginalController:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forces ``(N, 1)`` float64."""
-        speed, v0_i = _speeds(obs, self.v0)
+        speed, v0_i = obs_speeds(obs, self.v0)
         v02 = v0_i * v0_i
         d = v02 - speed * speed
         return (8.0 * self.lam / (v02 * v02 * v02) * d * d * d * speed)[:, None]
@@ -140,7 +145,7 @@ class QuarticController:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forces ``(N, 1)`` float64."""
-        speed, v0_i = _speeds(obs, self.v0)
+        speed, v0_i = obs_speeds(obs, self.v0)
         v02 = v0_i * v0_i
         return (self.g / v02 * (v02 - speed * speed) * speed)[:, None]
 
