@@ -4,7 +4,8 @@
 names below are imported lazily on first use.
 """
 
-__version__ = "0.1.0"
+from flockenv.provenance import __version__
+
 _ENV_NAMES = ("flock_v0", "parallel_env", "raw_env", "register_envs")
 __all__ = ["__version__", *_ENV_NAMES]
 

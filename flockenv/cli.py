@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from flockenv.sim import ConfigError
+    from flockenv.config import ConfigError
     from flockenv.simulate import RunInterrupted, load_result, load_run_configs, simulate, summarize
 
     try:

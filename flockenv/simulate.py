@@ -34,9 +34,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
-import subprocess
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -45,11 +43,12 @@ from typing import Any
 
 import numpy as np
 
-from flockenv import __version__
+from flockenv.config import ConfigError, dataclass_from_dict, field_names, load_yaml_mapping
+from flockenv.io import savez_atomic
 from flockenv.observables.correlation import SpeedCorrelation
 from flockenv.observables.order import neighbour_count_distribution, polarization
-from flockenv.sim import ConfigError, SimConfig, SimState, Simulation
-from flockenv.sim.config import dataclass_from_dict, field_names, load_yaml_mapping
+from flockenv.provenance import code_version
+from flockenv.sim import SimConfig, SimState, Simulation
 
 FORMAT = "flockenv-simulate/1"
 
@@ -181,7 +180,7 @@ def load_run_configs(
     Returns:
         ``(sim_config, run_config)``, both validated.
     """
-    from flockenv.sim.config import parse_overrides
+    from flockenv.config import parse_overrides
 
     if path is None:
         data: dict[str, Any] = {k: dict(v) for k, v in DEFAULT_CONFIG.items()}
@@ -208,35 +207,6 @@ def load_run_configs(
                 f"nor a run key {sorted(run_keys)}"
             )
     return SimConfig.from_dict(sim), dataclass_from_dict(RunConfig, run)
-
-
-def code_version() -> dict[str, str]:
-    """Package version and, when run from a git checkout, the commit (``+dirty`` if modified)."""
-    out = {"flockenv": __version__}
-    here = Path(__file__).resolve().parent
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
-        )
-        if sha.returncode == 0:
-            dirty = subprocess.run(
-                ["git", "status", "--porcelain", "--untracked-files=no"],
-                cwd=here,
-                capture_output=True,
-                text=True,
-                timeout=5,
-            )
-            out["git"] = sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return out
-
-
-def _atomic_savez(path: Path, arrays: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)  # atomic on POSIX: readers see the old or the new file
 
 
 def checkpoint_path(output: str | Path) -> Path:
@@ -412,7 +382,7 @@ def simulate(
         arrays = rec.arrays()
         arrays.update(sim.get_state().to_arrays(prefix="state_"))
         arrays["meta"] = np.array(json.dumps({**base_meta, "kind": "checkpoint"}))
-        _atomic_savez(ckpt, arrays)
+        savez_atomic(ckpt, arrays)
 
     from tqdm.auto import tqdm
 
@@ -455,7 +425,7 @@ def simulate(
         "arrays": {k: ARRAY_DOCS[k] for k in arrays},
     }
     arrays["meta"] = np.array(json.dumps(meta))
-    _atomic_savez(out, arrays)
+    savez_atomic(out, arrays)
     ckpt.unlink(missing_ok=True)
     return out
 

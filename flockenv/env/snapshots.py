@@ -24,11 +24,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from flockenv.io import savez_atomic
 from flockenv.sim import SimConfig, SimState, Simulation
 
 #: Bumped when the way snapshots are produced changes (invalidates old caches).
@@ -52,7 +52,7 @@ def snapshot_key(config: SimConfig, steps: int, seed: int) -> str:
     Returns:
         A 24-character hex string.
     """
-    from flockenv import __version__
+    from flockenv.provenance import __version__
 
     blob = json.dumps(
         {
@@ -108,13 +108,5 @@ def thermalised_state(
     state = sim.get_state()
     state.speed_force[:] = 0.0
     if use_cache:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp.npz")
-        os.close(fd)
-        try:
-            np.savez(tmp, **state.to_arrays())
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        savez_atomic(path, state.to_arrays())
     return state

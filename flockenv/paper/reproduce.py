@@ -17,12 +17,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from flockenv.io import json_safe, write_atomic
 
 SCALES = ("quick", "medium", "paper")
 FIGURES = ("fig3", "fig4", "all")
@@ -43,16 +44,6 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> Path:
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
     return path
-
-
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    return x
 
 
 def projected_cost(spec: Any) -> dict[str, float]:
@@ -139,7 +130,7 @@ def analyse(
         g_large=max(gs),
         xi_min_L=xi_min_L,
     )
-    (out / "claims.json").write_text(json.dumps(_json_safe(claims), indent=1))
+    write_atomic(out / "claims.json", json.dumps(json_safe(claims), indent=1))
     (out / "claims.md").write_text(cl.claims_markdown(claims, f"Claims measured: {title}"))
     for p in written:
         print(f"wrote {p}")
@@ -166,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
-    from flockenv.sim import ConfigError
+    from flockenv.config import ConfigError
     from flockenv.sweep import load_sweep, run_sweep
 
     cfg = Path(args.config) if args.config else default_config(args.scale)

@@ -29,7 +29,7 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns 0 when every run is indexed, 1 if some failed, 2 on bad config."""
-    from flockenv.sim import ConfigError
+    from flockenv.config import ConfigError
     from flockenv.sweep.grid import load_sweep
     from flockenv.sweep.runner import run_sweep
     from flockenv.sweep.store import Store

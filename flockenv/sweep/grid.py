@@ -36,8 +36,14 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from flockenv.sim import ConfigError, SimConfig
-from flockenv.sim.config import dataclass_from_dict, field_names, load_yaml_mapping, parse_overrides
+from flockenv.config import (
+    ConfigError,
+    dataclass_from_dict,
+    field_names,
+    load_yaml_mapping,
+    parse_overrides,
+)
+from flockenv.sim import SimConfig
 from flockenv.simulate import RunConfig
 
 SWEEP_KEYS = ("name", "store", "base", "grid", "blocks", "analysis")

@@ -28,6 +28,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from flockenv.io import write_atomic
 from flockenv.simulate import checkpoint_path, read_meta
 
 INDEX_NAME = "index.jsonl"
@@ -140,9 +141,7 @@ class Store:
                 meta = read_meta(path)
                 entry = make_entry(rid, meta, params={}, path=path, root=self.root)
             lines.append(json.dumps(entry, sort_keys=True))
-        tmp = self.index_path.with_name(INDEX_NAME + f".tmp{os.getpid()}")
-        tmp.write_text("".join(line + "\n" for line in lines))
-        os.replace(tmp, self.index_path)
+        write_atomic(self.index_path, "".join(line + "\n" for line in lines))
         return len(lines)
 
 
