@@ -13,16 +13,40 @@ analysis) runs numba kernels in ``spawn``-ed worker processes with
 
 Inside a process, :func:`set_numba_threads` clamps the request to the pool numba was
 started with.
+
+Workers die with their driver. A worker started here watches the process that spawned
+it: on Linux the kernel sends it ``SIGKILL`` when the driver dies
+(``prctl(PR_SET_PDEATHSIG)``, effective even while the worker is inside a long numba
+kernel that holds the GIL), and on every platform a daemon thread exits the worker
+once its parent process is gone. So ``kill -9`` of a ``flockenv sweep`` /
+``evaluate`` / ``search-law`` / ``analyze`` driver leaves no orphan computing and
+writing checkpoints, and a rerun never races a leftover worker on the same run.
+(``PR_SET_PDEATHSIG`` fires when the *thread* that spawned the worker exits: create
+pools in the thread that uses them, as every driver here does.)
+
+:func:`run_jobs` is the one job runner of the project (planner-agnostic: a function
+and a list of picklable jobs, a worker count, threads per worker, a progress bar);
+:class:`JobPool` is the same pool kept open across several batches (the law search
+runs one batch per CMA-ES generation).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import multiprocessing as mp
 import multiprocessing.pool
 import os
-from collections.abc import Callable, Iterator, Sequence
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
+
+#: Seconds between two checks of the parent by a worker's watcher thread.
+PARENT_POLL_S = 0.5
 
 
 def set_numba_threads(threads: int) -> int:
@@ -57,12 +81,52 @@ def numba_threads_for_children(threads: int) -> Iterator[None]:
             os.environ["NUMBA_NUM_THREADS"] = before
 
 
+def die_with_parent(parent_pid: int) -> None:
+    """Make this process exit when ``parent_pid`` (the process that spawned it) is gone.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``. Everywhere: a daemon thread that polls
+    ``os.getppid()`` every :data:`PARENT_POLL_S` seconds and calls ``os._exit(1)`` once
+    the parent changed (re-parented to init or a subreaper).
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="flockenv-parent-watch", daemon=True).start()
+
+
 def _init_worker(
-    threads: int, initializer: Callable[..., Any] | None, initargs: Sequence[Any]
+    parent_pid: int,
+    threads: int,
+    initializer: Callable[..., Any] | None,
+    initargs: Sequence[Any],
 ) -> None:
+    die_with_parent(parent_pid)
     set_numba_threads(threads)
     if initializer is not None:
         initializer(*initargs)
+
+
+def worker_initializer(
+    threads: int,
+    initializer: Callable[..., Any] | None = None,
+    initargs: Sequence[Any] = (),
+) -> tuple[Callable[..., None], tuple[Any, ...]]:
+    """``(initializer, initargs)`` for a pool of this process's workers.
+
+    The workers die with this process (:func:`die_with_parent`), use ``threads`` numba
+    threads, then run the optional extra ``initializer(*initargs)``.
+    """
+    return _init_worker, (os.getpid(), int(threads), initializer, tuple(initargs))
 
 
 def spawn_pool(
@@ -79,7 +143,195 @@ def spawn_pool(
         initializer: optional extra per-process setup, called after the threads are set.
         initargs: its arguments.
     """
+    init, args = worker_initializer(threads, initializer, initargs)
     with numba_threads_for_children(threads):
-        return mp.get_context("spawn").Pool(
-            int(workers), initializer=_init_worker, initargs=(threads, initializer, tuple(initargs))
-        )
+        return mp.get_context("spawn").Pool(int(workers), initializer=init, initargs=args)
+
+
+def _ping() -> int:
+    return os.getpid()
+
+
+class JobPool:
+    """A pool of ``workers`` spawned processes (or this process) that runs job functions.
+
+    Use as a context manager; :meth:`imap` may be called any number of times::
+
+        with JobPool(workers=2, threads=1) as pool:
+            for index, result in pool.imap(fn, jobs):
+                ...
+
+    Args:
+        workers: processes (>= 1).
+        threads: numba threads per process.
+        initializer: optional extra per-process setup (``initializer(*initargs)``),
+            run after the thread count is set; in-process pools run it here.
+        initargs: its arguments.
+        in_process: run the jobs in this process, one after the other (default: when
+            ``workers == 1``); the numba thread count is set for the block and restored.
+        max_in_flight: jobs submitted ahead of the results (default ``2 * workers``), so
+            a killed driver leaves little queued work behind.
+
+    Worker processes die with this process (module docstring). A job that raises
+    re-raises in :meth:`imap` (the rest are cancelled); a worker that crashes raises
+    ``concurrent.futures.process.BrokenProcessPool``.
+    """
+
+    def __init__(
+        self,
+        workers: int = 1,
+        threads: int = 1,
+        initializer: Callable[..., Any] | None = None,
+        initargs: Sequence[Any] = (),
+        in_process: bool | None = None,
+        max_in_flight: int | None = None,
+    ) -> None:
+        if isinstance(workers, bool) or int(workers) < 1:
+            raise ValueError(f"workers={workers!r}: must be an integer >= 1")
+        if int(threads) < 1:
+            raise ValueError(f"threads={threads!r}: must be an integer >= 1")
+        self.workers = int(workers)
+        self.threads = int(threads)
+        self.initializer = initializer
+        self.initargs = tuple(initargs)
+        self.in_process = self.workers == 1 if in_process is None else bool(in_process)
+        self.max_in_flight = int(max_in_flight or 2 * self.workers)
+        self._executor: ProcessPoolExecutor | None = None
+        self._threads_before: int | None = None
+        self._open = False
+
+    def __enter__(self) -> JobPool:
+        if self.in_process:
+            self._threads_before = set_numba_threads(self.threads)
+            if self.initializer is not None:
+                self.initializer(*self.initargs)
+        else:
+            init, args = worker_initializer(self.threads, self.initializer, self.initargs)
+            # Spawn every worker now, inside the block: the parent's NUMBA_NUM_THREADS is
+            # changed only while children start (one ping per worker starts them all).
+            with numba_threads_for_children(self.threads):
+                self._executor = ProcessPoolExecutor(
+                    max_workers=self.workers,
+                    mp_context=mp.get_context("spawn"),
+                    initializer=init,
+                    initargs=args,
+                )
+                pings = [self._executor.submit(_ping) for _ in range(self.workers)]
+                wait(pings)
+            for f in pings:
+                f.result()  # a worker that failed to start raises here
+        self._open = True
+        return self
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        self._open = False
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=exc_type is not None)
+            self._executor = None
+        if self._threads_before is not None:
+            set_numba_threads(self._threads_before)
+            self._threads_before = None
+
+    def imap(
+        self, fn: Callable[[Any], Any], jobs: Iterable[Any], return_exceptions: bool = False
+    ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(job)`` for every job; yield ``(index in jobs, result)`` as they finish.
+
+        In-process pools yield in job order; process pools in completion order.
+
+        Args:
+            fn: a picklable (module-level) function of one job.
+            jobs: picklable jobs (consumed lazily, at most ``max_in_flight`` ahead).
+            return_exceptions: yield a job's exception (also a crashed worker's
+                ``BrokenProcessPool``) as its result instead of raising it.
+        """
+        if not self._open:
+            raise RuntimeError("JobPool: use it as a context manager (with JobPool(...))")
+        if self._executor is None:
+            for i, job in enumerate(jobs):
+                try:
+                    res = fn(job)
+                except Exception as exc:
+                    if not return_exceptions:
+                        raise
+                    res = exc
+                yield i, res
+            return
+        todo = iter(enumerate(jobs))
+        running: dict[Future, int] = {}
+        try:
+            while True:
+                while len(running) < self.max_in_flight:
+                    item = next(todo, None)
+                    if item is None:
+                        break
+                    try:
+                        running[self._executor.submit(fn, item[1])] = item[0]
+                    except Exception as exc:  # a broken pool refuses new work
+                        if not return_exceptions:
+                            raise
+                        yield item[0], exc
+                if not running:
+                    return
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = running.pop(fut)
+                    try:
+                        res = fut.result()
+                    except Exception as exc:
+                        if not return_exceptions:
+                            raise
+                        res = exc
+                    yield i, res
+        finally:
+            for fut in running:
+                fut.cancel()
+
+
+def run_jobs(
+    fn: Callable[[Any], Any],
+    jobs: Sequence[Any],
+    workers: int = 1,
+    threads: int = 1,
+    progress: bool = False,
+    desc: str = "jobs",
+    initializer: Callable[..., Any] | None = None,
+    initargs: Sequence[Any] = (),
+    on_result: Callable[[int, Any], Any] | None = None,
+    in_process: bool | None = None,
+) -> list[Any]:
+    """Run ``fn`` on every job in a :class:`JobPool`; return the results in job order.
+
+    Args:
+        fn: a picklable (module-level) function of one job.
+        jobs: picklable jobs.
+        workers: processes; 1 runs in this process unless ``in_process=False``.
+        threads: numba threads per process.
+        progress: a tqdm bar on stderr (one tick per job).
+        desc: the bar's label.
+        initializer, initargs: extra per-process setup (:class:`JobPool`).
+        on_result: called in this process as ``on_result(index, result)`` when each job
+            finishes (completion order), e.g. to log it; a returned string becomes the
+            bar's postfix.
+        in_process: see :class:`JobPool`.
+
+    Returns:
+        ``[fn(job) for job in jobs]``, computed in parallel.
+    """
+    from tqdm import tqdm
+
+    jobs = list(jobs)
+    results: list[Any] = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress, file=sys.stderr)
+    try:
+        with JobPool(workers, threads, initializer, initargs, in_process=in_process) as pool:
+            for i, res in pool.imap(fn, jobs):
+                results[i] = res
+                if on_result is not None:
+                    text = on_result(i, res)
+                    if isinstance(text, str):
+                        bar.set_postfix_str(text)
+                bar.update(1)
+    finally:
+        bar.close()
+    return results

@@ -8,7 +8,8 @@ resumes interrupted runs from their checkpoints (bitwise identical to an uninter
 run, because the noise is a function of the step counter).
 
 Threads: each worker runs numba with ``threads_per_worker`` threads (default 1), set
-through ``NUMBA_NUM_THREADS`` before the worker imports numba. On 2 cores, two
+through ``NUMBA_NUM_THREADS`` before the worker imports numba (:mod:`flockenv.parallel`,
+whose workers also die with the driver). On 2 cores, two
 single-threaded workers beat one two-threaded run for N below a few thousand birds.
 """
 
@@ -21,12 +22,11 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from flockenv.parallel import numba_threads_for_children
+from flockenv.parallel import JobPool
 from flockenv.sweep.grid import RunPoint, SweepSpec, run_identity
 from flockenv.sweep.store import Store, make_entry
 
@@ -86,8 +86,8 @@ def run_point_task(
         ``{"ok": False, "error": "..."}``; never raises (the driver records the failure).
     """
     _set_threads(threads)
+    from flockenv.config import dataclass_from_dict
     from flockenv.sim import SimConfig
-    from flockenv.sim.config import dataclass_from_dict
     from flockenv.simulate import (
         RunConfig,
         checkpoint_path,
@@ -134,10 +134,6 @@ def _args(point: RunPoint, store: Store, threads: int) -> tuple[Any, ...]:
     return (point.sim.to_dict(), asdict(point.run), str(store.log_path(point.run_id)), threads)
 
 
-def _init_worker(threads: int) -> None:
-    _set_threads(threads)
-
-
 class _Backend:
     """Submit tasks, yield ``(point, result)`` as they complete."""
 
@@ -147,52 +143,31 @@ class _Backend:
         raise NotImplementedError
 
 
-class LocalBackend(_Backend):
-    """A ``spawn`` process pool of ``workers`` processes (``workers=0``: run in-process).
+def _run_point_args(args: tuple[Any, ...]) -> dict[str, Any]:
+    return run_point_task(*args)
 
-    Spawn, not fork: the driver may already hold numba's threading layer, which does not
-    survive a fork, and spawned workers read ``NUMBA_NUM_THREADS`` before importing numba.
-    At most ``2 * workers`` tasks are in flight so a kill loses no queued work.
+
+class LocalBackend(_Backend):
+    """A :class:`~flockenv.parallel.JobPool` of ``workers`` processes (``workers=0``: in-process).
+
+    Spawned workers (see :mod:`flockenv.parallel`) use ``threads`` numba threads and die
+    with the driver, so a killed sweep leaves no orphan writing checkpoints. At most
+    ``2 * workers`` tasks are in flight so a kill loses no queued work; a crashed worker
+    fails its run (and the runs still in flight) instead of the sweep.
     """
 
     def __init__(self, workers: int = 1) -> None:
         self.workers = max(0, int(workers))
 
     def run(self, points, store, threads):  # noqa: D102
-        if self.workers == 0:
-            import numba
-
-            before = numba.get_num_threads()
-            try:
-                for p in points:
-                    yield p, run_point_task(*_args(p, store, threads))
-            finally:
-                numba.set_num_threads(before)  # in-process: leave the caller's setting
-            return
-        import multiprocessing as mp
-
-        # The executor may spawn workers at any submit: keep the variable set throughout.
-        with numba_threads_for_children(threads):
-            with ProcessPoolExecutor(
-                max_workers=self.workers,
-                mp_context=mp.get_context("spawn"),
-                initializer=_init_worker,
-                initargs=(threads,),
-            ) as pool:
-                todo = list(points)
-                running: dict[Future, RunPoint] = {}
-                while todo or running:
-                    while todo and len(running) < 2 * self.workers:
-                        p = todo.pop(0)
-                        running[pool.submit(run_point_task, *_args(p, store, threads))] = p
-                    done, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        p = running.pop(fut)
-                        try:
-                            res = fut.result()
-                        except Exception as exc:  # noqa: BLE001 - a crashed worker process
-                            res = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
-                        yield p, res
+        points = list(points)
+        pool = JobPool(max(1, self.workers), threads, in_process=self.workers == 0)
+        with pool:
+            tasks = (_args(p, store, threads) for p in points)
+            for i, res in pool.imap(_run_point_args, tasks, return_exceptions=True):
+                if isinstance(res, BaseException):  # a crashed worker process
+                    res = {"ok": False, "error": f"{type(res).__name__}: {res}"}
+                yield points[i], res
 
 
 class RayBackend(_Backend):

@@ -146,6 +146,64 @@ def test_sweep_killed_with_sigkill_and_rerun_records_every_run_once(tmp_path, ma
     assert leftovers == []
 
 
+def _children(pid):
+    """PIDs of the live processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(") ", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            continue
+        if fields[0] != "Z" and int(fields[1]) == pid:
+            out.append(int(d.name))
+    return out
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc to find the workers")
+def test_sigkill_of_the_driver_alone_takes_its_worker_and_the_rerun_matches(tmp_path, make_tiny):
+    # The driver alone is killed (not its process group): its pool worker must not
+    # survive it, computing and writing the run's checkpoint beside the rerun.
+    data = make_tiny(tmp_path / "killed", L=(5,), seeds=(0, 1), steps=6000, checkpoint_every=500)
+    cfg = tmp_path / "sweep.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    spec = sweep_from_dict(data)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "flockenv.sweep", str(cfg), "--workers", "1", "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    index = Path(spec.store, "index.jsonl")
+    deadline = time.time() + 60
+    while time.time() < deadline and not (index.exists() and index.read_text().strip()):
+        time.sleep(0.05)
+    time.sleep(0.3)
+    workers = _children(proc.pid)
+    assert workers, "the driver should have a pool worker"
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 5
+    while time.time() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.05)
+    assert not [p for p in workers if _alive(p)], "a worker outlived its killed driver"
+    done_before = set(Store(spec.store).entries())
+    assert 1 <= len(done_before) < len(spec.points), "the kill must land mid-sweep"
+    report = run_sweep(spec, workers=1, progress=False)
+    assert report.ok and report.skipped == len(done_before)
+    assert sorted(_raw_ids(spec.store)) == sorted(p.run_id for p in spec.points)
+    ref = sweep_from_dict({**data, "store": str(tmp_path / "ref")})
+    run_sweep(ref, workers=0, progress=False)
+    _assert_same_results(ref.store, spec.store, [p.run_id for p in spec.points])
+
+
 def test_finished_but_unindexed_result_is_indexed_without_recomputing(tmp_path, make_tiny):
     spec = sweep_from_dict(make_tiny(tmp_path / "s", seeds=(0,)))
     run_sweep(spec, workers=0, progress=False)
