@@ -40,6 +40,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 from flockenv.env.config import FlockEnvConfig
 from flockenv.env.flock import FlockParallelEnv
+from flockenv.rollout import EpisodeMeans
 
 __all__ = ["MAX_PENDING_EPISODES", "SHARED_FIELDS", "FlockVecEnv", "ScaledActions"]
 
@@ -53,9 +54,6 @@ MAX_PENDING_EPISODES = 10_000
 # Exclusive upper bound of the episode seeds drawn from the adapter generator
 # (the env draws its own unseeded resets from the same range).
 _SEED_BOUND = 2**63 - 1
-
-# Per-step quantities of the team info summed into the episode statistics.
-_STEP_MEANS = ("s_over_v0", "polarization", "drift_penalty", "corr_term")
 
 
 def _as_config(cfg: FlockEnvConfig | Mapping[str, Any], j: int) -> FlockEnvConfig:
@@ -121,13 +119,10 @@ class FlockVecEnv(VecEnv):
         num_envs: number of slots, ``sum_j N_j``.
         last_infos: per flock, the team info of its latest step (before any
             auto-reset: the final step of a finished episode), or of its reset.
-        episode_stats: per flock, running sums over the current episode:
-            ``return`` (sum over steps of the mean reward over birds), ``length``
-            (steps), ``s_over_v0``, ``polarization``, ``drift_penalty``,
-            ``corr_term`` (sums of the per-step team values), ``xi_over_L`` and
-            ``xi_samples`` (sum and count of the ``xi / L`` refreshes during the
-            episode, every ``corr_every`` steps), ``xi_over_L_reset`` (the value at
-            the reset) and ``seed`` (the episode's reset seed).
+        episode_stats: per flock, the current episode so far (a fresh dict on each
+            access): ``seed`` (its reset seed), ``length`` (steps) and the running
+            :class:`flockenv.rollout.EpisodeMeans` record (``return``, episode
+            means, ``xi_over_L``, ...).
 
     Raises:
         TypeError: ``configs`` is a single config instead of a sequence.
@@ -182,7 +177,10 @@ class FlockVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._running = False
         self.last_infos: list[dict[str, Any]] = [{} for _ in self.envs]
-        self.episode_stats: list[dict[str, Any]] = [{} for _ in self.envs]
+        # The project's one definition of an episode's statistics (flockenv.rollout),
+        # driven here step by step because the flocks advance in lock step.
+        self._episodes: list[EpisodeMeans | None] = [None for _ in self.envs]
+        self._episode_seeds: list[int | None] = [None for _ in self.envs]
         self._finished: deque[dict[str, Any]] = deque(maxlen=MAX_PENDING_EPISODES)
         self._closed = False
 
@@ -231,17 +229,22 @@ class FlockVecEnv(VecEnv):
         self._running = True
         return obs
 
+    @property
+    def episode_stats(self) -> list[dict[str, Any]]:
+        """Per flock, the current episode so far (see the class docstring)."""
+        out = []
+        for acc, seed in zip(self._episodes, self._episode_seeds, strict=True):
+            rec = acc.result() if acc is not None else {}
+            out.append({**rec, "length": rec.get("steps", 0), "seed": seed})
+        return out
+
     def _reset_flock(self, j: int, seed: int, options: dict | None) -> np.ndarray:
-        obs, info = self.envs[j].reset_array(seed=seed, options=options)
-        self.episode_stats[j] = {
-            "return": 0.0,
-            "length": 0,
-            **dict.fromkeys(_STEP_MEANS, 0.0),
-            "xi_over_L": 0.0,
-            "xi_samples": 0,
-            "xi_over_L_reset": float(info["xi_over_L"]),
-            "seed": seed,
-        }
+        env = self.envs[j]
+        obs, info = env.reset_array(seed=seed, options=options)
+        acc = EpisodeMeans()
+        acc.reset(env, obs, info)
+        self._episodes[j] = acc
+        self._episode_seeds[j] = seed
         sl = self.slices[j]
         self.reset_infos[sl] = [dict(info) for _ in range(self.flock_sizes[j])]
         return obs
@@ -305,14 +308,8 @@ class FlockVecEnv(VecEnv):
                 raise ValueError(f"flock {j}: {exc}") from exc
             rewards[sl] = r
             self.last_infos[j] = info
-            st = self.episode_stats[j]
-            st["return"] += float(r.mean())
-            st["length"] += 1
-            for key in _STEP_MEANS:
-                st[key] += float(info[key])
-            if info["xi_age"] == 0:  # xi was refreshed on this step
-                st["xi_over_L"] += float(info["xi_over_L"])
-                st["xi_samples"] += 1
+            acc = self._episodes[j]
+            acc.step(acc.steps, o, r, info)
             if terminated or truncated:
                 dones[sl] = True
                 final = np.array(o, dtype=self._obs_dtype, copy=True)
@@ -326,34 +323,34 @@ class FlockVecEnv(VecEnv):
         return obs, rewards, dones, infos
 
     def _finish_episode(self, j: int, terminated: bool, truncated: bool) -> None:
-        st = self.episode_stats[j]
-        length = st["length"]
-        xi = st["xi_over_L"] / st["xi_samples"] if st["xi_samples"] else st["xi_over_L_reset"]
+        acc = self._episodes[j]
+        acc.end(terminated, truncated)
+        rec = acc.result()
         self._finished.append(
             {
                 "flock": j,
-                "N": self.flock_sizes[j],
-                "L": self.envs[j].length,
-                "return": st["return"],
-                "length": length,
-                **{key: st[key] / length for key in _STEP_MEANS},
-                "xi_over_L": xi,
+                **rec,
+                "length": rec["steps"],
                 "terminated": terminated,
                 "truncated": truncated,
-                "seed": st["seed"],
+                "seed": self._episode_seeds[j],
             }
         )
 
     def pop_finished_episodes(self) -> list[dict[str, Any]]:
         """Summaries of the episodes finished since the last call (oldest first).
 
-        Each record: ``flock`` (index), ``N``, ``L`` (longest box side), ``return``
-        (per-bird mean return, sum over steps of the mean reward over birds),
-        ``length`` (steps), the episode means of ``s_over_v0``, ``polarization``,
-        ``drift_penalty`` and ``corr_term``, ``xi_over_L`` (mean over the ``xi``
-        refreshes during the episode; the reset value if there were none),
-        ``terminated`` (ended on an instability), ``truncated`` (time limit) and
-        ``seed`` (the episode's reset seed).
+        Each record is the episode's :class:`flockenv.rollout.EpisodeMeans` record
+        (the same numbers :func:`flockenv.rollout.run_episode` gives for the same
+        episode): ``N``, ``L`` (longest box side), ``return`` (per-bird mean return,
+        sum over steps of the mean reward over birds), ``reward`` (its mean per
+        step), the episode means of ``s_over_v0``, ``polarization``,
+        ``drift_penalty``, ``drift_term``, ``corr_term`` and ``team_reward``,
+        ``s_std``, ``xi_over_L`` (mean over the ``xi`` refreshes during the
+        episode; the value in force, i.e. the reset value, if there were none) and
+        ``n_xi``; plus ``flock`` (index), ``length`` (steps), ``terminated`` (ended
+        on an instability), ``truncated`` (time limit) and ``seed`` (the episode's
+        reset seed).
         """
         out = list(self._finished)
         self._finished.clear()
