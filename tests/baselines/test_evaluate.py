@@ -60,3 +60,44 @@ def test_quick_evaluation_end_to_end(tmp_path):
     text = (out / "baselines.md").read_text()
     assert "Paper's conclusion" in text and "| controller | size | N |" in text
     assert evaluate.main(["configs/eval/nope.yaml", "--quiet"]) == 2
+
+
+TINY = [
+    "controllers=[{name: marginal, lam: 0.1}, {name: linear, g: 0.1}]",
+    "sizes=[3]",
+    "episode.min_steps=20",
+    "episode.max_steps=20",
+]
+
+
+def test_out_flag_names_the_output_folder(tmp_path, recwarn):
+    out = tmp_path / "eval"
+    argv = [str(ROOT / "configs/eval/quick.yaml"), *TINY, f"cache_dir={tmp_path / 'c'}"]
+    assert evaluate.main([*argv, "--out", str(out), "--quiet"]) == 0
+    assert not [w for w in recwarn if issubclass(w.category, FutureWarning)]
+    for name in ("baselines.md", "baselines.csv", "runs.csv", "baselines.png", "runs.jsonl"):
+        assert (out / name).stat().st_size > 0
+    # One seed: no noise estimate, so no verdict.
+    text = (out / "baselines.md").read_text(encoding="utf-8")
+    assert "no seed-noise estimate" in text and "YES" not in text
+
+
+def test_output_flag_is_a_deprecated_alias_of_out(tmp_path):
+    out = tmp_path / "old"
+    argv = [str(ROOT / "configs/eval/quick.yaml"), *TINY, f"cache_dir={tmp_path / 'c'}"]
+    with pytest.warns(FutureWarning, match="--output is deprecated, use --out"):
+        assert evaluate.main([*argv, "--output", str(out), "--quiet"]) == 0
+    assert (out / "baselines.md").stat().st_size > 0
+    with pytest.warns(FutureWarning):
+        assert evaluate.main([*argv, "--output", str(out), "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
+
+
+def test_every_public_name_is_reexported():
+    from baselines import eval_config, eval_report, eval_run
+
+    for mod in (eval_config, eval_run, eval_report):
+        for name in mod.__all__:
+            assert getattr(evaluate, name) is getattr(mod, name), name
+    for name in ("SizeSpec", "EvalConfig", "load_config", "run_one", "run_all", "aggregate"):
+        assert name in evaluate.__all__

@@ -1,0 +1,171 @@
+r"""How an evaluation runs: its jobs, one run, and all runs in parallel.
+
+* :func:`make_jobs` -- one picklable job per (controller, size, seed) of an
+  :class:`~baselines.eval_config.EvalConfig`, longest first;
+* :func:`run_one` -- one job: warm start, then one episode through the project's episode
+  loop (:func:`flockenv.rollout.run_episode` with :class:`~flockenv.rollout.HalfMeans`);
+* :func:`run_all` -- every job through the project's job runner
+  (:func:`flockenv.parallel.run_jobs`), logging each record to ``runs.jsonl`` as it
+  finishes.
+
+Protocol of one run (controller, ``L``, seed):
+
+1. **Warm start.** The flock is thermalised from the paper's lattice under the
+   engine's built-in law equivalent to the controller (linear, marginal, quartic or
+   none), for ``max(min_time, relax_factor / (2 g))`` time units (linear/quartic: the
+   uniform speed mode relaxes at rate ``2 g``) or ``marginal_time``, capped at
+   ``max_particle_steps / N`` steps but never below ``min_time``. Capped runs are
+   flagged: their group speed has not reached its stationary value (for weak ``g``
+   it is still rising from ``v0``, so their drift penalty is *under*estimated -- the
+   flag marks results that favour linear control, not marginal). The state is
+   cached on disk (:mod:`flockenv.env.snapshots`).
+2. **Episode.** The controller drives the env (``step_array``, ``substeps = 1``, the
+   same dynamics as the built-in law) for ``clip(particle_steps / N, min_steps,
+   max_steps)`` steps; per-step rewards, ``s/v0`` and ``Phi`` are averaged over the
+   episode, ``xi/L`` over its refreshes (every ``corr_every`` steps). First- and
+   second-half means of ``s`` and ``xi`` are kept as a stationarity check. An episode
+   (or half) with no ``xi`` refresh scores the ``xi/L`` in force -- the last refresh, or
+   the value computed at the reset -- as :mod:`flockenv.rollout` defines it (before the
+   move onto that loop such an interval scored 0.0).
+
+The reward of each run is the episode mean of the env's per-step reward (the
+default ``w_corr``/``w_drift`` of :class:`~flockenv.env.config.FlockEnvConfig`
+unless the config's ``env:`` section overrides them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from baselines.controllers import controller_label, make_controller
+from baselines.eval_config import EvalConfig
+from flockenv.env.config import FlockEnvConfig
+from flockenv.io import json_safe
+from flockenv.parallel import run_jobs
+from flockenv.rollout import HalfMeans, run_episode
+
+
+def make_jobs(cfg: EvalConfig) -> list[dict[str, Any]]:
+    """The jobs of ``cfg``: one per (controller, size, seed), the most expensive first.
+
+    Each job is a plain dict (picklable for the worker processes): the controller spec
+    and label, the size (``L``, ``N``, ``size`` label), ``seed``, episode ``steps``, the
+    run's env config (``env``, a dict), ``therm_target`` and a rough ``cost`` in seconds.
+    """
+    jobs = []
+    for spec in cfg.controllers:
+        target = cfg.thermalize.target(spec)
+        for size in cfg.sizes:
+            n = size.N
+            steps = cfg.episode.steps(n)
+            for seed in cfg.seeds_of(size):
+                env_cfg = cfg.env_config(size, spec, int(seed), steps)
+                jobs.append(
+                    {
+                        "controller": dict(spec),
+                        "label": controller_label(spec),
+                        "L": size.L,
+                        "N": n,
+                        "size": size.label,
+                        "seed": int(seed),
+                        "steps": steps,
+                        "env": env_cfg.to_dict(),
+                        "therm_target": target,
+                        # Rough cost in seconds: particle-steps plus per-step overhead.
+                        "cost": n * (steps + env_cfg.warm_start_steps) / 3e6 + 6e-5 * steps,
+                    }
+                )
+    # Longest first: better load balance over the workers.
+    return sorted(jobs, key=lambda j: -j["cost"])
+
+
+def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
+    """One (controller, size, seed) run (module docstring); returns its record.
+
+    The record: the job's identity (``label, controller, param, L, N, size, seed``), the
+    episode's length (``steps``, ``episode_time``) and warm start (``therm_time``,
+    ``therm_target``, ``therm_capped``), the episode means ``reward, corr_term,
+    drift_term, drift_penalty, s_over_v0, s_std, phi, xi_over_L`` (and ``n_xi``, the
+    refreshes), the half means ``s_first_half, s_second_half, xi_first_half,
+    xi_second_half``, ``nn_mean_end`` (mean neighbour count at the end), ``terminated``
+    (unstable integration) and the wall times ``wall_thermalize``, ``wall_episode``.
+    """
+    from flockenv.env.flock import FlockParallelEnv
+
+    cfg = FlockEnvConfig.from_dict(job["env"])
+    env = FlockParallelEnv(cfg)
+    ctrl = make_controller(job["controller"], v0=cfg.v0)
+    steps = int(job["steps"])
+    t0 = time.perf_counter()
+    env.snapshot(0)  # the warm start (cached on disk)
+    t1 = time.perf_counter()
+    ep = run_episode(ctrl, env, seed=job["seed"], accumulators=(HalfMeans(steps),))
+    t2 = time.perf_counter()
+    done = ep["steps"]
+    return {
+        "label": job["label"],
+        "controller": job["controller"]["name"],
+        "param": next((float(v) for k, v in job["controller"].items() if k != "name"), math.nan),
+        "L": job["L"],
+        "N": job["N"],
+        "size": job["size"],
+        "seed": job["seed"],
+        "steps": done,
+        "episode_time": done * cfg.dt * cfg.substeps,
+        "therm_time": cfg.warm_start_time,
+        "therm_target": job["therm_target"],
+        "therm_capped": bool(cfg.warm_start_time + 1e-9 < job["therm_target"]),
+        "reward": ep["reward"],
+        "corr_term": ep["corr_term"],
+        "drift_term": ep["drift_term"],
+        "drift_penalty": ep["drift_penalty"],
+        "s_over_v0": ep["s_over_v0"],
+        "s_std": ep["s_std"],
+        "phi": ep["polarization"],
+        "xi_over_L": ep["xi_over_L"],
+        "n_xi": ep["n_xi"],
+        "s_first_half": ep["s_first_half"],
+        "s_second_half": ep["s_second_half"],
+        "xi_first_half": ep["xi_first_half"],
+        "xi_second_half": ep["xi_second_half"],
+        "nn_mean_end": float(env.sim.neighbour_counts.mean()),
+        "terminated": ep["terminated"],
+        "wall_thermalize": t1 - t0,
+        "wall_episode": t2 - t1,
+    }
+
+
+def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
+    """Run every job of ``cfg`` in ``cfg.workers`` processes (in this one when 1).
+
+    Each record is appended to ``<output>/runs.jsonl`` (strict JSON, NaN as ``null``)
+    when its run finishes, in completion order; the returned records are in the order
+    of :func:`make_jobs`, whatever the number of workers.
+    """
+    jobs = make_jobs(cfg)
+    out_dir = Path(cfg.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "runs.jsonl", "w") as log:
+
+        def record(_index: int, rec: Mapping[str, Any]) -> str:
+            log.write(json.dumps(json_safe(rec), allow_nan=False) + "\n")
+            log.flush()
+            return f"{rec['label']} L={rec['L']}"
+
+        return run_jobs(
+            run_one,
+            jobs,
+            workers=cfg.workers,
+            threads=cfg.threads_per_worker,
+            progress=progress,
+            desc="evaluate",
+            on_result=record,
+        )
+
+
+__all__ = ["make_jobs", "run_all", "run_one"]

@@ -1,0 +1,114 @@
+"""The evaluation's reports, from synthetic run records (no simulation)."""
+
+import csv
+import math
+from pathlib import Path
+
+from baselines import eval_report
+from baselines.eval_config import load_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: (label, controller, param, size reward offset): marginal above both linear controllers.
+CONTROLLERS = [
+    ("linear g=0.01", "linear", 0.01, 0.00),
+    ("linear g=0.1", "linear", 0.1, 0.02),
+    ("marginal lam=0.1", "marginal", 0.1, 0.05),
+]
+SIZES = [("3^3", 3, 27), ("6x3x3", 6, 54)]
+
+
+def record(label, controller, param, size, L, N, seed, reward):
+    return {
+        "label": label,
+        "controller": controller,
+        "param": param,
+        "L": L,
+        "N": N,
+        "size": size,
+        "seed": seed,
+        "steps": 400,
+        "episode_time": 4.0,
+        "therm_time": 2.0,
+        "therm_target": 2.0,
+        "therm_capped": False,
+        "reward": reward,
+        "corr_term": reward + 0.01,
+        "drift_term": -0.01,
+        "drift_penalty": 0.01,
+        "s_over_v0": 1.0,
+        "s_std": 0.01,
+        "phi": 0.99,
+        "xi_over_L": (reward + 0.01) / 1.0,
+        "n_xi": 20,
+        "s_first_half": 1.0,
+        "s_second_half": 1.0,
+        "xi_first_half": 0.1,
+        "xi_second_half": 0.1,
+        "nn_mean_end": 6.0,
+        "terminated": False,
+    }
+
+
+def records(seeds_of_size):
+    out = []
+    for label, name, param, offset in CONTROLLERS:
+        for (size, L, N), seeds in zip(SIZES, seeds_of_size, strict=True):
+            for seed in range(seeds):
+                out.append(record(label, name, param, size, L, N, seed, 0.1 + offset + 1e-3 * seed))
+    return out
+
+
+def report(recs, cfg=None):
+    cfg = cfg or load_config(ROOT / "configs/eval/quick.yaml")
+    labels = [c[0] for c in CONTROLLERS]
+    rows = eval_report.aggregate(recs, [s[0] for s in SIZES], labels)
+    summary = eval_report.summarize(rows, labels)
+    checks = eval_report.reference_checks(summary, "marginal")
+    return summary, checks, eval_report.markdown_report(cfg, rows, summary, checks, 1.0)
+
+
+def test_one_seed_per_size_gives_no_verdict():
+    summary, checks, text = report(records([1, 1]))
+    assert all(math.isnan(s["reward_se"]) and not s["noise_estimate"] for s in summary)
+    assert len(checks) == 2 and all(c["wins"] and not c["noise_estimate"] for c in checks)
+    assert "Paper's conclusion" in text and "no seed-noise estimate" in text
+    assert "YES" not in text and "inf sigma" not in text and "± 0.0000" not in text
+    assert "| n/a |" in text  # the ranking's seed-noise column
+
+
+def test_one_size_with_one_seed_is_enough_to_withhold_the_verdict():
+    summary, checks, text = report(records([2, 1]))
+    assert not any(c["noise_estimate"] for c in checks)
+    assert "YES" not in text and "no seed-noise estimate" in text
+
+
+def test_two_seeds_per_size_give_a_verdict_with_its_noise():
+    summary, checks, text = report(records([2, 2]))
+    assert all(s["noise_estimate"] and s["reward_se"] > 0 for s in summary)
+    assert all(c["noise_estimate"] and c["wins"] for c in checks)
+    assert "scores above linear control at every g): YES.**" in text
+    assert "sigma) win" in text and "no seed-noise estimate" not in text
+
+
+def test_write_reports_follows_the_config_order_and_leaves_no_temp_files(tmp_path):
+    cfg = load_config(
+        ROOT / "configs/eval/quick.yaml",
+        [
+            f"output={tmp_path}",
+            "controllers=[{name: linear, g: 0.01}, {name: linear, g: 0.1},"
+            " {name: marginal, lam: 0.1}]",
+            "sizes=[3, [6, 3, 3]]",
+        ],
+    )
+    recs = records([2, 2])[::-1]  # completion order is not the config's order
+    paths = eval_report.write_reports(cfg, recs, 1.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in paths.values())
+    rows = list(csv.DictReader(open(paths["csv"])))
+    assert [(r["label"], r["size"]) for r in rows] == [
+        (c[0], s[0]) for c in CONTROLLERS for s in SIZES
+    ]
+    runs = list(csv.DictReader(open(paths["runs"])))
+    assert len(runs) == len(recs) and runs[0]["label"] == "linear g=0.01"
+    assert "YES" in paths["md"].read_text(encoding="utf-8")
+    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
