@@ -339,3 +339,87 @@ def test_smoke_evaluation(tmp_path, ppo_run):
     assert lin_rows["baseline:marginal:lam=0.1"]["sizes"][0]["s_eq7"] is None
     assert (out / "evaluation.png").stat().st_size > 1000
     assert "### xi/L" in (out / "analysis.md").read_text()
+
+
+# ------------------------------------------------------- shared rollout and outputs
+def test_typical_observations_are_one_run_episode(ppo_run, tmp_path):
+    from flockenv.env.config import FlockEnvConfig
+    from flockenv.env.flock import FlockParallelEnv
+    from flockenv.rollout import ObservationQuantiles, run_episode
+
+    cfg = A.load_config(SMOKE, [f"cache_dir={tmp_path}"])
+    pol = load_policy(str(ppo_run))
+    typ = A.typical_observations(pol, cfg)
+    t = cfg.typical
+    env_cfg = FlockEnvConfig.from_dict(
+        {
+            **cfg.env,
+            **pol.env_kwargs,
+            "features": list(pol.features),
+            "L": t.L,
+            "box": None,
+            "max_cycles": t.steps,
+            "warm_start_seed": t.seed,
+            "snapshot_dir": str(tmp_path),
+        }
+    )
+    cols = ["speed", "ref_speed", *pol.features]
+    # run_episode + ObservationQuantiles, composed here.
+    env = FlockParallelEnv(env_cfg)
+    rec = run_episode(pol, env, seed=t.seed, accumulators=[ObservationQuantiles(t.burn_in)])
+    assert rec["steps"] == t.steps and rec["obs_rows"] == (t.steps - t.burn_in) * t.L**3
+    q05, q50, q95 = rec["obs_quantiles"]
+    for j, c in enumerate(cols):
+        assert typ[c] == {"median": q50[j], "q05": q05[j], "q95": q95[j]}, c
+    # The hand-written loop it replaced: the observations of steps k >= burn_in.
+    obs, _ = env.reset_array(seed=t.seed)
+    rows = []
+    for k in range(t.steps):
+        obs, _, term, trunc, _ = env.step_array(pol(obs))
+        if k >= t.burn_in:
+            rows.append(np.asarray(obs, dtype=np.float64))
+        if term or trunc:
+            break
+    env.close()
+    np.testing.assert_array_equal(
+        np.quantile(np.concatenate(rows), [0.05, 0.5, 0.95], axis=0), rec["obs_quantiles"]
+    )
+    assert A.typical_observations(load_policy("baseline:zero"), cfg) is None
+
+
+def test_unwritable_outputs_fail_before_the_analysis(tmp_path, capsys, monkeypatch):
+    def no_analysis(*args, **kwargs):
+        raise AssertionError("the analysis ran before the output paths were checked")
+
+    monkeypatch.setattr(A, "analyze", no_analysis)
+    folder = tmp_path / "a_folder"
+    folder.mkdir()
+    out = tmp_path / "out"
+    rc = A.main(["baseline:zero", "--no-eval", "--out", str(out), "--json", str(folder)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "configuration error" in err and str(folder) in err and "is a directory" in err
+    assert list(folder.iterdir()) == [] and not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_folder"]  # no .tmp left
+    # The same from Python (the function experiment.py calls), and for --plot / --out.
+    with pytest.raises(A.ConfigError, match="JSON output"):
+        A.run(["baseline:zero"], out=out, json_path=folder, evaluate_flock=False)
+    with pytest.raises(A.ConfigError, match="force plot"):
+        A.run(["baseline:zero"], out=out, plot_path=folder, evaluate_flock=False)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    with pytest.raises(A.ConfigError, match="output folder"):
+        A.run(["baseline:zero"], out=a_file, evaluate_flock=False)
+    with pytest.raises(A.ConfigError, match="not a directory"):
+        A.run(["baseline:zero"], out=out, json_path=a_file / "x.json", evaluate_flock=False)
+
+
+def test_run_writes_what_main_writes(tmp_path):
+    specs = ["baseline:linear:g=0.01", "baseline:zero"]
+    res = A.run(specs, out=tmp_path, evaluate_flock=False)
+    assert list(res.paths) == ["json", "force_plot", "report"]
+    assert res.paths["json"] == tmp_path / "analysis.json"
+    doc = strict_loads(res.paths["json"].read_text())
+    assert [c["spec"] for c in doc["controllers"]] == specs == [r["spec"] for r in res.results]
+    assert res.paths["report"].read_text() == res.report and res.wall_s >= 0
+    assert res.paths["force_plot"].stat().st_size > 1000
