@@ -28,16 +28,18 @@ the total over invocations, and the code version.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flockenv.sim import ConfigError
-from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.config import ConfigError, dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.io import json_safe, write_atomic
+from flockenv.provenance import code_version
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "experiment" / "default.yaml"
@@ -111,20 +113,37 @@ def _resolve(path: str | None) -> str | None:
     return str(p if p.is_absolute() or p.exists() else ROOT / p)
 
 
+@contextlib.contextmanager
+def _stage_errors(stage: str, errors: tuple[type[BaseException], ...]) -> Iterator[None]:
+    """Turn a stage's input errors into the ``RuntimeError`` that fails the experiment."""
+    try:
+        yield
+    except errors as exc:
+        kind = "configuration error" if isinstance(exc, ConfigError | OSError) else "error"
+        raise RuntimeError(f"stage {stage!r} failed: {kind}: {exc}") from exc
+
+
 def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = False) -> Path:
-    """Run the stages; returns ``output/analysis/analysis.json``."""
+    """Run the stages; returns ``output/analysis/analysis.json``.
+
+    Each stage calls its tool's function (:func:`agents.train_ppo.train`,
+    :func:`agents.search_law.run_search`, :func:`agents.analyze.run`) with the stage's
+    config file and overrides, its output folder under ``cfg.output`` and progress bars
+    unless ``quiet``; the tools' reports are printed as their commands print them.
+
+    Raises:
+        RuntimeError: a stage failed on its input (bad config, unreadable file, a
+            controller that cannot be loaded); the message names the stage.
+    """
     from agents import analyze, search_law, train_ppo
-    from flockenv.simulate import code_version
 
     out = Path(cfg.output)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "experiment.json"
     log = json.loads(log_path.read_text()) if log_path.exists() else {"stages": {}}
-    q = ["--quiet"] if quiet else []
+    progress = not quiet
 
-    def done(stage: str, t0: float, rc: int) -> None:
-        if rc != 0:
-            raise RuntimeError(f"experiment: stage {stage!r} failed with exit code {rc}")
+    def done(stage: str, t0: float) -> None:
         wall = time.perf_counter() - t0
         total = log["stages"].get(stage, {}).get("wall_time_total", 0.0) + wall
         # wall_time: this invocation (a finished stage rerun takes ~0 s); the total sums all.
@@ -133,25 +152,34 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
             "wall_time_total": total,
             "finished": time.time(),
         }
-        log["config"] = json.loads(json.dumps(asdict(cfg)))
+        log["config"] = json_safe(asdict(cfg))
         log["code_version"] = code_version()
-        log_path.write_text(json.dumps(log, indent=2) + "\n")
+        write_atomic(log_path, json.dumps(log, indent=2) + "\n")
 
     model_dir = cfg.stage_dir("train")
     if "train" in stages:
         t0 = time.perf_counter()
-        argv = [x for x in [_resolve(cfg.train.config)] if x] + list(cfg.train.overrides)
-        rc = train_ppo.main([*argv, "--out", str(model_dir), *q])
-        done("train", t0, rc)
+        with _stage_errors("train", (ConfigError,)):
+            tcfg = train_ppo.load_config(
+                _resolve(cfg.train.config), [*cfg.train.overrides, f"output={model_dir}"]
+            )
+            model = train_ppo.train(tcfg, progress=progress)
+        print(train_ppo.report(model))
+        done("train", t0)
     law_paths = []
     for spec in cfg.search:
         sdir = cfg.stage_dir("search", spec.name)
         law_paths.append(sdir / "best_law.json")
         if "search" in stages:
             t0 = time.perf_counter()
-            argv = [x for x in [_resolve(spec.config)] if x] + list(spec.overrides)
-            rc = search_law.main([*argv, "--out", str(sdir), *q])
-            done(f"search:{spec.name}", t0, rc)
+            with _stage_errors(f"search:{spec.name}", (ConfigError, OSError)):
+                scfg = search_law.load_config(
+                    _resolve(spec.config) or search_law.DEFAULT_CONFIG,
+                    [*spec.overrides, f"output={sdir}"],
+                )
+                summary = search_law.run_search(scfg, progress=progress)
+            print(search_law.format_report(summary, sdir))
+            done(f"search:{spec.name}", t0)
     adir = cfg.stage_dir("analysis")
     if "analyze" in stages:
         t0 = time.perf_counter()
@@ -161,21 +189,22 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
         specs += [str(p) for p in law_paths if p.exists()]
         if not specs:
             raise RuntimeError("experiment: nothing to analyse (no model.zip, no best_law.json)")
-        conf = _resolve(cfg.analyze.config)
-        argv = [*specs, *(["--config", conf] if conf else []), *cfg.analyze.overrides]
-        rc = analyze.main(
-            [
-                *argv,
-                "--out",
-                str(adir),
-                "--json",
-                str(adir / "analysis.json"),
-                "--plot",
-                str(adir / "force.png"),
-                *q,
-            ]
-        )
-        done("analyze", t0, rc)
+        with _stage_errors("analyze", (ConfigError, OSError, ValueError)):
+            acfg = analyze.load_config(
+                _resolve(cfg.analyze.config) or analyze.DEFAULT_CONFIG, cfg.analyze.overrides
+            )
+            result = analyze.run(
+                specs,
+                acfg,
+                out=adir,
+                json_path=adir / "analysis.json",
+                plot_path=adir / "force.png",
+                progress=progress,
+            )
+        if not quiet:
+            print(result.report.rstrip())
+            print(f"\nwrote {', '.join(str(p) for p in result.paths.values())}")
+        done("analyze", t0)
     return adir / "analysis.json"
 
 
@@ -201,7 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"flockenv experiment: configuration error: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:  # a stage failed; its own message was printed above
+    except RuntimeError as exc:  # a stage failed (the message names it): exit 1
         print(f"flockenv experiment: {exc}", file=sys.stderr)
         return 1
     if "analyze" in stages:

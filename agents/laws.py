@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from baselines.controllers import obs_speeds
+from flockenv.io import write_atomic
 
 LAW_FORMAT = "flockenv-law/1"
 
@@ -217,12 +218,7 @@ def make_law(family: str, params: Sequence[float], v0: float = 1.0, **options: A
 
 def save_law(law: SpeedLaw, path: str | Path, meta: Mapping[str, Any] | None = None) -> Path:
     """Write ``law`` as JSON (atomically: a temporary file, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(law.to_dict(meta), indent=2) + "\n")
-    tmp.replace(path)
-    return path
+    return write_atomic(path, json.dumps(law.to_dict(meta), indent=2) + "\n")
 
 
 def load_law(path: str | Path) -> SpeedLaw:

@@ -11,7 +11,7 @@ difference only shows across sizes (eq. 7: a weak linear law lets small flocks'
 group speed drift; a stiff one caps ``xi``, eq. 5).
 
 Config (YAML, rl-zoo style; every key below, unknown keys raise
-:class:`~flockenv.sim.ConfigError`; ``key=value`` overrides, dotted into sections)::
+:class:`~flockenv.config.ConfigError`; ``key=value`` overrides, dotted into sections)::
 
     seed: 0                  # PPO, torch, the vec env and every episode seed
     total_timesteps: 2.0e7   # agent-steps (one bird, one env step)
@@ -83,13 +83,14 @@ from typing import Any
 
 import numpy as np
 
-from flockenv.env.config import FlockEnvConfig
-from flockenv.sim import ConfigError
-from flockenv.sim.config import (
+from flockenv.config import (
+    ConfigError,
     apply_overrides,
     dataclass_from_dict,
     load_yaml_mapping,
 )
+from flockenv.env.config import FlockEnvConfig
+from flockenv.io import write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
@@ -342,13 +343,23 @@ def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 
 
 def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
-    """Train (or resume) and return the path of ``model.zip``."""
+    """Train (or resume) and return the path of ``model.zip`` (``flockenv train`` minus the CLI).
+
+    Args:
+        cfg: the training run (its ``output`` is the run folder).
+        progress: a progress bar on stderr.
+        resume: continue from the newest checkpoint (``False``: start over, deleting the
+            old checkpoints, ``episodes.csv`` and ``model.zip``).
+
+    Raises:
+        ConfigError: ``cfg.output`` holds a run with a different config.
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
 
     from flockenv.parallel import set_numba_threads
-    from flockenv.simulate import code_version
+    from flockenv.provenance import code_version
     from flockenv.wrappers.sb3 import FlockVecEnv, ScaledActions
 
     torch.set_num_threads(int(cfg.torch_threads))
@@ -425,9 +436,7 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
             "critic_features": meta_cfg.get("critic_features"),
             "action_scale": float(cfg.action_scale),
         }
-        tmp = run_json.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(meta, indent=2) + "\n")
-        tmp.replace(run_json)
+        write_atomic(run_json, json.dumps(meta, indent=2) + "\n")
 
     write_meta(model.num_timesteps)
     callback = _make_callback(vec, out, total, progress)
@@ -454,6 +463,15 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     return out / "model.zip"
 
 
+def report(model_path: Path) -> str:
+    """One line on a finished run (what ``flockenv train`` prints), read from ``run.json``."""
+    meta = json.loads((Path(model_path).parent / "run.json").read_text())
+    return (
+        f"wrote {model_path} ({meta['timesteps_done']} agent-steps, "
+        f"{meta['wall_time']:.0f} s; sizes N = {meta['flock_sizes']})"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``flockenv train [CONFIG] [key=value ...] [--out DIR] [--no-resume] [--quiet]``."""
     p = argparse.ArgumentParser(prog="flockenv train", description=__doc__.split("\n\n")[0])
@@ -473,11 +491,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"flockenv train: configuration error: {exc}", file=sys.stderr)
         return 2
-    meta = json.loads((path.parent / "run.json").read_text())
-    print(
-        f"wrote {path} ({meta['timesteps_done']} agent-steps, "
-        f"{meta['wall_time']:.0f} s; sizes N = {meta['flock_sizes']})"
-    )
+    print(report(path))
     return 0
 
 

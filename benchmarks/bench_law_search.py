@@ -44,8 +44,8 @@ QUICK = [
 
 
 def _population(cfg: sl.SearchConfig) -> list[list[float]]:
-    state = sl._new_state(cfg)
-    with sl._np_global_state(state):
+    state = sl.new_state(cfg)
+    with sl.global_numpy_state(state):
         return [list(map(float, x)) for x in state["es"].ask()]
 
 

@@ -65,3 +65,56 @@ def test_experiment_smoke_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = [(out / p).stat().st_mtime_ns for p in ("train/model.zip", "search/poly/best_law.json")]
     assert again == stamps
+
+
+def _experiment_yaml(tmp_path, search_overrides=(), train_overrides=()):
+    cfg = {
+        "output": str(tmp_path / "exp"),
+        "train": {"config": "configs/train/smoke.yaml", "overrides": list(train_overrides)},
+        "search": [
+            {
+                "name": "poly",
+                "config": "configs/search/smoke.yaml",
+                "overrides": list(search_overrides),
+            }
+        ],
+        "analyze": {"config": "configs/analyze/smoke.yaml"},
+    }
+    path = tmp_path / "experiment.yaml"
+    path.write_text(json.dumps(cfg))  # JSON is YAML
+    return path
+
+
+def test_stage_config_error_exits_1_naming_the_stage(tmp_path, capsys):
+    path = _experiment_yaml(tmp_path, search_overrides=["bogus=1"])
+    assert experiment.main([str(path), "--stages", "search", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "search:poly" in err and "bogus" in err
+    path = _experiment_yaml(tmp_path, train_overrides=["ppo.n_step=3"])
+    assert experiment.main([str(path), "--stages", "train", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "'train'" in err and "n_step" in err
+
+
+def test_search_stage_calls_run_search_in_process(tmp_path, monkeypatch, capsys):
+    """The stage runs agents.search_law.run_search (not its CLI) and writes what it writes."""
+    from agents import search_law as sl
+
+    def no_cli(argv=None):
+        raise AssertionError("experiment must not call search_law.main")
+
+    monkeypatch.setattr(sl, "main", no_cli)
+    snap = f"env.snapshot_dir={tmp_path / 'snapshots'}"
+    path = _experiment_yaml(tmp_path, search_overrides=[snap])
+    experiment.run(experiment.load_config(path), stages=["search"], quiet=True)
+    sdir = tmp_path / "exp" / "search" / "poly"
+    assert "best law" in capsys.readouterr().out  # the search's report, as the CLI prints it
+    log = json.loads((tmp_path / "exp" / "experiment.json").read_text())
+    assert set(log["stages"]) == {"search:poly"} and "flockenv" in log["code_version"]
+    direct = sl.run_search(
+        sl.load_config(ROOT / "configs/search/smoke.yaml", [snap, f"output={tmp_path / 'd'}"]),
+        progress=False,
+    )
+    got = json.loads((sdir / "summary.json").read_text())
+    assert got["best"]["params"] == direct["best"]["params"]
+    assert got["final"]["results"] == direct["final"]["results"]

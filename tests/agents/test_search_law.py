@@ -17,8 +17,8 @@ import pytest
 from agents import search_law as sl
 from agents.laws import PolynomialLaw, load_law
 from agents.policies import load_policy
-from agents.rollout import run_episode
 from flockenv.env.flock import FlockParallelEnv
+from flockenv.rollout import run_episode
 from flockenv.sim import ConfigError
 from flockenv.sim.config import load_yaml_mapping
 
@@ -318,3 +318,43 @@ def test_mlp_family_search(tmp_path, snapdir):
     law = load_law(tmp_path / "best_law.json")
     assert law.family == "mlp" and law.hidden == 3 and len(law.params) == 10
     assert summary["best"]["params"] == list(law.params)
+
+
+# ------------------------------------------------------------------ module layout
+def test_search_law_reexports_the_split_modules():
+    from agents import search_cma, search_config, search_eval, search_report
+
+    for name in sl.__all__:
+        assert hasattr(sl, name), name
+    assert sl.SearchConfig is search_config.SearchConfig
+    assert sl.episode_plan is search_config.episode_plan
+    assert sl.Evaluator is search_eval.Evaluator
+    assert sl.run_search is search_cma.run_search
+    assert sl.OUTPUT_FILES is search_report.OUTPUT_FILES
+
+
+def test_evaluator_in_process_pool_sets_and_restores_numba_threads(tmp_path, snapdir):
+    import numba
+
+    from agents import search_eval
+
+    cfg = smoke(tmp_path, snapdir)
+    ev = sl.Evaluator(cfg, workers=1)
+    with pytest.raises(RuntimeError, match="context manager"):
+        ev.run([sl.law_policy(cfg, [0, 0, 0, 0])], sl.episode_plan(cfg, 0))
+    before = numba.get_num_threads()
+    with sl.Evaluator(cfg, workers=1) as ev:
+        assert numba.get_num_threads() == 1 == cfg.threads_per_worker
+        ev.prepare_snapshots()
+        rewards, terminated = ev.run([sl.law_policy(cfg, [0, 0, 0, 0])], sl.episode_plan(cfg, 0))
+        assert search_eval._WORKER["envs"]  # the envs live in this process
+    assert numba.get_num_threads() == before
+    assert not search_eval._WORKER  # and are dropped with the pool
+    assert rewards.shape == (1, 2, 1) and np.isfinite(rewards).all() and not terminated.any()
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_evaluator_job_error_reaches_the_caller(tmp_path, snapdir, workers):
+    cfg = smoke(tmp_path, snapdir)
+    with pytest.raises(ValueError, match="nonsense"), sl.Evaluator(cfg, workers=workers) as ev:
+        ev.run([{"spec": "baseline:nonsense"}], sl.episode_plan(cfg, 0))

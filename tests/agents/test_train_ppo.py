@@ -116,3 +116,10 @@ def test_cli_smoke_subprocess(tmp_path):
         timeout=120,
     )
     assert bad.returncode == 2 and "bogus" in bad.stderr
+
+
+def test_report_reads_run_json(tmp_path):
+    meta = {"timesteps_done": 1260, "wall_time": 12.4, "flock_sizes": [27, 36]}
+    (tmp_path / "run.json").write_text(json.dumps(meta))
+    line = train_ppo.report(tmp_path / "model.zip")
+    assert line == f"wrote {tmp_path / 'model.zip'} (1260 agent-steps, 12 s; sizes N = [27, 36])"
