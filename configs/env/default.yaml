@@ -2,7 +2,8 @@
 # argument of flockenv.env.parallel_env. Units: lengths in lattice spacings (density 1),
 # time in units of 1/J, speeds in units of v0.
 env:
-  # physics (forwarded to flockenv.sim.SimConfig with control: external)
+  # physics: flockenv.sim.SimConfig's fields and defaults (forwarded with control: external),
+  # except L, T, neighbours (ENV_PHYSICS_DEFAULTS in flockenv/env/config.py says why)
   L: 8                  # cube side; N = L^3 = 512 birds
   box: null             # or [L1, L2, L3]
   J: 1.0                # alignment strength (1/time)

@@ -2,9 +2,14 @@
 
 Every keyword argument of :func:`flockenv.env.flock.parallel_env` is a field here
 and a YAML key of ``configs/env/*.yaml``; unknown keys and impossible values raise
-:class:`flockenv.sim.ConfigError` naming the field. The physics fields are
-forwarded to :class:`flockenv.sim.SimConfig` (with ``control="external"``), which
-checks them with the same machinery.
+:class:`flockenv.config.ConfigError` naming the field.
+
+The physics fields are not re-declared: they are generated from
+:class:`flockenv.sim.SimConfig` (same names, types, order, meaning and checks), less
+:data:`SIM_ONLY_FIELDS`, with SimConfig's defaults except those in
+:data:`ENV_PHYSICS_DEFAULTS`, the one place where the RL task departs from the
+simulator. They are forwarded to SimConfig (with ``control="external"``), which
+validates them.
 """
 
 from __future__ import annotations
@@ -16,56 +21,83 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from flockenv.config import ConfigError, dataclass_from_dict, load_yaml_mapping, parse_overrides
 from flockenv.env.spaces import DEFAULT_FEATURES, ObservationLayout
-from flockenv.sim import ConfigError, SimConfig
-from flockenv.sim.config import dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.sim import SimConfig
+from flockenv.sim.config import NEIGHBOUR_METHODS
 
-#: SimConfig fields forwarded unchanged.
-SIM_FIELDS = (
-    "L",
-    "box",
-    "J",
-    "interaction",
-    "r_c",
-    "n_c",
-    "v0",
-    "v0_spread",
-    "T",
-    "dt",
-    "init",
-    "init_file",
-    "skin",
-    "max_speed_factor",
+#: SimConfig fields the env does not expose, and why.
+SIM_ONLY_FIELDS = {
+    "control": "always 'external': the agents' actions are the speed-control force",
+    "g": "no built-in law acts in an episode (warm_start_g: stiffness of the warm-start law)",
+    "lam": "no built-in law acts in an episode (warm_start_lam: the warm-start amplitude)",
+}
+
+#: The env's physics defaults where they differ from SimConfig's; every other physics
+#: field has SimConfig's default.
+ENV_PHYSICS_DEFAULTS: dict[str, Any] = {
+    # N = 8^3 = 512 birds keeps env steps cheap enough for training and law searches
+    # (SimConfig: L = 16, N = 4096, the engine's paper-scale flock).
+    "L": 8,
+    # The RL task's regime (README: baseline ranking, learning experiment): a quieter,
+    # more ordered flock, polarization ~0.997 (SimConfig: T = 0.05, polarization ~0.987).
+    "T": 0.01,
+    # An env-only value: the env picks the method (today "verlet"); trajectories are
+    # bitwise identical for every method (SimConfig: "verlet").
+    "neighbours": "auto",
+}
+
+
+def _physics_fields() -> list[tuple[str, Any, Any]]:
+    """``(name, type, field)`` of SimConfig's fields, less the sim-only ones, env defaults."""
+    names = {f.name for f in dataclasses.fields(SimConfig)}
+    stale = sorted((set(ENV_PHYSICS_DEFAULTS) | set(SIM_ONLY_FIELDS)) - names)
+    if stale:
+        raise TypeError(f"{stale} are not SimConfig fields; update flockenv/env/config.py")
+    return [
+        (f.name, f.type, dataclasses.field(default=ENV_PHYSICS_DEFAULTS.get(f.name, f.default)))
+        for f in dataclasses.fields(SimConfig)
+        if f.name not in SIM_ONLY_FIELDS
+    ]
+
+
+#: The physics part of :class:`FlockEnvConfig`, generated from SimConfig.
+EnvPhysics = dataclasses.make_dataclass(
+    "EnvPhysics",
+    _physics_fields(),
+    frozen=True,
+    namespace={
+        "__module__": __name__,
+        "__doc__": "The env's physics fields: SimConfig's, less SIM_ONLY_FIELDS, with "
+        "SimConfig's defaults except ENV_PHYSICS_DEFAULTS.",
+    },
 )
+
+#: Names of the physics fields (forwarded to SimConfig; ``neighbours="auto"`` mapped).
+PHYSICS_FIELDS = tuple(f.name for f in dataclasses.fields(EnvPhysics))
+#: The physics fields forwarded unchanged.
+SIM_FIELDS = tuple(n for n in PHYSICS_FIELDS if n != "neighbours")
 WARM_LAWS = ("none", "linear", "marginal", "quartic", "zero")
 RENDER_MODES = (None, "human", "rgb_array")
+NEIGHBOUR_CHOICES = ("auto", *NEIGHBOUR_METHODS)
 
 
 @dataclass(frozen=True)
-class FlockEnvConfig:
+class FlockEnvConfig(EnvPhysics):
     """All arguments of the flock environment (see the table in :mod:`flockenv.env.flock`).
 
-    Physics (forwarded to :class:`~flockenv.sim.SimConfig`; units: lengths in
-    lattice spacings at density 1, time in units of ``1/J``):
+    Physics: the fields of :class:`~flockenv.sim.SimConfig` (documented there) except
+    ``control``, ``g`` and ``lam`` (:data:`SIM_ONLY_FIELDS`): ``L, box, J, interaction,
+    r_c, n_c, v0, v0_spread, T, dt, init, init_file, neighbours, skin, max_speed_factor``,
+    generated from SimConfig's fields, with SimConfig's defaults except those in
+    :data:`ENV_PHYSICS_DEFAULTS` (each with its reason). Units: lengths in lattice
+    spacings at density 1, time in units of ``1/J``. Two differ in meaning:
 
     Attributes:
-        L: cube side, ``N = L**3`` birds.
-        box: optional ``(L1, L2, L3)``; ``N = L1 L2 L3``.
-        J: alignment strength.
-        interaction: ``"metric"`` or ``"topological"``.
-        r_c: metric radius (1.2: 6 lattice neighbours).
-        n_c: topological neighbour count.
-        v0: nominal reference speed.
-        v0_spread: relative spread of per-bird reference speeds (heterogeneous flock).
-        T: effective temperature (noise variance ``2 T dt`` per component).
-        dt: time step of the physics.
-        init: ``"lattice"`` (the paper's start), ``"random"`` or ``"snapshot"``.
-        init_file: ``.npz`` for ``init="snapshot"``.
-        neighbours: ``"auto"`` or a :class:`~flockenv.sim.SimConfig` method; only
-            speed changes, trajectories are identical.
-        skin: Verlet skin.
-        max_speed_factor: a speed above this multiple of ``max(v0)`` terminates
-            the episode (numerical instability).
+        neighbours: also ``"auto"`` (the env picks the method); only speed changes,
+            trajectories are identical.
+        max_speed_factor: a speed above this multiple of ``max(v0)`` terminates the
+            episode (numerical instability).
 
     Episode, actions and observations:
 
@@ -115,22 +147,6 @@ class FlockEnvConfig:
         render_size: image side in pixels.
     """
 
-    # physics
-    L: int = 8
-    box: tuple[int, int, int] | None = None
-    J: float = 1.0
-    interaction: str = "metric"
-    r_c: float = 1.2
-    n_c: int = 6
-    v0: float = 1.0
-    v0_spread: float = 0.0
-    T: float = 0.01
-    dt: float = 0.01
-    init: str = "lattice"
-    init_file: str | None = None
-    neighbours: str = "auto"
-    skin: float = 0.4
-    max_speed_factor: float = 20.0
     # episode / spaces
     substeps: int = 1
     max_cycles: int = 1000
@@ -163,8 +179,8 @@ class FlockEnvConfig:
         if isinstance(self.features, str):
             raise ConfigError(f"features={self.features!r}: must be a list of feature names")
         object.__setattr__(self, "features", tuple(self.features))
-        if self.box is not None and not isinstance(self.box, tuple):
-            object.__setattr__(self, "box", tuple(self.box))
+        if hasattr(self.box, "__len__") and not isinstance(self.box, str | tuple | Mapping):
+            object.__setattr__(self, "box", tuple(self.box))  # a list; SimConfig checks it
         self._check()
 
     def _check(self) -> None:
@@ -217,8 +233,8 @@ class FlockEnvConfig:
             raise bad("warm_start_lam", "amplitude must be > 0")
         if self.render_mode not in RENDER_MODES:
             raise bad("render_mode", f"must be one of {RENDER_MODES}")
-        if self.neighbours not in ("auto", "verlet", "cells", "brute"):
-            raise bad("neighbours", "must be 'auto', 'verlet', 'cells' or 'brute'")
+        if self.neighbours not in NEIGHBOUR_CHOICES:
+            raise bad("neighbours", f"must be one of {NEIGHBOUR_CHOICES}")
         try:
             ObservationLayout.build(self.features, self.speed_obs_max, self.obs_dtype)
         except ValueError as exc:
@@ -240,8 +256,9 @@ class FlockEnvConfig:
 
     def sim_config(self) -> SimConfig:
         """The physics of the env: these fields with ``control="external"``."""
-        data = {k: getattr(self, k) for k in SIM_FIELDS}
-        data["neighbours"] = "verlet" if self.neighbours == "auto" else self.neighbours
+        data = {k: getattr(self, k) for k in PHYSICS_FIELDS}
+        if data["neighbours"] == "auto":
+            data["neighbours"] = "verlet"
         return SimConfig.from_dict({**data, "control": "external"})
 
     def warm_sim_config(self) -> SimConfig:
@@ -261,12 +278,12 @@ class FlockEnvConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> FlockEnvConfig:
         """Build from a mapping (YAML-like); unknown keys raise :class:`ConfigError`."""
         data = dict(data)
-        for key in ("box", "features"):
-            if data.get(key) is not None and not isinstance(data[key], str | tuple):
-                if not isinstance(data[key], Sequence):
-                    raise ConfigError(f"{key}={data[key]!r}: must be a list")
-                data[key] = tuple(data[key])
-        return dataclass_from_dict(cls, data)
+        feats = data.get("features")
+        if feats is not None and not isinstance(feats, str | tuple):
+            if not isinstance(feats, Sequence):
+                raise ConfigError(f"features={feats!r}: must be a list")
+            data["features"] = tuple(feats)
+        return dataclass_from_dict(cls, data)  # box: checked by SimConfig
 
     @classmethod
     def from_yaml(

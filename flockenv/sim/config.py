@@ -18,6 +18,10 @@ from typing import Any
 
 import numpy as np
 
+# The error type and the mapping -> dataclass helper live in the project's base layer
+# (standard library only), shared with the env and the scripts.
+from flockenv.config import ConfigError, dataclass_from_dict, load_yaml_mapping, parse_overrides
+
 CONTROLS = ("linear", "marginal", "quartic", "none", "external")
 INTERACTIONS = ("metric", "topological")
 INITS = ("lattice", "random", "snapshot")
@@ -25,10 +29,6 @@ NEIGHBOUR_METHODS = ("verlet", "cells", "brute")
 
 #: Integer codes of the speed-control laws used inside the kernels.
 CONTROL_CODE = {"none": 0, "linear": 1, "marginal": 2, "quartic": 3, "external": 4}
-
-
-class ConfigError(ValueError):
-    """An invalid simulation or environment parameter (the message names the field)."""
 
 
 @dataclass(frozen=True)
@@ -135,22 +135,52 @@ class SimConfig:
         def bad(name: str, msg: str) -> ConfigError:
             return ConfigError(f"{name}={getattr(self, name)!r}: {msg}")
 
-        for name in ("J", "r_c", "v0", "g", "lam", "T", "dt", "skin", "max_speed_factor"):
+        def integral(val: Any) -> bool:
+            """An integer-valued real number (``4`` or ``4.0``; not ``True``, ``"4"``, NaN)."""
+            return (
+                isinstance(val, int | float | np.integer | np.floating)
+                and not isinstance(val, bool)
+                and math.isfinite(val)
+                and int(val) == val
+            )
+
+        for name in (
+            "J",
+            "r_c",
+            "v0",
+            "v0_spread",
+            "g",
+            "lam",
+            "T",
+            "dt",
+            "skin",
+            "max_speed_factor",
+        ):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
                 raise bad(name, "must be a finite number")
+        # Types before values: a string or a list where a number belongs must raise
+        # ConfigError naming the field, not a bare ValueError/TypeError from int().
         if self.box is not None:
-            if len(self.box) != 3:
-                raise bad("box", "must have three sides (L1, L2, L3)")
-            sides = self.box
+            box = self.box
+            if isinstance(box, str | Mapping) or not hasattr(box, "__len__") or len(box) != 3:
+                raise bad("box", "must be a list of three sides (L1, L2, L3)")
+            if not all(integral(s) and s >= 2 for s in box):
+                raise bad("box", "sides must be integers >= 2 (density 1, lattice spacing 1)")
+            if self.L is not None and not integral(self.L):
+                raise bad("L", "must be an integer (it is ignored when box is given) or None")
+            sides = box
         else:
-            sides = (self.L, self.L, self.L)
-        for s in sides:
-            if isinstance(s, bool) or int(s) != s or s < 2:
-                raise bad(
-                    "box" if self.box is not None else "L",
-                    "box sides must be integers >= 2 (density 1, lattice spacing 1)",
+            if not integral(self.L) or self.L < 2:
+                hint = (
+                    "; use box=[L1, L2, L3] for an elongated box"
+                    if isinstance(self.L, list | tuple)
+                    else ""
                 )
+                raise bad(
+                    "L", f"cube side must be an integer >= 2 (density 1, lattice spacing 1){hint}"
+                )
+            sides = (self.L, self.L, self.L)
         if self.J < 0:
             raise bad("J", "alignment strength must be >= 0")
         if self.T < 0:
@@ -173,6 +203,10 @@ class SimConfig:
             raise bad("init", f"must be one of {INITS}")
         if self.neighbours not in NEIGHBOUR_METHODS:
             raise bad("neighbours", f"must be one of {NEIGHBOUR_METHODS}")
+        if self.init_file is not None and not (
+            isinstance(self.init_file, str) or hasattr(self.init_file, "__fspath__")
+        ):
+            raise bad("init_file", "must be a path to a .npz file or None")
         if self.init == "snapshot" and not self.init_file:
             raise bad("init_file", "init='snapshot' needs init_file=path/to/snapshot.npz")
         if self.r_c <= 0:
@@ -183,7 +217,7 @@ class SimConfig:
                 "r_c",
                 f"must be < L/2 = {half:g} (minimum image); enlarge the box or reduce r_c",
             )
-        if isinstance(self.n_c, bool) or int(self.n_c) != self.n_c or self.n_c < 1:
+        if not integral(self.n_c) or self.n_c < 1:
             raise bad("n_c", "must be a positive integer")
         if self.interaction == "topological" and self.n_c >= self.N:
             raise bad("n_c", f"must be < N = {self.N}")
@@ -253,110 +287,3 @@ class SimConfig:
     def replace(self, **changes: Any) -> SimConfig:
         """A validated copy with some fields changed."""
         return SimConfig.from_dict({**self.to_dict(), **changes})
-
-
-def field_names(cls: type = None) -> set[str]:  # type: ignore[assignment]
-    """Names of the fields of a config dataclass (default :class:`SimConfig`)."""
-    return {f.name for f in dataclasses.fields(cls or SimConfig)}
-
-
-def dataclass_from_dict(cls: type, data: Mapping[str, Any]) -> Any:
-    """Instantiate a frozen config dataclass from a mapping, rejecting unknown keys.
-
-    Floats written as YAML strings (``1e-3``) and ints given for float fields are
-    converted; everything else is passed as is and checked by the class.
-    """
-    known = field_names(cls)
-    extra = sorted(k for k in data if k not in known)
-    if extra:
-        raise ConfigError(f"unknown config key(s) {extra}; valid keys: {sorted(known)}")
-    kwargs = {
-        f.name: _coerce(f.name, data[f.name], f.default)
-        for f in dataclasses.fields(cls)
-        if f.name in data
-    }
-    return cls(**kwargs)
-
-
-def _coerce(name: str, value: Any, default: Any) -> Any:
-    """Accept YAML's spellings (``1e-3`` read as a string, ints for floats)."""
-    if isinstance(default, float) and isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError as exc:
-            raise ConfigError(f"{name}={value!r}: must be a number") from exc
-    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
-
-
-def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must contain a mapping.
-
-    Args:
-        path: file path.
-
-    Returns:
-        The mapping (empty for an empty file).
-    """
-    import yaml
-
-    with open(path) as fh:
-        data = yaml.safe_load(fh)
-    if data is None:
-        return {}
-    if not isinstance(data, Mapping):
-        raise ConfigError(
-            f"{path}: expected a YAML mapping of key: value, got {type(data).__name__}"
-        )
-    return dict(data)
-
-
-def parse_overrides(overrides: Sequence[str] | Mapping[str, Any]) -> dict[str, Any]:
-    """Parse ``key=value`` strings (values as YAML scalars) into a dict.
-
-    Args:
-        overrides: strings like ``"T=0.02"`` or ``"box=[32,8,8]"``, or a mapping.
-
-    Returns:
-        A dict of parsed values.
-    """
-    import yaml
-
-    if isinstance(overrides, Mapping):
-        return dict(overrides)
-    out: dict[str, Any] = {}
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"override {item!r}: expected key=value")
-        key, raw = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(raw)
-    return out
-
-
-def apply_overrides(
-    data: dict[str, Any], overrides: Sequence[str] | Mapping[str, Any]
-) -> dict[str, Any]:
-    """Apply ``key=value`` overrides to a config mapping in place; dotted keys reach sections.
-
-    ``"env.T=0.02"`` sets ``data["env"]["T"]`` (creating the section if missing).
-
-    Args:
-        data: the mapping read from YAML.
-        overrides: ``key=value`` strings (values parsed as YAML) or a mapping.
-
-    Returns:
-        ``data``.
-
-    Raises:
-        ConfigError: a malformed override, or a dotted key through a non-section value.
-    """
-    for key, value in parse_overrides(overrides).items():
-        parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {key}: {p!r} is not a section")
-        node[parts[-1]] = value
-    return data
