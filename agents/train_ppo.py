@@ -18,7 +18,8 @@ Config (YAML, rl-zoo style; every key below, unknown keys raise
     sizes: [4, 6, 8]         # training flocks: cubes L (N = L^3) or boxes [L1, L2, L3]
     env: {...}               # flock_v0 arguments shared by all flocks (configs/env)
     ppo: {...}               # stable_baselines3.PPO arguments (n_steps, batch_size, ...,
-                             # policy_kwargs: {net_arch: [64, 64], log_std_init: -3})
+                             # policy_kwargs: {net_arch: [64, 64], log_std_init: -3});
+                             # values checked by validate_ppo (PPO_VALUE_SPECS)
     action_scale: 1.0        # force = action_scale * action (agents see O(1) actions)
     actor_features: null     # optional: the features the actor sees (the critic sees all;
                              # agents.ctde.MaskedActorPolicy), e.g. all but the global ones
@@ -40,16 +41,40 @@ Outputs in ``output/``:
 * ``checkpoints/ckpt_<timesteps>.zip`` -- periodic checkpoints;
 * ``episodes.csv`` -- one row per finished training episode (flock size, per-bird
   return, ``s/v0``, ``Phi``, ``xi/L``, drift penalty);
-* ``tb/`` -- tensorboard scalars: SB3's ``train/*`` plus, per size ``N``,
-  ``size_N/return``, ``size_N/corr_term``, ``size_N/drift_penalty``,
-  ``size_N/s_over_v0``, ``size_N/polarization``, ``size_N/xi_over_L``.
+* ``tb/`` -- TensorBoard (``tensorboard --logdir OUTPUT/tb``): one SB3 logger per
+  process, so all checkpoint chunks of a run write one events file; a resumed run
+  adds a second file to the same folder (TensorBoard shows the folder as one run);
+  starting over deletes the folder. Every scalar is written at the agent-step of the
+  rollout it describes:
+
+  - ``train/loss``, ``train/policy_gradient_loss``, ``train/value_loss``,
+    ``train/entropy_loss``, ``train/approx_kl``, ``train/clip_fraction``,
+    ``train/clip_range``, ``train/explained_variance``, ``train/learning_rate``,
+    ``train/std`` (exploration std) -- the PPO update made on that rollout, every
+    rollout including the last of each chunk (``train/clip_range_vf`` too when
+    ``ppo.clip_range_vf`` is set);
+  - ``time/fps`` (agent-steps per second since the chunk started);
+  - ``rollout/ep_rew_mean``, ``rollout/ep_len_mean`` (SB3's ``VecMonitor``: per-bird
+    return and length over the last ``stats_window_size`` finished bird-episodes),
+    once an episode has ended;
+  - per flock size ``N``, over the episodes of that size that ended in the rollout:
+    ``size_N/return``, ``size_N/corr_term``, ``size_N/drift_penalty``,
+    ``size_N/s_over_v0``, ``size_N/polarization``, ``size_N/xi_over_L``.
 
 **Resume.** Rerunning the same command continues from the newest checkpoint
 (``--no-resume`` starts over; a changed config raises, naming the differing key).
 The flocks restart fresh episodes at the resume point, so a resumed run is not
 bitwise the uninterrupted one, but no finished work is lost: at most
 ``checkpoint_every`` agent-steps are redone. A run that has reached
-``total_timesteps`` returns at once.
+``total_timesteps`` returns at once; a folder without a checkpoint (or a run stopped
+before its first one) starts over whatever its ``run.json`` says.
+
+**Validation.** The config, every ``ppo:`` value included, is checked when it is
+loaded (:class:`TrainConfig`), before anything is written or trained: a bad value
+raises :class:`~flockenv.config.ConfigError` naming the key and the expected type
+(``ppo.n_steps='abc': must be an integer > 0``). Numbers written as strings
+(``"3e-4"``: YAML 1.1 reads ``3e-4`` as one) are converted, and ``run.json`` records
+the converted values.
 
 **Reproducibility.** Same config and seed give the same model (PPO and torch
 seeded, torch on one thread, the env's noise counter-based): tested.
@@ -74,6 +99,7 @@ import csv
 import inspect
 import json
 import math
+import shutil
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -109,6 +135,43 @@ PPO_DEFAULTS: dict[str, Any] = {
     "max_grad_norm": 0.5,
     "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -3.0},
 }
+#: The checks of the ``ppo:`` values (:func:`validate_ppo`): key -> (kind, condition).
+#: Kinds: ``int``, ``float``, ``bool``, ``mapping``, ``class``; a trailing ``?`` allows
+#: ``null``. Conditions: ``> x``, ``>= x``, ``(0, 1]``. A ``stable_baselines3.PPO``
+#: argument missing here is checked against the type of its signature default.
+PPO_VALUE_SPECS: dict[str, tuple[str, str]] = {
+    "learning_rate": ("float", "> 0"),
+    "n_steps": ("int", "> 0"),
+    "batch_size": ("int", "> 1"),  # SB3 asserts batch_size > 1
+    "n_epochs": ("int", "> 0"),
+    "gamma": ("float", "(0, 1]"),
+    "gae_lambda": ("float", "(0, 1]"),
+    "clip_range": ("float", "> 0"),
+    "clip_range_vf": ("float?", "> 0"),
+    "normalize_advantage": ("bool", ""),
+    "ent_coef": ("float", ">= 0"),
+    "vf_coef": ("float", ">= 0"),
+    "max_grad_norm": ("float", "> 0"),
+    "use_sde": ("bool", ""),
+    "sde_sample_freq": ("int", ">= -1"),
+    "rollout_buffer_class": ("class?", ""),
+    "rollout_buffer_kwargs": ("mapping?", ""),
+    "target_kl": ("float?", "> 0"),
+    "stats_window_size": ("int", "> 0"),
+    "policy_kwargs": ("mapping?", ""),
+}
+#: The checked ``ppo.policy_kwargs`` values (the others go to the policy unchanged).
+POLICY_KWARGS_SPECS: dict[str, tuple[str, str]] = {
+    "log_std_init": ("float", ""),
+    "ortho_init": ("bool", ""),
+    "full_std": ("bool", ""),
+    "use_expln": ("bool", ""),
+    "squash_output": ("bool", ""),
+    "share_features_extractor": ("bool", ""),
+    "normalize_images": ("bool", ""),
+    "features_extractor_kwargs": ("mapping?", ""),
+    "optimizer_kwargs": ("mapping?", ""),
+}
 #: PPO arguments the trainer sets itself.
 PPO_RESERVED = {
     "policy",
@@ -133,6 +196,166 @@ EPISODE_FIELDS = (
     "corr_term",
     "terminated",
 )
+
+
+_NOUNS = {
+    "int": "an integer",
+    "float": "a number",
+    "bool": "true or false",
+    "mapping": "a mapping",
+    "class": "a class (Python only, not YAML)",
+}
+
+
+def _describe(kind: str, cond: str) -> str:
+    noun = _NOUNS[kind.rstrip("?")]
+    text = f"{noun} in {cond}" if cond.startswith("(") else f"{noun} {cond}".rstrip()
+    return text + (" or null" if kind.endswith("?") else "")
+
+
+def _meets(x: float, cond: str) -> bool:
+    if not cond:
+        return True
+    if cond == "(0, 1]":
+        return 0 < x <= 1
+    op, bound = cond.split()
+    return x > float(bound) if op == ">" else x >= float(bound)
+
+
+def check_value(name: str, value: Any, kind: str, cond: str = "") -> Any:
+    """Validate and convert one config value.
+
+    Numbers may be written as strings (``"3e-4"``: YAML 1.1 reads ``3e-4`` as one);
+    an integer may be given as an integral float (``2.0e3``). Booleans are never
+    numbers.
+
+    Args:
+        name: the key, for the message (``ppo.n_steps``).
+        value: the value read from YAML or an override.
+        kind: ``int``, ``float``, ``bool``, ``mapping`` or ``class``; a trailing ``?``
+            also accepts ``None``.
+        cond: ``""``, ``"> x"``, ``">= x"`` or ``"(0, 1]"`` (numbers only).
+
+    Returns:
+        The converted value (``int``, finite ``float``, ``bool``, ``dict``, a class or
+        ``None``).
+
+    Raises:
+        ConfigError: ``"ppo.n_steps='abc': must be an integer > 0"``.
+    """
+    err = ConfigError(f"{name}={value!r}: must be {_describe(kind, cond)}")
+    base = kind.rstrip("?")
+    if value is None:
+        if kind.endswith("?"):
+            return None
+        raise err
+    if base == "bool":
+        if isinstance(value, bool | np.bool_):
+            return bool(value)
+        raise err
+    if base == "mapping":
+        if isinstance(value, Mapping):
+            return dict(value)
+        raise err
+    if base == "class":
+        if isinstance(value, type):
+            return value
+        raise err
+    if isinstance(value, bool | np.bool_):
+        raise err
+    if isinstance(value, str):
+        try:
+            x: float = float(value.strip())
+        except ValueError:
+            raise err from None
+    elif isinstance(value, int | float | np.integer | np.floating):
+        x = value
+    else:
+        raise err
+    if base == "int":
+        if isinstance(x, int | np.integer):
+            out: float = int(x)
+        elif math.isfinite(float(x)) and float(x).is_integer():
+            out = int(x)
+        else:
+            raise err
+    else:
+        out = float(x)
+        if not math.isfinite(out):
+            raise err
+    if not _meets(out, cond):
+        raise err
+    return out
+
+
+def _spec_from_default(default: Any) -> tuple[str, str] | None:
+    """The check of a PPO argument missing from :data:`PPO_VALUE_SPECS` (its default's type)."""
+    if isinstance(default, bool):
+        return ("bool", "")
+    if isinstance(default, int):
+        return ("int", "")
+    if isinstance(default, float):
+        return ("float", "")
+    return None
+
+
+def _layers(name: str, value: Any) -> list[int]:
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"{name}={value!r}: must be a list of integers > 0")
+    return [check_value(f"{name}[{i}]", v, "int", "> 0") for i, v in enumerate(value)]
+
+
+def _validate_policy_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for key, value in kwargs.items():
+        name = f"ppo.policy_kwargs.{key}"
+        if key == "net_arch":
+            if isinstance(value, Mapping):
+                extra = sorted(set(value) - {"pi", "vf"})
+                if extra:
+                    raise ConfigError(f"{name}: unknown key(s) {extra}; allowed ['pi', 'vf']")
+                value = {k: _layers(f"{name}.{k}", v) for k, v in value.items()}
+            else:
+                value = _layers(name, value)
+        elif key in POLICY_KWARGS_SPECS:
+            value = check_value(name, value, *POLICY_KWARGS_SPECS[key])
+        out[key] = value
+    return out
+
+
+def validate_ppo(ppo: Mapping[str, Any]) -> dict[str, Any]:
+    """Check and convert the ``ppo:`` section before anything is built, written or trained.
+
+    Each value is checked against :data:`PPO_VALUE_SPECS` (the documented keys),
+    else against the type of its ``stable_baselines3.PPO.__init__`` default; the
+    checked ``policy_kwargs`` values are ``net_arch`` (a list of integers > 0, or
+    ``{pi: [...], vf: [...]}``) and :data:`POLICY_KWARGS_SPECS`. Numbers written as
+    strings (``"3e-4"``) are converted. Keys are checked by :class:`TrainConfig`.
+
+    Args:
+        ppo: the ``ppo:`` section.
+
+    Returns:
+        A new dict of converted values (what ``run.json`` records and PPO receives).
+
+    Raises:
+        ConfigError: a bad value; the message names ``ppo.<key>`` and the expected
+            type, e.g. ``ppo.n_steps='abc': must be an integer > 0``.
+    """
+    import stable_baselines3
+
+    params = inspect.signature(stable_baselines3.PPO.__init__).parameters
+    out: dict[str, Any] = {}
+    for key, value in ppo.items():
+        spec = PPO_VALUE_SPECS.get(key)
+        if spec is None and key in params:
+            spec = _spec_from_default(params[key].default)
+        if spec is not None:
+            value = check_value(f"ppo.{key}", value, *spec)
+        if key == "policy_kwargs" and value is not None:
+            value = _validate_policy_kwargs(value)
+        out[key] = value
+    return out
 
 
 @dataclass(frozen=True)
@@ -174,6 +397,8 @@ class TrainConfig:
                 f"ppo: unknown or reserved key(s) {unknown}; allowed "
                 f"{sorted(allowed - PPO_RESERVED)} (seed/device/env are set by the trainer)"
             )
+        # Typed values (frozen dataclass: replace the section by its converted copy).
+        object.__setattr__(self, "ppo", validate_ppo(self.ppo))
         # Fails early, naming the field, on a bad env key or value.
         envs = self.env_configs()
         if self.actor_features is not None:
@@ -281,6 +506,16 @@ def _make_callback(vec: Any, out: Path, total: int, progress: bool):
             if new:
                 self.writer.writeheader()
 
+        def _flush_update(self) -> None:
+            # SB3 records train/* after its dump of an iteration and writes them with the
+            # next one; write them now, at the step of the rollout they were trained on,
+            # so the last update of every learn() chunk is not lost.
+            if self.logger.name_to_value:
+                self.logger.dump(self.model.num_timesteps)
+
+        def _on_rollout_start(self) -> None:
+            self._flush_update()
+
         def _on_step(self) -> bool:
             if self.bar is not None:
                 self.bar.update(self.model.num_timesteps - self.bar.n)
@@ -307,6 +542,7 @@ def _make_callback(vec: Any, out: Path, total: int, progress: bool):
                         self.logger.record(f"size_{n}/{key}", float(np.mean(vals)))
 
         def _on_training_end(self) -> None:
+            self._flush_update()
             if self.bar is not None:
                 self.bar.close()
             self.csv_file.close()
@@ -334,6 +570,15 @@ def _diff_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix.rstrip(".")]
 
 
+def _clear_run(out: Path) -> None:
+    """Delete a run's outputs (checkpoints, episodes, model, tensorboard events, run.json)."""
+    for _, p in _checkpoints(out):
+        p.unlink()
+    for name in ("episodes.csv", "model.zip", "run.json"):
+        (out / name).unlink(missing_ok=True)
+    shutil.rmtree(out / "tb", ignore_errors=True)
+
+
 def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     """The env arguments shared by the training flocks (all but the geometry)."""
     env = cfg.env_configs()[0].to_dict()
@@ -356,6 +601,7 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     """
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
     from flockenv.parallel import set_numba_threads
@@ -369,8 +615,12 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     total = int(cfg.total_timesteps)
     run_json = out / "run.json"
+    # cfg is validated (TrainConfig: every ppo value typed); run.json records these values.
     meta_cfg = cfg.to_dict()
-    if run_json.exists() and resume:
+    ckpts = _checkpoints(out) if resume else []
+    finished = (out / "model.zip").exists()
+    wall0 = 0.0
+    if resume and run_json.exists() and (ckpts or finished):
         old = json.loads(run_json.read_text())
         diff = [k for k in _diff_keys(old.get("config", {}), meta_cfg) if k not in ("output",)]
         diff = [k for k in diff if k != "total_timesteps"]
@@ -379,21 +629,22 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
                 f"{out}: holds a run with a different config (keys {diff}); use another "
                 "output, or --no-resume to start over"
             )
-        if old.get("timesteps_done", 0) >= total and (out / "model.zip").exists():
+        if old.get("timesteps_done", 0) >= total and finished:
             return out / "model.zip"
-    elif not resume:
-        for _, p in _checkpoints(out):
-            p.unlink()
-        for name in ("episodes.csv", "model.zip"):
-            (out / name).unlink(missing_ok=True)
+        if ckpts:
+            wall0 = float(old.get("wall_time", 0.0))
+    if not ckpts:
+        # Nothing to continue from (a new folder, --no-resume, or a run stopped before
+        # its first checkpoint): start over, so no stale output (or a stale run.json
+        # whose config differs) survives.
+        _clear_run(out)
 
     vec = FlockVecEnv(cfg.env_configs(), seed=int(cfg.seed))
     env = VecMonitor(ScaledActions(vec, cfg.action_scale) if cfg.action_scale != 1 else vec)
-    ckpts = _checkpoints(out) if resume else []
     t0 = time.perf_counter()
     if ckpts:
         steps0, path = ckpts[-1]
-        model = PPO.load(path, env=env, device="cpu", tensorboard_log=str(out / "tb"))
+        model = PPO.load(path, env=env, device="cpu")
         model.set_random_seed(int(cfg.seed) + steps0)
         print(f"resuming from {path} ({steps0} agent-steps)", file=sys.stderr)
     else:
@@ -413,14 +664,13 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
             env,
             seed=int(cfg.seed),
             device="cpu",
-            tensorboard_log=str(out / "tb"),
             verbose=0,
             **kwargs,
         )
+    # One logger for the whole run: every learn() chunk writes to the same events file
+    # (SB3 would otherwise configure a new logger, hence a new file, per learn call).
+    model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
     version = code_version()
-    wall0 = 0.0
-    if run_json.exists():
-        wall0 = float(json.loads(run_json.read_text()).get("wall_time", 0.0))
 
     def write_meta(done: int) -> None:
         meta = {
@@ -457,6 +707,8 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
             model.save(ckpt)
             write_meta(model.num_timesteps)
     finally:
+        model.logger.dump(model.num_timesteps)  # anything still pending (normally nothing)
+        model.logger.close()
         env.close()
     model.save(out / "model.zip")
     write_meta(model.num_timesteps)

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -123,3 +124,143 @@ def test_report_reads_run_json(tmp_path):
     (tmp_path / "run.json").write_text(json.dumps(meta))
     line = train_ppo.report(tmp_path / "model.zip")
     assert line == f"wrote {tmp_path / 'model.zip'} (1260 agent-steps, 12 s; sizes N = [27, 36])"
+
+
+# ------------------------------------------------ ppo values (newcomer's path, item 1)
+def test_ppo_numbers_are_typed_and_converted():
+    # YAML 1.1 reads 3e-4 as a string; as a string or a float it reaches PPO as a float.
+    for value in ("3e-4", 3e-4):
+        cfg = train_ppo.load_config(SMOKE, {"ppo.learning_rate": value})
+        assert cfg.ppo["learning_rate"] == 3e-4 and type(cfg.ppo["learning_rate"]) is float
+        assert cfg.ppo_kwargs["learning_rate"] == 3e-4
+    cfg = train_ppo.load_config(SMOKE, ["ppo.ent_coef=1e-3", "ppo.gamma=1", "ppo.n_epochs=2.0"])
+    assert cfg.ppo["ent_coef"] == 1e-3 and type(cfg.ppo["ent_coef"]) is float
+    assert cfg.ppo["gamma"] == 1.0 and type(cfg.ppo["gamma"]) is float
+    assert cfg.ppo["n_epochs"] == 2 and type(cfg.ppo["n_epochs"]) is int
+    cfg = train_ppo.load_config(
+        SMOKE,
+        {"ppo.target_kl": None, "ppo.clip_range_vf": "0.1", "ppo.policy_kwargs.log_std_init": "-1"},
+    )
+    assert cfg.ppo["target_kl"] is None and cfg.ppo["clip_range_vf"] == 0.1
+    assert cfg.ppo_kwargs["policy_kwargs"] == {"net_arch": [8], "log_std_init": -1.0}
+    assert cfg.to_dict()["ppo"]["clip_range_vf"] == 0.1  # what run.json records
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("ppo.n_steps=abc", "ppo.n_steps='abc': must be an integer > 0"),
+        ("ppo.n_steps=0", "ppo.n_steps=0: must be an integer > 0"),
+        ("ppo.n_steps=2.5", "ppo.n_steps=2.5: must be an integer > 0"),
+        ("ppo.batch_size=1", "ppo.batch_size=1: must be an integer > 1"),
+        ("ppo.learning_rate=fast", "ppo.learning_rate='fast': must be a number > 0"),
+        ("ppo.learning_rate=-1e-3", "ppo.learning_rate=.*: must be a number > 0"),
+        ("ppo.learning_rate=true", "ppo.learning_rate=True: must be a number > 0"),
+        ("ppo.gamma=0", "ppo.gamma=0: must be a number in \\(0, 1\\]"),
+        ("ppo.gae_lambda=1.5", "ppo.gae_lambda=1.5: must be a number in \\(0, 1\\]"),
+        ("ppo.clip_range=inf", "ppo.clip_range='inf': must be a number > 0"),
+        ("ppo.ent_coef=-0.1", "ppo.ent_coef=-0.1: must be a number >= 0"),
+        ("ppo.vf_coef=[1]", "ppo.vf_coef=\\[1\\]: must be a number >= 0"),
+        ("ppo.max_grad_norm=0", "ppo.max_grad_norm=0: must be a number > 0"),
+        ("ppo.target_kl=none", "ppo.target_kl='none': must be a number > 0 or null"),
+        ("ppo.normalize_advantage=1", "ppo.normalize_advantage=1: must be true or false"),
+        ("ppo.stats_window_size=x", "ppo.stats_window_size='x': must be an integer > 0"),
+        ("ppo.policy_kwargs=3", "ppo.policy_kwargs=3: must be a mapping or null"),
+        (
+            "ppo.policy_kwargs.net_arch=[8,a]",
+            "ppo.policy_kwargs.net_arch\\[1\\]='a': must be an integer > 0",
+        ),
+        (
+            "ppo.policy_kwargs.log_std_init=low",
+            "ppo.policy_kwargs.log_std_init='low': must be a number",
+        ),
+    ],
+)
+def test_bad_ppo_value_names_key_and_type(override, message):
+    with pytest.raises(ConfigError, match=f"^{message}$"):
+        train_ppo.load_config(SMOKE, [override])
+
+
+def test_bad_ppo_value_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "bad"
+    assert train_ppo.main([str(SMOKE), "ppo.n_steps=abc", "--out", str(out), "--quiet"]) == 2
+    assert "ppo.n_steps='abc': must be an integer > 0" in capsys.readouterr().err
+    assert not out.exists()  # nothing written before validation
+
+
+def test_string_ppo_values_train_and_corrected_rerun_is_not_refused(tmp_path):
+    # ent_coef as the string YAML 1.1 makes of 1e-3: used to fail inside PPO.train().
+    cfg = train_ppo.load_config(SMOKE, {"output": str(tmp_path / "s"), "ppo.ent_coef": "1e-3"})
+    path = train_ppo.train(cfg, progress=False)
+    meta = json.loads((path.parent / "run.json").read_text())
+    assert meta["config"]["ppo"]["ent_coef"] == 1e-3 and meta["ppo"]["ent_coef"] == 1e-3
+    # The same run spelt with a float: the same config, so a finished no-op.
+    mtime = path.stat().st_mtime_ns
+    fixed = train_ppo.load_config(SMOKE, {"output": str(tmp_path / "s"), "ppo.ent_coef": 1e-3})
+    assert train_ppo.train(fixed, progress=False) == path
+    assert path.stat().st_mtime_ns == mtime
+
+
+def test_run_without_checkpoint_starts_over_despite_stale_run_json(tmp_path):
+    # What a failed run left before validation existed: run.json with the string value,
+    # a partial episodes.csv, no checkpoint.
+    out = tmp_path / "stale"
+    out.mkdir()
+    stale = _cfg(tmp_path, "stale").to_dict()
+    stale["ppo"]["ent_coef"] = "1e-3"
+    (out / "run.json").write_text(json.dumps({"config": stale, "timesteps_done": 0}))
+    (out / "episodes.csv").write_text("timesteps,flock\n630,0\n")
+    cfg = _cfg(tmp_path, "stale", ["ppo.ent_coef=1e-3", "total_timesteps=600"])
+    train_ppo.train(cfg, progress=False)
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["config"]["ppo"]["ent_coef"] == 1e-3
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert rows and "N" in rows[0] and all(r["N"] in ("27", "36") for r in rows)
+
+
+# ------------------------------------------- tensorboard stream (newcomer's path, item 2)
+def _promised_scalars(sizes):
+    """The tensorboard tags the module docstring promises (``size_N`` for each size)."""
+    doc = train_ppo.__doc__
+    section = doc[doc.index("* ``tb/``") : doc.index("**Resume.**")]
+    tags = set(re.findall(r"``((?:train|time|rollout|size_N)/\w+)``", section))
+    tags.discard("train/clip_range_vf")  # only with ppo.clip_range_vf
+    return {t for t in tags if not t.startswith("size_N/")} | {
+        t.replace("size_N", f"size_{n}") for t in tags if t.startswith("size_N/") for n in sizes
+    }
+
+
+def _scalars(folder):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    steps: dict[str, list[int]] = {}
+    for path in sorted(Path(folder).glob("events.out.tfevents*")):
+        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            steps.setdefault(tag, []).extend(e.step for e in acc.Scalars(tag))
+    return steps
+
+
+def test_tensorboard_one_events_file_with_every_promised_scalar(tmp_path):
+    path = train_ppo.train(_cfg(tmp_path, "tb"), progress=False)  # 2 chunks of 630
+    assert len(list((path.parent / "checkpoints").glob("ckpt_*.zip"))) == 2
+    files = list((path.parent / "tb").rglob("*"))
+    assert len(files) == 1 and files[0].name.startswith("events.out.tfevents"), files
+    steps = _scalars(path.parent / "tb")
+    promised = _promised_scalars([27, 36])
+    assert {"train/value_loss", "size_27/return", "rollout/ep_rew_mean"} <= promised
+    assert set(steps) == promised  # exactly what the docstring promises
+    # train/* of the last update of every chunk is there, once, at its rollout's step.
+    for tag in promised:
+        assert steps[tag] == [630, 1260], tag
+
+
+def test_resumed_run_appends_to_the_same_tensorboard_folder(tmp_path):
+    train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False)
+    train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=1260"]), progress=False)
+    tb = tmp_path / "rs" / "tb"
+    assert all(p.is_file() for p in tb.iterdir()) and len(list(tb.iterdir())) == 2
+    assert _scalars(tb)["train/loss"] == [630, 1260]
+    train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False, resume=False)
+    assert len(list(tb.iterdir())) == 1 and _scalars(tb)["train/loss"] == [630]
