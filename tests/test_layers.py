@@ -6,6 +6,7 @@ no cycle. Parsed statically, so nothing is imported.
 """
 
 import ast
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,8 +110,8 @@ def test_the_import_graph_has_no_cycle():
     assert cycles == []
 
 
-def test_the_core_imports_only_numpy_numba_and_the_base_layer():
-    allowed = {"numpy", "numba", "__future__", "dataclasses", "math", "typing", "collections"}
+def test_the_core_imports_only_the_standard_library_numpy_numba_and_the_base_layer():
+    allowed = {"numpy", "numba"} | set(sys.stdlib_module_names)
     bad = []
     for path in (ROOT / "flockenv" / "sim").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
@@ -124,9 +125,7 @@ def test_the_core_imports_only_numpy_numba_and_the_base_layer():
                 if top == "flockenv":
                     if _layer(name)[0] not in ("sim", "base"):
                         bad.append(f"{path.name}: {name}")
-                elif top not in allowed and top not in _STDLIB:
+                elif top not in allowed:
                     bad.append(f"{path.name}: {name}")
     assert bad == []
 
-
-_STDLIB = {"os", "sys", "pathlib", "warnings", "functools", "itertools", "hashlib", "enum"}
