@@ -11,14 +11,36 @@ way:
   string).
 * :func:`load_yaml_mapping`, :func:`parse_overrides`, :func:`apply_overrides` -- YAML
   files and the command lines' ``key=value`` overrides (dotted keys reach sections).
+* :func:`yaml_load` -- the one YAML reader behind both: PyYAML's safe loader plus YAML
+  1.2's spellings of floats (``1e-3``, ``1E5``, ``+2e3``, ``.5``), which PyYAML (YAML 1.1)
+  reads as strings. They become floats wherever they appear (top level, sections, lists);
+  quoted values (``"1e-3"``) stay strings. Malformed YAML raises :class:`ConfigError`
+  with a one-line message naming the file (or the override) and the line.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
+
+#: YAML 1.2 (core schema) floats, plus YAML 1.1's sexagesimal and special values: a
+#: mantissa with a dot or an exponent (``1e-3``, ``1E5``, ``+2e3``, ``.5``, ``5.``,
+#: ``1_000.5``), ``.inf`` and ``.nan``. Integers (no dot, no exponent) do not match.
+_FLOAT_RE = re.compile(
+    r"""^(?:
+        [-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+      | [-+]?(?:[0-9][0-9_]*)[eE][-+]?[0-9]+
+      | [-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+      | [-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*
+      | [-+]?\.(?:inf|Inf|INF)
+      | \.(?:nan|NaN|NAN)
+    )$""",
+    re.VERBOSE,
+)
 
 
 class ConfigError(ValueError):
@@ -64,8 +86,54 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
     return value
 
 
+@lru_cache(maxsize=1)
+def _loader() -> type:
+    """PyYAML's ``SafeLoader`` with YAML 1.2 floats (built once, on first use)."""
+    import yaml
+
+    class FlockenvLoader(yaml.SafeLoader):
+        """``yaml.SafeLoader`` that also reads ``1e-3``, ``1E5``, ``+2e3``, ``.5`` as floats."""
+
+    # add_implicit_resolver copies the inherited table first: SafeLoader is unchanged.
+    # Appended after the int resolver, so plain integers stay ints.
+    FlockenvLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789.")
+    )
+    return FlockenvLoader
+
+
+def _yaml_error_line(exc: Exception) -> str:
+    """One line from a PyYAML error: its problem and where (line, column)."""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+    context = getattr(exc, "context", None)
+    return f"{context + ': ' if context else ''}{problem}{where}"
+
+
+def yaml_load(text: str | Any, source: str = "<string>") -> Any:
+    """Parse YAML text (or an open file) with YAML 1.2 floats (module docstring).
+
+    Args:
+        text: YAML text or a readable stream.
+        source: what the text is, for error messages (a file path, an override).
+
+    Returns:
+        The parsed data (``None`` for empty text).
+
+    Raises:
+        ConfigError: malformed YAML (one line: ``source``, the problem, line and column).
+    """
+    import yaml
+
+    try:
+        return yaml.load(text, Loader=_loader())  # a SafeLoader subclass: safe
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: malformed YAML: {_yaml_error_line(exc)}") from exc
+
+
 def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must contain a mapping.
+    """Read a YAML file that must contain a mapping (numbers as in YAML 1.2: :func:`yaml_load`).
 
     Args:
         path: file path.
@@ -74,12 +142,11 @@ def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
         The mapping (empty for an empty file).
 
     Raises:
-        ConfigError: the file does not hold a mapping.
+        ConfigError: the file does not hold a mapping, or is not valid YAML.
+        FileNotFoundError: no such file (``OSError`` for other read errors).
     """
-    import yaml
-
     with open(path) as fh:
-        data = yaml.safe_load(fh)
+        data = yaml_load(fh, source=str(path))
     if data is None:
         return {}
     if not isinstance(data, Mapping):
@@ -90,7 +157,9 @@ def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
 
 
 def parse_overrides(overrides: Sequence[str] | Mapping[str, Any]) -> dict[str, Any]:
-    """Parse ``key=value`` strings (values as YAML scalars) into a dict.
+    """Parse ``key=value`` strings (values as YAML, floats as in YAML 1.2) into a dict.
+
+    ``lr=3e-4`` gives the float ``0.0003``, ``name="1e-3"`` the string ``"1e-3"``.
 
     Args:
         overrides: strings like ``"T=0.02"`` or ``"box=[32,8,8]"``, or a mapping.
@@ -99,10 +168,8 @@ def parse_overrides(overrides: Sequence[str] | Mapping[str, Any]) -> dict[str, A
         A dict of parsed values.
 
     Raises:
-        ConfigError: an item without ``=``.
+        ConfigError: an item without ``=`` or with a malformed YAML value.
     """
-    import yaml
-
     if isinstance(overrides, Mapping):
         return dict(overrides)
     out: dict[str, Any] = {}
@@ -110,7 +177,7 @@ def parse_overrides(overrides: Sequence[str] | Mapping[str, Any]) -> dict[str, A
         if "=" not in item:
             raise ConfigError(f"override {item!r}: expected key=value")
         key, raw = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(raw)
+        out[key.strip()] = yaml_load(raw, source=f"override {item!r}")
     return out
 
 
@@ -149,4 +216,5 @@ __all__ = [
     "field_names",
     "load_yaml_mapping",
     "parse_overrides",
+    "yaml_load",
 ]

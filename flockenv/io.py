@@ -6,6 +6,10 @@
 * :func:`savez_atomic` -- the same for ``numpy.savez`` archives.
 * :func:`json_safe` -- a plain-JSON copy of nested results (numpy scalars and arrays to
   Python, NaN/inf to ``None``), for strict ``json.dumps(..., allow_nan=False)``.
+* :func:`check_writable_file`, :func:`check_writable_dir`, :func:`check_readable_file` --
+  refuse an output (or input) path before any computation, with a
+  :class:`~flockenv.config.ConfigError` that names the path and what it is for.
+* :func:`progress_enabled` -- whether a progress bar should be drawn (not into logs).
 """
 
 from __future__ import annotations
@@ -13,11 +17,14 @@ from __future__ import annotations
 import math
 import os
 import secrets
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from flockenv.config import ConfigError
 
 
 def _temp_beside(path: Path, suffix: str) -> str:
@@ -104,4 +111,136 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
-__all__ = ["json_safe", "savez_atomic", "write_atomic"]
+def _nearest_existing(path: Path) -> Path:
+    """``path`` itself if it exists, else its closest existing ancestor."""
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_creatable(path: Path, what: str) -> None:
+    """The folders above ``path`` exist or can be created, and the last one is writable."""
+    anchor = _nearest_existing(path.parent)
+    if not anchor.is_dir():
+        raise ConfigError(
+            f"{what}: cannot create {path}: {anchor} is a file, not a folder; choose another path"
+        )
+    if not os.access(anchor, os.W_OK | os.X_OK):
+        raise ConfigError(
+            f"{what}: cannot write {path}: folder {anchor} is not writable; choose another path"
+        )
+
+
+def check_writable_file(path: str | Path, what: str) -> Path:
+    """Check, before any computation, that a file can be written at ``path``.
+
+    The path must not be an existing folder, and its nearest existing parent must be a
+    writable folder (missing folders in between are created by the writers). Nothing
+    is created.
+
+    Args:
+        path: the output file.
+        what: what it is for, in the message (``"run.output"``, ``"--out (the report)"``).
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        ConfigError: the message names ``what``, the path and the problem.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{what}: {path} is a folder; give the path of a file")
+    _check_creatable(path, what)
+    return path
+
+
+def check_writable_dir(path: str | Path, what: str) -> Path:
+    """Check, before any computation, that files can be written in the folder ``path``.
+
+    The path must not be an existing file; it must be a writable folder, or its nearest
+    existing parent must be one (it can then be created). Nothing is created.
+
+    Args:
+        path: the output folder.
+        what: what it is for, in the message (``"--out (figures and tables)"``).
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        ConfigError: the message names ``what``, the path and the problem.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what}: {path} is a file; give the path of a folder")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise ConfigError(f"{what}: folder {path} is not writable; choose another path")
+        return path
+    _check_creatable(path, what)
+    return path
+
+
+def check_readable_file(path: str | Path, what: str) -> Path:
+    """Check that an input file exists, is a file and can be read.
+
+    Args:
+        path: the input file.
+        what: what it is for, in the message (``"sim.init_file"``).
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        ConfigError: the message names ``what``, the path and the problem.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{what}: {path} does not exist")
+    if path.is_dir():
+        raise ConfigError(f"{what}: {path} is a folder; give the path of a file")
+    if not os.access(path, os.R_OK):
+        raise ConfigError(f"{what}: {path} is not readable")
+    return path
+
+
+def progress_enabled(requested: bool) -> bool:
+    """Whether to draw a progress bar that was ``requested`` (e.g. ``not --quiet``).
+
+    Bars are drawn only where someone watches them: when stderr is a terminal (or in
+    a Jupyter kernel). Redirected to a file or a pipe, a bar writes a carriage-return
+    line per update (a log of tens of KB), so it is off there unless the environment
+    variable ``FLOCKENV_PROGRESS=1`` forces it on; ``FLOCKENV_PROGRESS=0`` turns every
+    bar off.
+
+    Args:
+        requested: the caller's wish (``False`` always gives ``False``).
+
+    Returns:
+        ``True`` to draw the bar.
+    """
+    if not requested:
+        return False
+    forced = os.environ.get("FLOCKENV_PROGRESS", "").strip()
+    if forced in ("0", "1"):
+        return forced == "1"
+    if "ipykernel" in sys.modules:
+        return True
+    stream = sys.stderr
+    try:
+        return bool(stream is not None and stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
+
+
+__all__ = [
+    "check_readable_file",
+    "check_writable_dir",
+    "check_writable_file",
+    "json_safe",
+    "progress_enabled",
+    "savez_atomic",
+    "write_atomic",
+]

@@ -307,7 +307,8 @@ def run_jobs(
         jobs: picklable jobs.
         workers: processes; 1 runs in this process unless ``in_process=False``.
         threads: numba threads per process.
-        progress: a tqdm bar on stderr (one tick per job).
+        progress: a tqdm bar on stderr (one tick per job), drawn only when stderr is a
+            terminal or ``FLOCKENV_PROGRESS=1`` (:func:`flockenv.io.progress_enabled`).
         desc: the bar's label.
         initializer, initargs: extra per-process setup (:class:`JobPool`).
         on_result: called in this process as ``on_result(index, result)`` when each job
@@ -320,9 +321,17 @@ def run_jobs(
     """
     from tqdm import tqdm
 
+    from flockenv.io import progress_enabled
+
     jobs = list(jobs)
     results: list[Any] = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress, file=sys.stderr)
+    bar = tqdm(
+        total=len(jobs),
+        desc=desc,
+        unit="job",
+        disable=not progress_enabled(progress),
+        file=sys.stderr,
+    )
     try:
         with JobPool(workers, threads, initializer, initargs, in_process=in_process) as pool:
             for i, res in pool.imap(fn, jobs):

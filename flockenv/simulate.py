@@ -13,7 +13,11 @@ Overrides are ``key=value`` strings; a bare key goes to ``sim`` if it is a
 :class:`~flockenv.sim.SimConfig` field, else to ``run``; ``sim.T=0.02`` and
 ``run.steps=100`` are explicit.
 
-Output: one ``.npz`` file (``RunConfig.output``) that describes itself. Its
+Output: one ``.npz`` file (``RunConfig.output``) that describes itself. Without a
+``run.output`` (nor ``--out``), :func:`load_run_configs` names it after the config:
+``runs/default.npz`` for exactly the embedded default run (:data:`DEFAULT_CONFIG`, what
+``make demo`` runs), ``runs/<12 hex digits of the SHA-256 of the sim+run config>.npz``
+for any other (:func:`default_output`), so runs of different configs never collide. Its
 ``meta`` entry is a JSON string with the format name, both configs, the code
 version (package version and git commit) and a description with units of every
 array; the arrays are the time series sampled every ``sample_every`` steps
@@ -32,19 +36,21 @@ the arithmetic. A finished output is never recomputed unless ``overwrite``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import signal
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flockenv.config import ConfigError, dataclass_from_dict, field_names, load_yaml_mapping
-from flockenv.io import savez_atomic
+from flockenv.io import check_readable_file, check_writable_file, progress_enabled, savez_atomic
 from flockenv.observables.correlation import SpeedCorrelation
 from flockenv.observables.order import neighbour_count_distribution, polarization
 from flockenv.provenance import code_version
@@ -83,11 +89,16 @@ _CORR = ("corr_t", "corr_C", "corr_n", "speed_hist")
 #: rewiring of n_ij) move a times slower; v0 = 0.1, T = 5e-4 has the statistics of
 #: v0 = 1, T = 0.05 (polarization 0.987) but keeps the neighbour count at 6.0-6.3
 #: over 200 time units instead of letting it drift from 6 to 13 (README,
-#: "Neighbour-count drift"). Mirrored by ``configs/sim/default.yaml``.
+#: "Neighbour-count drift"). Mirrored by ``configs/sim/default.yaml``. It names no
+#: ``run.output``: exactly this run writes :data:`DEFAULT_OUTPUT`, any variation of it
+#: (``flockenv simulate L=5``) a file named after its config (:func:`default_output`).
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "sim": {"L": 16, "control": "marginal", "lam": 1.0, "v0": 0.1, "T": 5.0e-4, "dt": 0.01},
-    "run": {"seed": 0, "steps": 20000, "thermalize": 2000, "output": "runs/default.npz"},
+    "run": {"seed": 0, "steps": 20000, "thermalize": 2000},
 }
+
+#: Output of the embedded default run (``make demo``; the README names it).
+DEFAULT_OUTPUT = "runs/default.npz"
 
 
 @dataclass(frozen=True)
@@ -111,7 +122,10 @@ class RunConfig:
         speed_bins: number of bins of the speed histograms on ``[0, speed_max] * v0``.
         speed_max: upper edge of the speed histograms in units of ``v0``.
         max_neighbours: last bin of the neighbour-count distribution.
-        output: output ``.npz`` path.
+        output: output ``.npz`` path. :func:`load_run_configs` replaces a missing one by
+            :func:`default_output` (``runs/default.npz`` only for the embedded default
+            run, ``runs/<config hash>.npz`` otherwise); the field's own default is
+            ``runs/default.npz``.
     """
 
     seed: int = 0
@@ -126,7 +140,7 @@ class RunConfig:
     speed_bins: int = 200
     speed_max: float = 2.5
     max_neighbours: int = 40
-    output: str = "runs/default.npz"
+    output: str = DEFAULT_OUTPUT
 
     def __post_init__(self) -> None:
         def bad(name: str, msg: str) -> ConfigError:
@@ -173,12 +187,20 @@ def load_run_configs(
 ) -> tuple[SimConfig, RunConfig]:
     """Read a run YAML (``sim:`` and ``run:`` sections) and apply overrides.
 
+    Without ``run.output``, the output is :func:`default_output` of the configs:
+    ``runs/default.npz`` for exactly the embedded default run, ``runs/<hash>.npz`` else.
+
     Args:
         path: YAML file, or ``None`` for the embedded default run :data:`DEFAULT_CONFIG`.
         overrides: ``key=value`` strings or a mapping (keys as described in the module doc).
 
     Returns:
         ``(sim_config, run_config)``, both validated.
+
+    Raises:
+        ConfigError: an invalid value, an unknown key or section, a section that is not
+            a mapping, or malformed YAML.
+        FileNotFoundError: ``path`` does not exist.
     """
     from flockenv.config import parse_overrides
 
@@ -186,9 +208,16 @@ def load_run_configs(
         data: dict[str, Any] = {k: dict(v) for k, v in DEFAULT_CONFIG.items()}
     else:
         data = load_yaml_mapping(path)
+    where = path if path is not None else "default config"
     extra = sorted(set(data) - {"sim", "run"})
     if extra:
-        raise ConfigError(f"{path}: unknown section(s) {extra}; expected 'sim' and 'run'")
+        raise ConfigError(f"{where}: unknown section(s) {extra}; expected 'sim' and 'run'")
+    for section in ("sim", "run"):
+        if data.get(section) is not None and not isinstance(data[section], Mapping):
+            raise ConfigError(
+                f"{where}: section {section!r} must be a mapping of key: value, "
+                f"got {type(data[section]).__name__} {data[section]!r}"
+            )
     sim = dict(data.get("sim") or {})
     run = dict(data.get("run") or {})
     sim_keys, run_keys = field_names(SimConfig), field_names(RunConfig)
@@ -206,7 +235,31 @@ def load_run_configs(
                 f"override {key!r}: not a sim key {sorted(sim_keys)} "
                 f"nor a run key {sorted(run_keys)}"
             )
-    return SimConfig.from_dict(sim), dataclass_from_dict(RunConfig, run)
+    sim_cfg, run_cfg = SimConfig.from_dict(sim), dataclass_from_dict(RunConfig, run)
+    if "output" not in run:
+        run_cfg = replace(run_cfg, output=default_output(sim_cfg, run_cfg))
+    return sim_cfg, run_cfg
+
+
+@lru_cache(maxsize=1)
+def _default_identity() -> str:
+    d = DEFAULT_CONFIG
+    return _identity(SimConfig.from_dict(dict(d["sim"])), dataclass_from_dict(RunConfig, d["run"]))
+
+
+def default_output(sim_cfg: SimConfig, run_cfg: RunConfig) -> str:
+    """The output path of a run that names none, derived from its configs.
+
+    Returns:
+        :data:`DEFAULT_OUTPUT` (``runs/default.npz``) if the configs are exactly those of
+        the embedded default run :data:`DEFAULT_CONFIG`, else ``runs/<h>.npz`` with
+        ``<h>`` the first 12 hex digits of the SHA-256 of the sim and run configs
+        (``run.output`` excluded): one file per config, stable across sessions.
+    """
+    ident = _identity(sim_cfg, run_cfg)
+    if ident == _default_identity():
+        return DEFAULT_OUTPUT
+    return f"runs/{hashlib.sha256(ident.encode()).hexdigest()[:12]}.npz"
 
 
 def checkpoint_path(output: str | Path) -> Path:
@@ -314,6 +367,9 @@ class _StopFlag:
             signal.signal(sig, old)
 
 
+_OUTPUT_WHAT = "run.output (the simulation result)"
+
+
 class RunInterrupted(RuntimeError):
     """The run was stopped by a signal after writing a checkpoint; rerun to resume."""
 
@@ -331,7 +387,8 @@ def simulate(
     Args:
         sim_cfg: physics parameters.
         run_cfg: run length, sampling and output path.
-        progress: show a tqdm progress bar.
+        progress: show a tqdm progress bar (only when stderr is a terminal, or with
+            ``FLOCKENV_PROGRESS=1``: :func:`flockenv.io.progress_enabled`).
         resume: continue from ``<output>.ckpt.npz`` if it exists (its configs must match).
         overwrite: recompute even if the output exists (and ignore checkpoints).
 
@@ -339,12 +396,17 @@ def simulate(
         Path of the output file.
 
     Raises:
-        ConfigError: a checkpoint or output exists for different parameters.
+        ConfigError: a checkpoint or output exists for different parameters; or,
+            before any step, the output cannot be written (a folder at its path, a
+            file where a folder is needed, an unwritable folder) or ``init_file`` is
+            missing.
         RunInterrupted: SIGINT/SIGTERM arrived; a checkpoint was written first.
     """
     out = Path(run_cfg.output)
     ckpt = checkpoint_path(out)
     ident = _identity(sim_cfg, run_cfg)
+    if out.is_dir():  # not an output to skip: the message of check_writable_file
+        check_writable_file(out, _OUTPUT_WHAT)
     if out.exists() and not overwrite:
         meta = read_meta(out)
         if meta.get("identity") != ident:
@@ -353,6 +415,8 @@ def simulate(
                 "run.output or pass overwrite (--overwrite)"
             )
         return out
+    # Found now, not after hours of computing (the checkpoints go beside the output).
+    check_writable_file(out, _OUTPUT_WHAT)
     total = run_cfg.thermalize + run_cfg.steps
     sim: Simulation
     rec: _Recorder
@@ -368,6 +432,8 @@ def simulate(
             rec = _Recorder(sim, run_cfg)
             rec.load(data)
     else:
+        if sim_cfg.init == "snapshot" and sim_cfg.init_file:
+            check_readable_file(sim_cfg.init_file, "sim.init_file (the initial snapshot)")
         sim = Simulation(sim_cfg, seed=run_cfg.seed)
         rec = _Recorder(sim, run_cfg)
     base_meta = {
@@ -389,7 +455,7 @@ def simulate(
     bar = tqdm(
         total=total,
         initial=sim.step_count,
-        disable=not progress,
+        disable=not progress_enabled(progress),
         unit="step",
         desc=out.stem,
         dynamic_ncols=True,

@@ -16,4 +16,6 @@ run:
   seed: 0
   steps: 20000       # 200 time units of production
   thermalize: 2000
-  output: runs/default.npz
+  # No output key: exactly this run writes runs/default.npz, a variation of it
+  # (`flockenv simulate configs/sim/default.yaml L=8`) runs/<hash of its config>.npz.
+  # Set run.output (or --out) to choose the file.

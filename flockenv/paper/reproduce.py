@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from flockenv.io import json_safe, write_atomic
+from flockenv.io import check_writable_dir, json_safe, write_atomic
 
 SCALES = ("quick", "medium", "paper")
 FIGURES = ("fig3", "fig4", "all")
@@ -138,7 +138,13 @@ def analyse(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``flockenv reproduce``; returns 0 on success, 1 if runs failed."""
+    """Entry point of ``flockenv reproduce``.
+
+    Returns:
+        0 on success, 1 if runs failed (or none finished), 2 on bad input: a bad config,
+        an output folder or store that cannot be written (checked before the sweep
+        runs), or ``--no-run`` on a store without a finished run.
+    """
     p = argparse.ArgumentParser(
         prog="flockenv reproduce",
         description=__doc__,
@@ -153,18 +159,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--address", help="Ray cluster address (ray backend)")
     p.add_argument("--threads-per-worker", type=int, default=1)
-    p.add_argument("--no-run", action="store_true", help="analyse the store as it is")
+    p.add_argument(
+        "--no-run", action="store_true", help="analyse the store as it is (no run is started)"
+    )
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
     from flockenv.config import ConfigError
     from flockenv.sweep import load_sweep, run_sweep
+    from flockenv.sweep.store import Store
 
     cfg = Path(args.config) if args.config else default_config(args.scale)
     try:
         spec = load_sweep(cfg, store=args.store)
+        out = Path(args.out) if args.out else spec.store / "figures"
+        # Before any run: where the results and the figures go.
+        if not args.no_run:
+            check_writable_dir(spec.store, "the sweep store (store: / --store)")
+        check_writable_dir(out, "--out (figures, tables and claims)")
     except (ConfigError, OSError) as exc:
         print(f"flockenv reproduce: configuration error: {exc}", file=sys.stderr)
+        return 2
+    if args.no_run and not Store(spec.store).entries():
+        print(
+            f"flockenv reproduce: store {spec.store} holds no finished run; drop --no-run "
+            "to run the sweep first",
+            file=sys.stderr,
+        )
         return 2
     cost = projected_cost(spec)
     print(
@@ -194,7 +215,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"marginal λ={spec.analysis.get('lam', 0.1):g}"
     )
     figures = ("fig3", "fig4") if args.figure == "all" else (args.figure,)
-    out = Path(args.out) if args.out else spec.store / "figures"
+    if not Store(spec.store).entries():  # every run failed: nothing to analyse
+        print(f"flockenv reproduce: store {spec.store} holds no finished run", file=sys.stderr)
+        return 1
     claims = analyse(spec.store, out, spec.analysis, figures, title)
     print((out / "claims.md").read_text())
     return rc if claims else 1

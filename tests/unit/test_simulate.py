@@ -163,3 +163,28 @@ def test_default_yaml_equals_embedded_defaults():
     sim_cfg, run_cfg = load_run_configs(None)
     assert sim_cfg.T / sim_cfg.v0**2 == pytest.approx(SimConfig().T / SimConfig().v0 ** 2)
     assert run_cfg.steps == RunConfig().steps
+
+
+def test_unwritable_output_raises_before_any_step(tmp_path, monkeypatch):
+    import flockenv.simulate as simulate_module
+
+    def no_sim(*a, **k):
+        raise AssertionError("computed before checking the output")
+
+    monkeypatch.setattr(simulate_module, "Simulation", no_sim)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    sim_cfg, run_cfg = load_run_configs(write_cfg(tmp_path), [f"run.output={blocker / 'o.npz'}"])
+    with pytest.raises(ConfigError, match="run.output.*not a folder"):
+        simulate(sim_cfg, run_cfg, progress=False)
+    (tmp_path / "dir.npz").mkdir()
+    sim_cfg, run_cfg = load_run_configs(write_cfg(tmp_path), [f"run.output={tmp_path / 'dir.npz'}"])
+    with pytest.raises(ConfigError, match="run.output.*is a folder"):
+        simulate(sim_cfg, run_cfg, progress=False)
+
+
+def test_output_without_run_output_is_named_after_the_config(tmp_path):
+    assert load_run_configs(None)[1].output == "runs/default.npz"
+    a = load_run_configs(write_cfg(tmp_path))[1].output
+    b = load_run_configs(write_cfg(tmp_path), ["T=0.2"])[1].output
+    assert a != b and a.startswith("runs/") and a != "runs/default.npz"
