@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from flockenv.config import ConfigError, dataclass_from_dict, load_yaml_mapping, parse_overrides
-from flockenv.io import json_safe, write_atomic
+from flockenv.io import check_writable_dir, json_safe, write_atomic
 from flockenv.provenance import code_version
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -226,6 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         cfg = load_config(args.config, args.overrides)
+        check_writable_dir(cfg.output, "output (the experiment folder)")
         path = run(cfg, stages, quiet=args.quiet)
     except ConfigError as exc:
         print(f"flockenv experiment: configuration error: {exc}", file=sys.stderr)

@@ -62,7 +62,7 @@ from agents.search_report import (
     write_summary,
 )
 from flockenv.config import ConfigError
-from flockenv.io import write_atomic
+from flockenv.io import progress_enabled, write_atomic
 from flockenv.provenance import code_id
 
 CHECKPOINT_FORMAT = 1
@@ -321,7 +321,7 @@ def run_search(cfg: SearchConfig, progress: bool = True, restart: bool = False) 
             initial=min(state["generation"], cfg.cma.generations),
             desc="search-law",
             unit="gen",
-            disable=not progress,
+            disable=not progress_enabled(progress),
             file=sys.stderr,
         )
         try:

@@ -119,6 +119,7 @@ from agents.search_config import (
 from agents.search_eval import Evaluator, evaluate_candidates, law_policy
 from agents.search_report import HISTORY_FIELDS, OUTPUT_FILES, format_report
 from flockenv.config import ConfigError
+from flockenv.io import check_writable_dir
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -153,6 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.workers is not None:
             overrides.append(f"workers={args.workers}")
         cfg = load_config(args.config, overrides)
+        check_writable_dir(cfg.output, "output (the search folder)")
         summary = run_search(cfg, progress=not args.quiet, restart=args.restart)
     except (ConfigError, OSError) as exc:
         print(f"flockenv search-law: configuration error: {exc}", file=sys.stderr)

@@ -116,7 +116,7 @@ from flockenv.config import (
     load_yaml_mapping,
 )
 from flockenv.env.config import FlockEnvConfig
-from flockenv.io import write_atomic
+from flockenv.io import check_writable_dir, progress_enabled, write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
@@ -489,7 +489,7 @@ def _make_callback(vec: Any, out: Path, total: int, progress: bool):
             self.bar = None
 
         def _on_training_start(self) -> None:
-            if progress:
+            if progress_enabled(progress):
                 from tqdm import tqdm
 
                 self.bar = tqdm(
@@ -739,6 +739,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         overrides = list(args.overrides) + ([f"output={args.out}"] if args.out else [])
         cfg = load_config(args.config, overrides)
+        check_writable_dir(cfg.output, "output (the training run folder)")
         path = train(cfg, progress=not args.quiet, resume=not args.no_resume)
     except ConfigError as exc:
         print(f"flockenv train: configuration error: {exc}", file=sys.stderr)

@@ -58,6 +58,7 @@ from baselines.eval_report import (
 )
 from baselines.eval_run import make_jobs, run_all, run_one
 from flockenv.config import ConfigError
+from flockenv.io import check_writable_dir
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -119,6 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             tmp = tempfile.TemporaryDirectory(prefix="flockenv-snapshots-")
             overrides.append(f"cache_dir={tmp.name}")
         cfg = load_config(args.config, overrides)
+        check_writable_dir(cfg.output, "output (the evaluation report)")
     except (ConfigError, OSError) as exc:
         print(f"flockenv evaluate: configuration error: {exc}", file=sys.stderr)
         if tmp is not None:
