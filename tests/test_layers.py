@@ -128,4 +128,3 @@ def test_the_core_imports_only_the_standard_library_numpy_numba_and_the_base_lay
                 elif top not in allowed:
                     bad.append(f"{path.name}: {name}")
     assert bad == []
-

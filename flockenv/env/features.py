@@ -10,11 +10,16 @@ the ``n_c`` nearest), one pass accumulates
 
 and turns them into the features of :mod:`flockenv.env.spaces`
 (``nbr_speed = S_i / (n_i v_{0,i})``, ``speed_diff``, ``alignment =
-\hat v_i \cdot \hat W_i``, ``nbr_count``). Metric neighbours come from a Verlet
-list of radius ``r_c + skin`` kept by :class:`NeighbourFeatures` and rebuilt only
-when some bird moved more than ``skin / 2`` relative to the flock's drift (the same
-rule as the simulation core), so the per-step cost is one pass over the list,
-about half a simulation step. Small flocks use an all-pairs loop instead.
+\hat v_i \cdot \hat W_i``, ``nbr_count``).
+
+Neighbours: :meth:`NeighbourFeatures.compute` takes the simulation's neighbour list
+(:attr:`flockenv.sim.Simulation.neighbours`, freud's ``neighbors=`` pattern), so the
+env builds no list of its own: a Verlet list is filtered at ``r_c`` in the same
+pass, a topological table is used as is, and the per-step cost is one pass over the
+list, about half a simulation step. Only for a bare snapshot (no list given) does it
+build one, with :func:`flockenv.sim.neighbour_list.allocate` and the same rebuild
+rule (:func:`~flockenv.sim.neighbour_list.update`); small flocks then use an all-pairs
+loop instead.
 
 Neighbour sums run in increasing ``j`` order, so the result does not depend on
 the list (brute force and Verlet agree bitwise) or on the thread count.
@@ -28,10 +33,12 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.env.spaces import NBR_COUNT_CAP
-from flockenv.sim.neighbors import CellGeometry
+from flockenv.sim.jit import parallel_and_serial
+from flockenv.sim.neighbour_list import NeighbourList, allocate, update
 from flockenv.sim.space import fold_1d, minimum_image_1d
 
-#: Flocks up to this size use the all-pairs kernel (cheaper than keeping a list).
+#: Flocks up to this size use the all-pairs kernel when given a bare snapshot (cheaper
+#: than keeping a list), and the single-threaded list kernel when given a list.
 BRUTE_MAX_N = 128
 
 #: Columns of the array returned by the kernels.
@@ -58,9 +65,11 @@ def _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out):
     out[i, 3] = min(cnt, cap) / cap
 
 
-@njit(cache=True, parallel=True)
 def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out):
-    """Local features from a CSR candidate list (parallel over birds).
+    """Local features from a CSR candidate list.
+
+    Compiled twice from this body: ``local_features_csr`` runs the birds on threads,
+    ``local_features_csr_serial`` on one (small flocks); both give the same bits.
 
     Args:
         pos, vel: ``(N, 3)`` float64 state.
@@ -97,6 +106,11 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out):
         _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out)
 
 
+local_features_csr, local_features_csr_serial = parallel_and_serial(
+    local_features_csr, "local_features_csr_serial"
+)
+
+
 @njit(cache=True)
 def local_features_brute(pos, vel, speed, v0, box, r_c2, cap, out):
     """All-pairs twin of :func:`local_features_csr` (metric neighbours, serial)."""
@@ -122,77 +136,38 @@ def local_features_brute(pos, vel, speed, v0, box, r_c2, cap, out):
         _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out)
 
 
-@njit(cache=True)
-def track_displacement(pos, prev, box, disp):
-    """Accumulate unwrapped displacements and return the largest drift-relative one.
-
-    Args:
-        pos: ``(N, 3)`` current wrapped positions.
-        prev: ``(N, 3)`` positions at the previous call; overwritten with ``pos``.
-        box: ``(3,)`` box sides.
-        disp: ``(N, 3)`` displacement since the last list build, updated in place.
-
-    Returns:
-        ``max_i |disp_i - mean_k disp_k|^2``.
-    """
-    n = pos.shape[0]
-    mx = 0.0
-    my = 0.0
-    mz = 0.0
-    for i in range(n):
-        # Per-call moves are tiny, so the folded difference is the true one even
-        # after the flock has crossed the box many times.
-        disp[i, 0] += fold_1d(pos[i, 0] - prev[i, 0], box[0], 0.5 * box[0])
-        disp[i, 1] += fold_1d(pos[i, 1] - prev[i, 1], box[1], 0.5 * box[1])
-        disp[i, 2] += fold_1d(pos[i, 2] - prev[i, 2], box[2], 0.5 * box[2])
-        prev[i, 0] = pos[i, 0]
-        prev[i, 1] = pos[i, 1]
-        prev[i, 2] = pos[i, 2]
-        mx += disp[i, 0]
-        my += disp[i, 1]
-        mz += disp[i, 2]
-    mx /= n
-    my /= n
-    mz /= n
-    best = 0.0
-    for i in range(n):
-        ex = disp[i, 0] - mx
-        ey = disp[i, 1] - my
-        ez = disp[i, 2] - mz
-        best = max(best, ex * ex + ey * ey + ez * ez)
-    return best
-
-
 class NeighbourFeatures:
-    """Computes the local-feature columns for one flock, keeping its own Verlet list.
+    """Computes the local-feature columns for one flock from a neighbour list.
 
     Args:
         box: ``(3,)`` box sides.
-        r_c: metric interaction radius (ignored when ``adjacency`` is given to
-            :meth:`compute`).
-        skin: Verlet skin (length); the list covers ``r_c + skin``.
+        r_c: metric interaction radius (length); unused for a topological list.
+        skin: Verlet skin (length) of the list built for bare snapshots.
         n: number of birds.
+
+    Attributes:
+        brute: whether a bare snapshot is handled by the all-pairs kernel (small
+            flocks, or boxes under three list radii per side) instead of an own list.
+        n_rebuilds: lists built for bare snapshots.
     """
 
     def __init__(self, box: np.ndarray, r_c: float, skin: float, n: int) -> None:
         self.box = np.asarray(box, dtype=np.float64)
-        self.r_c2 = float(r_c) ** 2
+        self.r_c = float(r_c)
+        self.r_c2 = self.r_c**2
         self.skin = float(skin)
         self.n = int(n)
         self.brute = self.n <= BRUTE_MAX_N
         # The list radius needs 3 cells per side; small boxes fall back to brute force.
         if not self.brute and float(np.min(self.box)) < 3.0 * (r_c + skin):
             self.brute = True
-        self._geom = None if self.brute else CellGeometry(self.box, r_c + skin)
-        self._list: tuple[np.ndarray, np.ndarray] | None = None
-        self._prev = np.zeros((self.n, 3))
-        self._disp = np.zeros((self.n, 3))
+        self._own: NeighbourList | None = None
         self.out = np.zeros((self.n, 4))
         self.n_rebuilds = 0
 
     def invalidate(self) -> None:
-        """Forget the list (after a reset or a state change)."""
-        self._list = None
+        """Forget the own list (after a reset or a state change)."""
+        self._own = None
 
     def compute(
         self,
@@ -200,7 +175,7 @@ class NeighbourFeatures:
         vel: np.ndarray,
         speed: np.ndarray,
         v0: np.ndarray,
-        adjacency: tuple[np.ndarray, np.ndarray] | None = None,
+        neighbours: NeighbourList | None = None,
     ) -> np.ndarray:
         """The ``(N, 4)`` local features (columns :data:`COLUMNS`) of the current state.
 
@@ -208,47 +183,50 @@ class NeighbourFeatures:
             pos, vel: ``(N, 3)`` float64 state.
             speed: ``(N,)`` float64 speeds.
             v0: ``(N,)`` float64 reference speeds.
-            adjacency: exact CSR network to use instead of the metric list
-                (topological interactions).
+            neighbours: a list current for ``pos``, e.g. ``Simulation.neighbours``:
+                a topological table gives ``n_ij`` directly; a metric list (Verlet or
+                exact) must reach ``r_c`` and is filtered at ``r_c``. ``None``: a bare
+                snapshot, for which this object keeps its own list.
 
         Returns:
             ``self.out`` (overwritten on the next call).
+
+        Raises:
+            ValueError: the list has another number of birds or does not reach ``r_c``.
         """
-        if adjacency is not None:
-            offsets, nbrs = adjacency
-            local_features_csr(
-                pos,
-                vel,
-                speed,
-                v0,
-                self.box,
-                math.inf,
-                offsets,
-                nbrs,
-                float(NBR_COUNT_CAP),
-                self.out,
-            )
+        cap = float(NBR_COUNT_CAP)
+        if neighbours is not None:
+            if neighbours.n != self.n:
+                raise ValueError(f"neighbours: list of {neighbours.n} birds, features of {self.n}")
+            if neighbours.kind == "topological":
+                r2 = math.inf  # every table entry interacts
+            elif neighbours.r_list >= self.r_c:
+                r2 = self.r_c2
+            else:
+                raise ValueError(
+                    f"neighbours: the list covers r < {neighbours.r_list:g}, "
+                    f"the features need r_c = {self.r_c:g}"
+                )
+            # Threads cost more than the pass for small flocks; same bits either way.
+            kernel = local_features_csr_serial if self.n <= BRUTE_MAX_N else local_features_csr
+            off, idx = neighbours.offsets, neighbours.indices
+            kernel(pos, vel, speed, v0, self.box, r2, off, idx, cap, self.out)
             return self.out
         if self.brute:
-            local_features_brute(
-                pos, vel, speed, v0, self.box, self.r_c2, float(NBR_COUNT_CAP), self.out
-            )
+            local_features_brute(pos, vel, speed, v0, self.box, self.r_c2, cap, self.out)
             return self.out
-        if self._list is None:
-            self._rebuild(pos)
-        elif track_displacement(pos, self._prev, self.box, self._disp) > 0.25 * self.skin**2:
-            self._rebuild(pos)
-        offsets, nbrs = self._list
-        local_features_csr(
-            pos, vel, speed, v0, self.box, self.r_c2, offsets, nbrs, float(NBR_COUNT_CAP), self.out
-        )
+        # Bare snapshot: the shared list machinery, drift measured against the mean.
+        if self._own is None:
+            self._own = allocate(pos, self.box, kind="verlet", r_c=self.r_c, skin=self.skin)
+            self.n_rebuilds += 1
+        else:
+            new = update(self._own, pos)
+            if new is not self._own:
+                self._own = new
+                self.n_rebuilds += 1
+        off, idx = self._own.offsets, self._own.indices
+        local_features_csr(pos, vel, speed, v0, self.box, self.r_c2, off, idx, cap, self.out)
         return self.out
-
-    def _rebuild(self, pos: np.ndarray) -> None:
-        self._list = self._geom.verlet(np.ascontiguousarray(pos))
-        self._prev[:] = pos
-        self._disp[:] = 0.0
-        self.n_rebuilds += 1
 
 
 @njit(cache=True)

@@ -60,7 +60,9 @@ index   feature         definition                                       bounds
 
 Further optional features: ``speed_diff`` ``(|v_i| - mean_j |v_j|) / v0_i``,
 ``mean_speed`` ``s / v0``, ``polarization`` ``Phi``, ``time`` ``cycle / max_cycles``
-(see :mod:`flockenv.env.spaces`). Values are clipped to the bounds.
+(see :mod:`flockenv.env.spaces`). Values are clipped to the bounds. The
+neighbour features read ``env.sim.neighbours``, the list the physics step itself
+uses (:mod:`flockenv.sim.neighbour_list`): observing builds no list of its own.
 
 Rewards
 -------
@@ -94,8 +96,9 @@ a state thermalised for ``warm_start_time`` under that built-in law, computed on
 per ``(physics, law, seed)`` and cached on disk (:mod:`flockenv.env.snapshots`);
 a reset draws one of ``n_snapshots`` and gives it a fresh noise stream from the
 reset seed. ``reset(options={"state": SimState})`` starts from a given state,
-``options={"snapshot_index": k}`` picks a snapshot; other option keys are
-ignored.
+``options={"snapshot_index": k}`` picks a snapshot; any other option key raises
+``ValueError`` naming it and the valid keys (:data:`RESET_OPTIONS`; only the key
+``"options"`` of PettingZoo's API-test probe is accepted and ignored).
 
 Episode End
 -----------
@@ -150,6 +153,9 @@ argument               default        meaning
 Version History
 ---------------
 * v0: initial release (flockenv 0.1.0).
+* v0 (unreleased): unknown ``reset(options=...)`` keys raise ``ValueError`` (they
+  were ignored); local features read the simulation's own neighbour list, so a
+  topological observation no longer builds a second ``n_c`` table (same values).
 
 Fast path
 ---------
@@ -197,6 +203,14 @@ from flockenv.sim.rng import noise_key
 
 #: ``corr_method="auto"`` computes C(r) over all pairs up to this many birds.
 EXACT_XI_MAX_N = 8192
+
+#: The keys ``reset(options=...)`` understands; any other raises ``ValueError``
+#: (a misspelt key would otherwise silently give a different start) ...
+RESET_OPTIONS = ("snapshot_index", "state")
+#: ... except these, accepted and ignored: PettingZoo's conformance tests (``api_test``,
+#: ``parallel_api_test``) call ``reset(seed=0, options={"options": 1})`` to probe that
+#: reset takes options, and a conforming env must survive it.
+PROBE_OPTIONS = ("options",)
 
 AgentID = str
 ObsArray = NDArray[np.floating]
@@ -306,14 +320,25 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             seed: seeds the env generator and the physics; the trajectory of the
                 lattice start equals ``Simulation(config, seed)``.
             options: optional ``{"state": SimState}`` or ``{"snapshot_index": k}``.
+
+        Raises:
+            ValueError: an option key outside :data:`RESET_OPTIONS` (and
+                :data:`PROBE_OPTIONS`), or a bad value.
         """
         c = self.config
+        options = dict(options or {})
+        unknown = sorted(
+            str(k) for k in options if k not in RESET_OPTIONS and k not in PROBE_OPTIONS
+        )
+        if unknown:
+            raise ValueError(
+                f"reset: unknown option key(s) {unknown}; valid keys: {list(RESET_OPTIONS)}"
+            )
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
             sim_seed = int(seed)
         else:
             sim_seed = int(self.np_random.integers(2**63 - 1))
-        options = dict(options or {})
         state = options.get("state")
         if state is not None:
             if not isinstance(state, SimState):
@@ -487,8 +512,11 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         out = np.empty((n, self.layout.size), dtype=np.float64)
         local = None
         if self._features is not None:
-            adj = self.sim.adjacency() if c.interaction == "topological" else None
-            local = self._features.compute(self.sim.pos, self.sim.vel, speed, self._v0, adj)
+            # The simulation's own list, current for these positions: the next step
+            # reuses it, so observing costs no neighbour build (a topological table is
+            # built once per step, a Verlet list only when the step's rule says so).
+            nbrs = self.sim.neighbours
+            local = self._features.compute(self.sim.pos, self.sim.vel, speed, self._v0, nbrs)
         for k, name in enumerate(self._cols):
             if name == "speed":
                 out[:, k] = speed / self._v0

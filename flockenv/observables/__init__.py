@@ -1,7 +1,10 @@
 """Observables of flock snapshots: pure functions and freud-style ``compute()`` classes.
 
 Everything here works on saved ``(pos, vel, box)`` arrays as well as on a live
-:class:`flockenv.sim.Simulation`.
+:class:`flockenv.sim.Simulation`. Functions of the interaction network take an
+optional ``neighbours=`` list: pass ``sim.neighbours`` (the list the simulation owns
+and its step uses) to avoid building another; a bare snapshot gets its own.
+Layering: this package imports only :mod:`flockenv.sim`, numpy and numba.
 """
 
 from flockenv.observables.correlation import (

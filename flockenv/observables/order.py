@@ -2,14 +2,23 @@ r"""Order parameters and single-snapshot statistics (pure functions of arrays).
 
 All functions take ``vel`` as ``(N, 3)`` float64 and work on saved snapshots as
 well as on live simulations.
+
+The network functions (:func:`adjacency`, :func:`neighbour_counts`, :func:`energy`)
+take an optional ``neighbours=`` list (freud's ``compute(..., neighbors=nlist)``
+pattern): pass ``sim.neighbours`` of a live :class:`~flockenv.sim.Simulation` to
+reuse the list its step keeps; only a bare snapshot gets a list built here
+(:func:`flockenv.sim.neighbour_list.allocate`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from flockenv.sim.cells import cell_grid
-from flockenv.sim.neighbors import CellGeometry, csr_from_table, topological_neighbours_cells
+from flockenv.sim.neighbors import filter_csr
+from flockenv.sim.neighbour_list import NeighbourList, allocate
+
+#: Metric radius of a bare snapshot when none is given (6 lattice neighbours).
+DEFAULT_R_C = 1.2
 
 
 def _vel(vel: np.ndarray) -> np.ndarray:
@@ -50,33 +59,83 @@ def _box(box: np.ndarray | float) -> np.ndarray:
 
 
 def adjacency(
-    pos: np.ndarray, box: np.ndarray | float, r_c: float = 1.2, n_c: int | None = None
+    pos: np.ndarray,
+    box: np.ndarray | float,
+    r_c: float | None = None,
+    n_c: int | None = None,
+    *,
+    neighbours: NeighbourList | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Interaction network ``n_ij`` of a snapshot as CSR ``(offsets, nbrs)``.
 
     Args:
         pos: ``(N, 3)`` positions in the box.
         box: box sides ``(3,)`` or a cube side.
-        r_c: metric radius (``n_ij = 1`` iff ``r_ij < r_c``), used when ``n_c`` is None.
+        r_c: metric radius (``n_ij = 1`` iff ``r_ij < r_c``), used when ``n_c`` is
+            None; default the list's ``r_cut``, or 1.2 for a bare snapshot.
         n_c: if given, topological: the ``n_c`` nearest neighbours of each bird.
+        neighbours: a list current for ``pos`` (e.g. ``sim.neighbours``) to read the
+            network from instead of building one: a topological table is returned as
+            is, a metric list is filtered at ``r_c`` (which it must reach).
 
     Returns:
         Row ``i`` is ``nbrs[offsets[i]:offsets[i+1]]``, sorted.
+
+    Raises:
+        ValueError: bad shapes or radii, or a list that does not match the request
+            (other ``N``, metric vs topological, ``n_c``, radius beyond the list).
     """
     p = np.ascontiguousarray(pos, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"pos: expected shape (N, 3), got {p.shape}")
     b = _box(box)
+    if neighbours is not None:
+        return _from_list(p, b, r_c, n_c, neighbours)
     if n_c is not None:
-        return csr_from_table(topological_neighbours_cells(p, b, int(n_c), cell_grid(b, 1.5)))
+        return _pair(allocate(p, b, kind="topological", n_c=int(n_c)))
+    r_c = DEFAULT_R_C if r_c is None else r_c
     if not 0 < r_c < 0.5 * b.min():
         raise ValueError(f"r_c={r_c}: must be in (0, min(box)/2)")
-    return CellGeometry(b, r_c).verlet(p)
+    return _pair(allocate(p, b, kind="metric", r_c=r_c))
 
 
-def neighbour_counts(pos: np.ndarray, box: np.ndarray | float, r_c: float = 1.2) -> np.ndarray:
-    """Metric neighbour counts ``n_i = #{j != i : r_ij < r_c}``, shape ``(N,)`` int."""
-    offsets, _ = adjacency(pos, box, r_c)
+def _pair(nl: NeighbourList) -> tuple[np.ndarray, np.ndarray]:
+    return nl.offsets, nl.indices
+
+
+def _from_list(
+    p: np.ndarray, b: np.ndarray, r_c: float | None, n_c: int | None, nl: NeighbourList
+) -> tuple[np.ndarray, np.ndarray]:
+    """The network of ``p`` read from a caller's list (see :func:`adjacency`)."""
+    if nl.n != len(p):
+        raise ValueError(f"neighbours: list of {nl.n} birds, pos has {len(p)}")
+    if nl.kind == "topological":
+        if n_c is not None and int(n_c) != nl.n_c:
+            raise ValueError(f"n_c={n_c}: the neighbours list holds n_c = {nl.n_c}")
+        return nl.offsets, nl.indices
+    if n_c is not None:
+        raise ValueError(f"n_c={n_c}: the neighbours list is metric ({nl.kind!r})")
+    r = nl.r_cut if r_c is None else float(r_c)
+    if not 0 < r <= nl.r_list:
+        raise ValueError(f"r_c={r}: must be in (0, {nl.r_list:g}], the radius the list covers")
+    if nl.exact and r == nl.r_cut:
+        return nl.offsets, nl.indices
+    return filter_csr(p, b, nl.offsets, nl.indices, r)
+
+
+def neighbour_counts(
+    pos: np.ndarray,
+    box: np.ndarray | float,
+    r_c: float | None = None,
+    *,
+    neighbours: NeighbourList | None = None,
+) -> np.ndarray:
+    """Neighbour counts ``n_i = sum_j n_ij``, shape ``(N,)`` int (metric, ``r_c`` default 1.2).
+
+    ``neighbours``: optional list current for ``pos`` (see :func:`adjacency`); a
+    topological list gives ``n_c`` for every bird.
+    """
+    offsets, _ = adjacency(pos, box, r_c, neighbours=neighbours)
     return np.diff(offsets)
 
 
@@ -114,20 +173,23 @@ def energy(
     box: np.ndarray | float,
     *,
     J: float = 1.0,  # noqa: N803 - the paper's symbol
-    r_c: float = 1.2,
+    r_c: float | None = None,
     n_c: int | None = None,
     control: str = "marginal",
     v0: np.ndarray | float = 1.0,
     g: float = 1.0,
     lam: float = 1.0,
+    neighbours: NeighbourList | None = None,
 ) -> float:
     r"""Cost function of eq. (3), :math:`H = J/2 \sum_{ij} n_{ij} (v_i - v_j)^2 + \sum_i V(v_i)`.
 
     The double sum runs over ordered pairs, so each metric pair counts twice, as
-    written in the paper. Topological ``n_ij`` (``n_c`` given) is not symmetric.
+    written in the paper. Topological ``n_ij`` (``n_c`` given, or a topological
+    ``neighbours`` list) is not symmetric. ``r_c`` defaults to 1.2 (or the list's);
+    ``neighbours`` is an optional list current for ``pos`` (see :func:`adjacency`).
     """
     v = _vel(vel)
-    offsets, nbrs = adjacency(pos, box, r_c, n_c)
+    offsets, nbrs = adjacency(pos, box, r_c, n_c, neighbours=neighbours)
     rows = np.repeat(np.arange(len(v)), np.diff(offsets))
     diff = v[rows] - v[nbrs]
     align = 0.5 * J * float(np.einsum("ij,ij->", diff, diff))

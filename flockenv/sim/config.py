@@ -127,6 +127,31 @@ class SimConfig:
             return float(self.n_c)
         return 4.0 / 3.0 * math.pi * self.r_c**3
 
+    @property
+    def kernel_params(self):  # -> flockenv.sim.params.KernelParams
+        """The scalars of the step kernels as one :class:`~flockenv.sim.params.KernelParams`.
+
+        Field by field: ``J, g, lam, dt`` as given; ``law = control_code``;
+        ``noise_std = sqrt(2 T dt)``; ``r_cut2 = r_c**2`` (metric) or ``inf``
+        (topological); ``r_list = r_c + skin``; ``half_skin2 = (skin / 2)**2``;
+        ``limit2 = (max_speed_factor * v0)**2``.
+        """
+        # Imported here so that this module's imports stay those of the config layer.
+        from flockenv.sim.params import KernelParams
+
+        return KernelParams(
+            J=float(self.J),
+            law=int(self.control_code),
+            g=float(self.g),
+            lam=float(self.lam),
+            dt=float(self.dt),
+            noise_std=float(self.noise_std),
+            r_cut2=float(self.r_c * self.r_c) if self.interaction == "metric" else math.inf,
+            r_list=float(self.r_c + self.skin),
+            half_skin2=float((0.5 * self.skin) ** 2),
+            limit2=float((self.max_speed_factor * self.v0) ** 2),
+        )
+
     # --------------------------------------------------------------- validation
     def __post_init__(self) -> None:
         self._check()

@@ -14,6 +14,15 @@ evaluated on the old configuration. The noise per component has variance
 
 Speed control ``F_sc = a_i v_i`` with the scalar factor ``a_i`` of
 :func:`speed_factor` (``law`` codes in :data:`flockenv.sim.config.CONTROL_CODE`).
+
+Layout: the per-bird update (:func:`_csr_body`) and the step over all birds
+(:func:`step_csr`) are written once; ``step_csr`` is compiled multi-threaded and
+``step_csr_serial`` single-threaded from the same body (:mod:`flockenv.sim.jit`),
+and the small-flock driver :func:`run_metric_serial` loops over ``step_csr_serial``.
+The run's scalars arrive as one :class:`~flockenv.sim.params.KernelParams` tuple
+(``SimConfig.kernel_params``); the neighbour list is the caller's
+(:class:`~flockenv.sim.neighbour_list.NeighbourList`, owned by the simulation).
+:func:`step_brute_metric` is the independent all-pairs twin.
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from flockenv.sim.jit import parallel_and_serial
 from flockenv.sim.neighbors import verlet_list_cells_serial
 from flockenv.sim.rng import gaussian3
 from flockenv.sim.space import fold_1d, minimum_image_1d
@@ -65,28 +75,13 @@ def speed_factor(law: int, speed: float, v0: float, g: float, lam: float, f_ext:
 
 
 @njit(cache=True, inline="always")
-def _update_one(
-    i,
-    pos,
-    vel,
-    pos_new,
-    vel_new,
-    sx,
-    sy,
-    sz,
-    nn,
-    J,
-    law,
-    v0,
-    g,
-    lam,
-    f_ext,
-    dt,
-    noise_std,
-    key,
-    step,
-    box,
-):
+def _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p):
+    """Euler update of bird ``i`` from its neighbour sums ``(sx, sy, sz)`` and count ``nn``.
+
+    ``F_int = -J (nn v_i - sum_j v_j)``, ``F_sc = a v_i``; the new velocity adds the
+    counter-based noise of ``(key, step, i)``, the new position uses the old velocity.
+    """
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
     n = pos.shape[0]
     vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
     fx = -J * (nn * vx - sx)
@@ -122,25 +117,25 @@ def _csr_body(
     vel_new,
     offsets,
     nbrs,
-    r_cut2,
-    J,
-    law,
     v0,
-    g,
-    lam,
     f_ext,
-    dt,
-    noise_std,
+    counts,
+    ref_pos,
+    cx,
+    cy,
+    cz,
     key,
     step,
     box,
-    ref_pos,
-    shift,
-    counts,
+    p,
 ):
-    """Update bird ``i`` from its CSR candidates; returns its squared drift since the build."""
+    """Update bird ``i`` from its CSR candidates; returns its squared drift since the build.
+
+    The drift is measured relative to the expected common displacement ``(cx, cy, cz)``.
+    """
     bx, by, bz = box[0], box[1], box[2]
     hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
     sx = 0.0
     sy = 0.0
     sz = 0.0
@@ -161,35 +156,13 @@ def _csr_body(
         sz += w * vel[j, 2]
         nn += int(w)
     counts[i] = nn
-    _update_one(
-        i,
-        pos,
-        vel,
-        pos_new,
-        vel_new,
-        sx,
-        sy,
-        sz,
-        nn,
-        J,
-        law,
-        v0,
-        g,
-        lam,
-        f_ext,
-        dt,
-        noise_std,
-        key,
-        step,
-        box,
-    )
-    ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, hx) - shift[0]
-    ey = fold_1d(pos_new[i, 1] - ref_pos[i, 1], by, hy) - shift[1]
-    ez = fold_1d(pos_new[i, 2] - ref_pos[i, 2], bz, hz) - shift[2]
+    _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
+    ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, hx) - cx
+    ey = fold_1d(pos_new[i, 1] - ref_pos[i, 1], by, hy) - cy
+    ez = fold_1d(pos_new[i, 2] - ref_pos[i, 2], bz, hz) - cz
     return ex * ex + ey * ey + ez * ez
 
 
-@njit(cache=True, parallel=True)
 def step_csr(
     pos,
     vel,
@@ -197,48 +170,54 @@ def step_csr(
     vel_new,
     offsets,
     nbrs,
-    r_cut2,
-    J,
-    law,
     v0,
-    g,
-    lam,
     f_ext,
-    dt,
-    noise_std,
+    counts,
+    ref_pos,
+    ref_vbar,
+    ref_step,
     key,
     step,
     box,
-    ref_pos,
-    shift,
-    counts,
-    limit2,
+    p,
 ):
-    """One Euler step with neighbours from a CSR candidate list (parallel over birds).
+    """One Euler step with neighbours from a CSR candidate list.
+
+    Written once, compiled twice (:mod:`flockenv.sim.jit`): ``step_csr`` runs the
+    birds on threads, ``step_csr_serial`` on one (small flocks, and the inner step
+    of :func:`run_metric_serial`). Both give bitwise the same result.
 
     Args:
         pos, vel: ``(N, 3)`` state at time ``t`` (read only).
         pos_new, vel_new: ``(N, 3)`` output buffers for ``t + dt``.
-        offsets, nbrs: CSR candidates, each row sorted (see :mod:`neighbors`).
-        r_cut2: squared interaction radius; candidates farther are skipped
-            (``inf`` for topological tables, where every entry interacts).
-        J, law, g, lam, dt, noise_std: parameters (``noise_std = sqrt(2 T dt)``).
+        offsets, nbrs: CSR candidates, each row sorted (a
+            :class:`~flockenv.sim.neighbour_list.NeighbourList`); candidates farther
+            than ``sqrt(r_cut2)`` are skipped (``inf`` for topological tables).
         v0: ``(N,)`` reference speeds. f_ext: ``(N,)`` external scalar forces.
+        counts: ``(N,)`` int64 output: interacting neighbours ``n_i`` of each bird.
+        ref_pos: ``(N, 3)`` positions when the list was built.
+        ref_vbar, ref_step: mean velocity and step counter at the build; the drift is
+            measured relative to ``shift = (step + 1 - ref_step) dt ref_vbar``, the
+            flock's expected common displacement (co-moving frame: a polarised flock
+            translating as a whole does not force rebuilds).
         key, step: noise stream key and global step counter.
         box: ``(3,)`` box sides.
-        ref_pos: ``(N, 3)`` positions when the Verlet list was built.
-        shift: ``(3,)`` expected common displacement since the build (co-moving frame).
-        counts: ``(N,)`` int64 output: interacting neighbours ``n_i`` of each bird.
-        limit2: squared speed above which a bird counts as a runaway.
+        p: :class:`~flockenv.sim.params.KernelParams` or the plain tuple of its
+            values in field order (what the simulation passes: numba types a plain
+            tuple ~1 us faster per call); unpacked by position.
 
     Returns:
         ``(max_rel_disp2, n_bad)``: the largest squared displacement since the build
         relative to ``shift`` (for the rebuild rule) and the number of birds whose
-        new speed is not finite or exceeds the limit.
+        new speed is not finite or exceeds ``sqrt(limit2)``.
     """
     n = pos.shape[0]
     max_d2 = 0.0
     n_bad = 0
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    # Scalars, not a (3,) array: a heap allocation per call shows at N = 27.
+    elapsed = (step + 1 - ref_step) * dt
+    cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
     for i in prange(n):
         d2 = _csr_body(
             i,
@@ -248,27 +227,26 @@ def step_csr(
             vel_new,
             offsets,
             nbrs,
-            r_cut2,
-            J,
-            law,
             v0,
-            g,
-            lam,
             f_ext,
-            dt,
-            noise_std,
+            counts,
+            ref_pos,
+            cx,
+            cy,
+            cz,
             key,
             step,
             box,
-            ref_pos,
-            shift,
-            counts,
+            p,
         )
         max_d2 = max(max_d2, d2)
         s2 = vel_new[i, 0] ** 2 + vel_new[i, 1] ** 2 + vel_new[i, 2] ** 2
         if not s2 < limit2:  # also true for NaN
             n_bad += 1
     return max_d2, n_bad
+
+
+step_csr, step_csr_serial = parallel_and_serial(step_csr, "step_csr_serial")
 
 
 @njit(cache=True)
@@ -278,118 +256,98 @@ def run_metric_serial(
     vel,
     pos_buf,
     vel_buf,
-    r_c,
-    skin,
-    J,
-    law,
     v0,
-    g,
-    lam,
     f_ext,
-    dt,
-    noise_std,
+    counts,
     key,
     step0,
     box,
-    counts,
-    limit2,
+    p,
+    offsets,
+    nbrs,
+    ref_pos,
+    ref_vbar,
+    ref_step,
     ncell,
     table,
     tcount,
 ):
     """``n_steps`` metric Verlet-list steps in one single-threaded call (small flocks).
 
-    Same physics and bitwise the same trajectory as repeated :func:`step_csr`;
-    it exists because for a few hundred birds the per-call overhead of Python
-    and of starting threads exceeds the work. The Verlet list is rebuilt at the
-    start and whenever a bird drifted more than ``skin / 2`` from the flock.
+    Each step is :func:`step_csr_serial` (the body of :func:`step_csr`), so the
+    trajectory is bitwise that of repeated per-step calls; this driver exists
+    because for a few tens of birds the per-call overhead of Python exceeds the
+    work. It continues the simulation's Verlet list (valid for ``pos`` on entry)
+    and rebuilds it whenever a bird drifted more than ``skin / 2`` from the flock's
+    mean motion (``half_skin2``), as the per-step path does.
+
+    Args:
+        n_steps: steps to run.
+        pos, vel, pos_buf, vel_buf: state and output buffers (swapped internally).
+        v0, f_ext, counts, key, step0, box, p: as for :func:`step_csr` (``step0``:
+            step counter of ``pos``).
+        offsets, nbrs, ref_pos, ref_vbar, ref_step: the current Verlet list
+            (:class:`~flockenv.sim.neighbour_list.NeighbourList` fields).
+        ncell, table, tcount: its cell geometry (radius ``r_list``).
 
     Returns:
-        ``(pos, vel, pos_buf, vel_buf, done, n_bad)``: the current state arrays
-        (buffers are swapped internally), the number of completed steps and the
-        runaway count of the failed step (0 if all steps completed).
+        ``(pos, vel, pos_buf, vel_buf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar,
+        ref_step, drift2, n_builds)``: the state arrays, the completed steps, the
+        runaway count of the failed step (0 if all completed), the list now held,
+        the squared drift of the returned ``pos`` relative to it, and how many
+        lists were built.
     """
-    n = pos.shape[0]
-    r_list = r_c + skin
-    r_cut2 = r_c * r_c
-    half_skin2 = 0.25 * skin * skin
-    shift = np.zeros(3)
-    ref_pos = pos.copy()
-    ref_step = step0
-    vbar = np.zeros(3)
-    offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_list)
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    drift2 = 0.0  # of the current pos: the list is valid for it on entry
+    n_builds = 0
     rebuild = False
-    for a in range(3):
-        vbar[a] = vel[:, a].mean()
     for s in range(n_steps):
         step = step0 + s
         if rebuild:
             offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_list)
-            ref_pos[:] = pos
-            ref_step = step
+            # Fresh arrays, never written in place: the previous list may be lent out.
+            ref_pos = pos.copy()
+            ref_vbar = np.empty(3)
             for a in range(3):
-                vbar[a] = vel[:, a].mean()
-        for a in range(3):
-            shift[a] = (step + 1 - ref_step) * dt * vbar[a]
-        max_d2 = 0.0
-        n_bad = 0
-        for i in range(n):
-            d2 = _csr_body(
-                i,
-                pos,
-                vel,
-                pos_buf,
-                vel_buf,
-                offsets,
-                nbrs,
-                r_cut2,
-                J,
-                law,
-                v0,
-                g,
-                lam,
-                f_ext,
-                dt,
-                noise_std,
-                key,
-                step,
-                box,
-                ref_pos,
-                shift,
-                counts,
-            )
-            max_d2 = max(max_d2, d2)
-            s2 = vel_buf[i, 0] ** 2 + vel_buf[i, 1] ** 2 + vel_buf[i, 2] ** 2
-            if not s2 < limit2:
-                n_bad += 1
+                ref_vbar[a] = vel[:, a].mean()
+            ref_step = step
+            n_builds += 1
+            drift2 = 0.0
+        max_d2, n_bad = step_csr_serial(
+            pos,
+            vel,
+            pos_buf,
+            vel_buf,
+            offsets,
+            nbrs,
+            v0,
+            f_ext,
+            counts,
+            ref_pos,
+            ref_vbar,
+            ref_step,
+            key,
+            step,
+            box,
+            p,
+        )
         if n_bad:
-            return pos, vel, pos_buf, vel_buf, s, n_bad
+            return (
+                pos, vel, pos_buf, vel_buf, s, n_bad,
+                offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds,
+            )  # fmt: skip
+        drift2 = max_d2
         rebuild = max_d2 > half_skin2
         pos, pos_buf = pos_buf, pos
         vel, vel_buf = vel_buf, vel
-    return pos, vel, pos_buf, vel_buf, n_steps, 0
+    return (
+        pos, vel, pos_buf, vel_buf, n_steps, 0,
+        offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds,
+    )  # fmt: skip
 
 
 @njit(cache=True)
-def step_brute_metric(
-    pos,
-    vel,
-    pos_new,
-    vel_new,
-    r_cut2,
-    J,
-    law,
-    v0,
-    g,
-    lam,
-    f_ext,
-    dt,
-    noise_std,
-    key,
-    step,
-    box,
-    counts,
-):
+def step_brute_metric(pos, vel, pos_new, vel_new, v0, f_ext, counts, key, step, box, p):
     """Brute-force twin of :func:`step_csr` for metric neighbours (all pairs, serial).
 
     Same arguments as :func:`step_csr` without the list and rebuild bookkeeping.
@@ -397,6 +355,7 @@ def step_brute_metric(
     the result is bitwise identical to the fast path.
     """
     n = pos.shape[0]
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
     for i in range(n):
         sx = 0.0
         sy = 0.0
@@ -416,28 +375,7 @@ def step_brute_metric(
                 sz += vel[j, 2]
                 nn += 1
         counts[i] = nn
-        _update_one(
-            i,
-            pos,
-            vel,
-            pos_new,
-            vel_new,
-            sx,
-            sy,
-            sz,
-            nn,
-            J,
-            law,
-            v0,
-            g,
-            lam,
-            f_ext,
-            dt,
-            noise_std,
-            key,
-            step,
-            box,
-        )
+        _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
 
 
 @njit(cache=True)

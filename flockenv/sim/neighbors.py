@@ -1,4 +1,9 @@
-"""Neighbour lists: metric Verlet lists (CSR) and topological ``n_c``-nearest tables.
+"""Neighbour-list builders: metric Verlet lists (CSR) and topological ``n_c``-nearest tables.
+
+These are the kernels; the list a run keeps, with its rebuild rule, is the
+:class:`~flockenv.sim.neighbour_list.NeighbourList` that :class:`~flockenv.sim.Simulation`
+owns and lends to the env and the observables. The cell-list builders are written
+once and compiled multi- and single-threaded (:mod:`flockenv.sim.jit`).
 
 All lists are returned with each bird's neighbours sorted by index. The force
 kernels sum neighbour velocities in that order, so the floating-point result
@@ -12,7 +17,8 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.sim.cells import build_cell_list, cell_grid, neighbour_cell_table
-from flockenv.sim.space import minimum_image_1d
+from flockenv.sim.jit import parallel_and_serial
+from flockenv.sim.space import fold_1d, minimum_image_1d
 
 
 @njit(cache=True, inline="always")
@@ -35,22 +41,6 @@ def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
 
 
 @njit(cache=True, inline="always")
-def _scan_row(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, nbrs, k0, fill):
-    """Count (``fill=False``) or write (``fill=True``, from ``k0``) the list row of ``i``."""
-    c = cell_of[i]
-    k = k0
-    for t in range(tcount[c]):
-        o = table[c, t]
-        for q in range(cell_start[o], cell_start[o + 1]):
-            j = cell_particles[q]
-            if j != i and _dist2(pos, i, j, box) < r2:
-                if fill:
-                    nbrs[k] = j
-                k += 1
-    return k - k0
-
-
-@njit(cache=True, inline="always")
 def _scan_row_capped(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap):
     """Write up to ``cap`` list entries of ``i`` into ``buf[i]``; return the true count."""
     c = cell_of[i]
@@ -66,7 +56,6 @@ def _scan_row_capped(i, pos, box, r2, cell_of, cell_start, cell_particles, table
     return k
 
 
-@njit(cache=True, parallel=True)
 def verlet_list_cells(
     pos: np.ndarray,
     box: np.ndarray,
@@ -80,6 +69,10 @@ def verlet_list_cells(
     One pass over the cells fills a per-bird buffer of fixed capacity (64, doubled
     and repeated if a bird has more candidates), then rows are compacted into CSR
     and sorted: about half the work of a count-then-fill build.
+
+    This one body is compiled twice (:mod:`flockenv.sim.jit`): ``verlet_list_cells``
+    runs the rows on threads, ``verlet_list_cells_serial`` on one (small flocks,
+    where starting threads costs more than the build); their outputs are equal.
 
     Args:
         pos: ``(N, 3)`` positions in the box.
@@ -121,44 +114,9 @@ def verlet_list_cells(
     return offsets, nbrs
 
 
-@njit(cache=True)
-def verlet_list_cells_serial(
-    pos: np.ndarray,
-    box: np.ndarray,
-    ncell: np.ndarray,
-    table: np.ndarray,
-    tcount: np.ndarray,
-    r_list: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Single-threaded :func:`verlet_list_cells` (for small flocks, where threads cost more)."""
-    n = pos.shape[0]
-    r2 = r_list * r_list
-    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
-    counts = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(0, dtype=np.int64)
-    for i in range(n):
-        counts[i + 1] = _scan_row(
-            i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, dummy, 0, False
-        )
-    offsets = np.cumsum(counts)
-    nbrs = np.empty(offsets[n], dtype=np.int64)
-    for i in range(n):
-        _scan_row(
-            i,
-            pos,
-            box,
-            r2,
-            cell_of,
-            cell_start,
-            cell_particles,
-            table,
-            tcount,
-            nbrs,
-            offsets[i],
-            True,
-        )
-        _insertion_sort(nbrs, offsets[i], offsets[i + 1])
-    return offsets, nbrs
+verlet_list_cells, verlet_list_cells_serial = parallel_and_serial(
+    verlet_list_cells, "verlet_list_cells_serial"
+)
 
 
 @njit(cache=True)
@@ -207,7 +165,6 @@ def _offer(best_d: np.ndarray, best_j: np.ndarray, i: int, m: int, d2: float, j:
     return m + 1 if m < n_c else m
 
 
-@njit(cache=True, parallel=True)
 def topological_neighbours_cells(
     pos: np.ndarray, box: np.ndarray, n_c: int, ncell: np.ndarray
 ) -> np.ndarray:
@@ -226,6 +183,9 @@ def topological_neighbours_cells(
 
     Returns:
         ``(N, n_c)`` int64 neighbour indices, each row sorted increasingly.
+
+    Compiled twice like :func:`verlet_list_cells`:
+    ``topological_neighbours_cells_serial`` is the single-threaded twin.
     """
     n = pos.shape[0]
     cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
@@ -262,6 +222,11 @@ def topological_neighbours_cells(
             k += 1
         _insertion_sort(best_j[i], 0, n_c)
     return best_j
+
+
+topological_neighbours_cells, topological_neighbours_cells_serial = parallel_and_serial(
+    topological_neighbours_cells, "topological_neighbours_cells_serial"
+)
 
 
 @njit(cache=True)
@@ -302,6 +267,80 @@ class CellGeometry:
         self.ncell = cell_grid(self.box, self.r_list)
         self.table, self.tcount = neighbour_cell_table(self.ncell)
 
-    def verlet(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """CSR list of all pairs closer than ``r_list``."""
-        return verlet_list_cells(pos, self.box, self.ncell, self.table, self.tcount, self.r_list)
+    def verlet(self, pos: np.ndarray, serial: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """CSR list of all pairs closer than ``r_list`` (``serial``: on one thread)."""
+        build = verlet_list_cells_serial if serial else verlet_list_cells
+        return build(pos, self.box, self.ncell, self.table, self.tcount, self.r_list)
+
+
+@njit(cache=True, parallel=True)
+def filter_csr(
+    pos: np.ndarray, box: np.ndarray, offsets: np.ndarray, nbrs: np.ndarray, r_cut: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs of a candidate list closer than ``r_cut``: exact ``n_ij`` from a Verlet list.
+
+    The distance test is the builders' own (general minimum image, strict ``<``), so
+    filtering a Verlet list that covers ``pos`` gives exactly what a fresh build at
+    radius ``r_cut`` would (rows stay sorted).
+
+    Args:
+        pos: ``(N, 3)`` positions.
+        box: ``(3,)`` box sides.
+        offsets, nbrs: CSR candidates (a superset of the pairs within ``r_cut``).
+        r_cut: interaction radius (length).
+
+    Returns:
+        ``(offsets, nbrs)`` of the pairs with ``r_ij < r_cut``.
+    """
+    n = pos.shape[0]
+    r2 = r_cut * r_cut
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in prange(n):
+        k = 0
+        for q in range(offsets[i], offsets[i + 1]):
+            if _dist2(pos, i, nbrs[q], box) < r2:
+                k += 1
+        counts[i + 1] = k
+    out_off = np.cumsum(counts)
+    out = np.empty(out_off[n], dtype=np.int64)
+    for i in prange(n):
+        k = out_off[i]
+        for q in range(offsets[i], offsets[i + 1]):
+            j = nbrs[q]
+            if _dist2(pos, i, j, box) < r2:
+                out[k] = j
+                k += 1
+    return out_off, out
+
+
+@njit(cache=True)
+def max_relative_drift2(pos: np.ndarray, ref_pos: np.ndarray, box: np.ndarray) -> float:
+    r"""Largest squared displacement since ``ref_pos`` relative to the mean one.
+
+    With :math:`d_i` the minimum-image displacement of bird ``i`` and :math:`\bar d`
+    their mean, returns :math:`\max_i |d_i - \bar d|^2`. A Verlet list of radius
+    ``r_c + skin`` built at ``ref_pos`` still holds every pair closer than ``r_c`` at
+    ``pos`` while this is at most ``(skin / 2)^2``: any common shift may be removed,
+    and displacements only matter modulo the box, so folding is safe even after the
+    flock crossed the box (a fold that splits the flock can only force a rebuild).
+
+    Args:
+        pos: ``(N, 3)`` current positions in the box.
+        ref_pos: ``(N, 3)`` positions when the list was built.
+        box: ``(3,)`` box sides.
+    """
+    n = pos.shape[0]
+    d = np.empty((n, 3))
+    mean = np.zeros(3)
+    for i in range(n):
+        for a in range(3):
+            d[i, a] = fold_1d(pos[i, a] - ref_pos[i, a], box[a], 0.5 * box[a])
+            mean[a] += d[i, a]
+    mean /= n
+    best = 0.0
+    for i in range(n):
+        ex = d[i, 0] - mean[0]
+        ey = d[i, 1] - mean[1]
+        ez = d[i, 2] - mean[2]
+        best = max(best, ex * ex + ey * ey + ez * ez)
+    return best

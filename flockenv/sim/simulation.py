@@ -1,29 +1,46 @@
-"""The :class:`Simulation` driver: state, neighbour bookkeeping and the step loop."""
+"""The :class:`Simulation` driver: state, the run's neighbour list and the step loop.
+
+The simulation is the one owner of its run's neighbour list
+(:class:`~flockenv.sim.neighbour_list.NeighbourList`): the step kernels use it and
+report, fused into the step, how far the birds drifted since it was built, which
+is what decides a rebuild. Consumers (the env's features, the observables,
+:meth:`Simulation.adjacency`) read it through the read-only
+:attr:`Simulation.neighbours` and so never build a second list of the same
+positions: a list fetched between steps is the one the next step uses.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
-from flockenv.sim.cells import cell_grid
 from flockenv.sim.config import SimConfig
-from flockenv.sim.integrate import count_bad, run_metric_serial, step_brute_metric, step_csr
-from flockenv.sim.neighbors import (
-    CellGeometry,
-    csr_from_table,
-    topological_neighbours_brute,
-    topological_neighbours_cells,
-    verlet_list_brute,
+from flockenv.sim.integrate import (
+    count_bad,
+    run_metric_serial,
+    step_brute_metric,
+    step_csr,
 )
+from flockenv.sim.neighbors import filter_csr
+from flockenv.sim.neighbour_list import NeighbourList, allocate_for, update
 from flockenv.sim.state import SimState, initial_state
 
-#: Metric flocks up to this size use the single-threaded multi-step driver (measured
-#: crossover, benchmarks/bench_sim.py: 1.2x faster at N = 27, 0.7x at N = 64).
+#: Metric Verlet flocks up to this size run step batches in one single-threaded numba
+#: call (measured crossover, benchmarks/bench_sim.py: 1.2x faster at N = 27, 0.7x at
+#: N = 64); their list builds use the single-threaded builders too.
 SERIAL_MAX_N = 32
-#: ... and only for calls of at least this many steps: the driver builds a fresh Verlet
-#: list per call, which a single step does not repay (the per-step path keeps its list).
+#: ... for calls of at least this many steps: a driver call costs ~5 us more than a
+#: per-step one (it passes in and returns the state and list arrays), which about
+#: four steps repay (N = 27, 2 cores). The driver continues the simulation's list.
 SERIAL_MIN_STEPS = 4
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 class SimulationUnstableError(RuntimeError):
@@ -40,6 +57,10 @@ class Simulation:
             count, the neighbour method or how ``step`` calls are split.
         state: start from this state instead (e.g. a checkpoint); ``seed`` is then unused.
         v0: optional ``(N,)`` per-bird reference speeds (heterogeneous flocks).
+
+    The run's neighbour list is :attr:`neighbours` (read-only; consumers pass it on
+    instead of building their own), ``n_ij`` of the current positions
+    :meth:`adjacency`.
 
     Example:
         >>> from flockenv.sim import SimConfig, Simulation
@@ -68,30 +89,23 @@ class Simulation:
             state = initial_state(config, seed, v0=v0)
         elif v0 is not None:
             raise ValueError("v0: pass per-bird speeds in the state, not beside it")
+        self._counts = np.zeros(self.N, dtype=np.int64)
+        self._builds_before = 0  # list builds of earlier states (set_state)
+        self._nl: NeighbourList | None = None
         self._set_state(state)
         c = config
-        self._r_cut2 = c.r_c * c.r_c if c.interaction == "metric" else math.inf
         self._limit2 = (c.max_speed_factor * float(np.max(self._v0))) ** 2
-        if c.interaction == "metric" and c.neighbours == "verlet":
-            self._geom = CellGeometry(self.box, c.r_c + c.skin)
-        elif c.interaction == "metric" and c.neighbours == "cells":
-            self._geom = CellGeometry(self.box, c.r_c)
-        else:
-            self._geom = None
-        # Grid for adjacency() (exact n_ij at r_c); shared with the "cells" list.
-        self._adj_geom = self._geom if c.neighbours == "cells" else None
-        # Topological search: cells of ~1.5 hold ~3 birds at density 1, so the
-        # first 27-cell shell usually contains the n_c = 6 nearest.
-        self._topo_ncell = cell_grid(self.box, 1.5)
-        self._list: tuple[np.ndarray, np.ndarray] | None = None
-        self._counts = np.zeros(self.N, dtype=np.int64)
-        self._counts_valid = False
-        self.n_rebuilds = 0
-        # Small metric flocks run whole step batches in one single-threaded numba
-        # call (same trajectory bitwise; see run_metric_serial).
-        self._serial = (
-            c.interaction == "metric" and c.neighbours == "verlet" and self.N <= SERIAL_MAX_N
-        )
+        # Every scalar of the kernels in one tuple; the runaway limit uses the
+        # largest per-bird reference speed.
+        self._params = c.kernel_params._replace(limit2=self._limit2)
+        # What the kernels receive: the same values as a plain tuple, which numba's
+        # dispatcher types ~1 us faster per call than a named one (small flocks).
+        self._kp = tuple(self._params)
+        # Small flocks build their lists single-threaded (N = 27: 21 us vs 28 us with
+        # 2 threads); the list is the same either way.
+        self._small = self.N <= SERIAL_MAX_N
+        # ... and small metric Verlet flocks run whole step batches in one numba call.
+        self._serial = c.interaction == "metric" and c.neighbours == "verlet" and self._small
 
     # ------------------------------------------------------------------ state
     def _set_state(self, state: SimState) -> None:
@@ -108,7 +122,14 @@ class Simulation:
         self._force = np.array(state.speed_force, dtype=np.float64)
         self.step_count = int(state.step)
         self._key = np.uint64(state.key)
-        self._list = None
+        # A new state has new positions at possibly the same step counter: the list
+        # (whose exact kinds are keyed by step) is dropped.
+        if self._nl is not None:
+            self._builds_before += self._nl.n_builds
+        self._nl = None
+        self._drift2 = 0.0  # squared drift of the positions relative to self._nl
+        self._lent: NeighbourList | None = None  # read-only view of self._nl
+        self._adj: tuple | None = None  # (list, step, exact CSR) cache of adjacency()
 
     def get_state(self) -> SimState:
         """A copy of the full state (enough to continue the run exactly)."""
@@ -124,7 +145,6 @@ class Simulation:
     def set_state(self, state: SimState) -> None:
         """Replace the state (e.g. restore a checkpoint)."""
         self._set_state(state)
-        self._counts_valid = False
 
     @property
     def pos(self) -> np.ndarray:
@@ -155,11 +175,12 @@ class Simulation:
     @property
     def neighbour_counts(self) -> np.ndarray:
         """``(N,)`` interacting-neighbour counts ``n_i = sum_j n_ij`` of the current positions."""
-        if not self._counts_valid:
-            offsets, _ = self.adjacency()
-            self._counts = np.diff(offsets)
-            self._counts_valid = True
-        return self._counts.copy()
+        return np.diff(self.adjacency()[0])
+
+    @property
+    def n_rebuilds(self) -> int:
+        """Neighbour-list builds so far (all states of this object)."""
+        return self._builds_before + (self._nl.n_builds if self._nl is not None else 0)
 
     def set_speed_force(self, force: np.ndarray | float) -> None:
         """Set the external scalar speed force ``f_i`` (``F_sc = f_i v_hat_i``), held until changed.
@@ -184,37 +205,52 @@ class Simulation:
         self._force[:] = f
 
     # -------------------------------------------------------------- neighbours
-    def _build_list(self) -> None:
-        c = self.config
-        if c.interaction == "topological":
-            if c.neighbours == "brute":
-                table = topological_neighbours_brute(self._pos, self.box, c.n_c)
-            else:
-                table = topological_neighbours_cells(self._pos, self.box, c.n_c, self._topo_ncell)
-            self._list = csr_from_table(table)
-        elif c.neighbours == "brute":
-            self._list = verlet_list_brute(self._pos, self.box, c.r_c)
+    def _current_list(self) -> NeighbourList:
+        """The list for the present positions: kept, or rebuilt by its rule (once per state)."""
+        nl = self._nl
+        if nl is None:
+            new = allocate_for(self.config, self._pos, self._vel, self.step_count, self._small)
         else:
-            self._list = self._geom.verlet(self._pos)
-        self._ref_pos = self._pos.copy()
-        self._ref_step = self.step_count
-        self._ref_vbar = self._vel.mean(axis=0)
-        self.n_rebuilds += 1
+            new = update(nl, self._pos, self._vel, step=self.step_count, drift2=self._drift2)
+        if new is not nl:
+            self._nl = new
+            self._drift2 = 0.0
+        return new
+
+    @property
+    def neighbours(self) -> NeighbourList:
+        """The run's neighbour list, current for the present positions (read-only arrays).
+
+        The same list object the next :meth:`step` uses: a consumer that fetches it
+        between steps (the env's observations) costs no extra build. A Verlet list
+        (``neighbours="verlet"``) holds candidates within ``r_c + skin``, to be
+        tested against ``r_c``; the other kinds are exact (see
+        :mod:`flockenv.sim.neighbour_list`). Built on first use for
+        ``neighbours="brute"`` metric runs, whose step needs no list.
+        """
+        nl = self._current_list()
+        if self._lent is None or self._lent_src is not nl:
+            self._lent, self._lent_src = nl.read_only(), nl
+        return self._lent
 
     def adjacency(self) -> tuple[np.ndarray, np.ndarray]:
         """Interacting neighbours ``n_ij`` of the current positions, as CSR ``(offsets, nbrs)``.
 
         Row ``i`` lists the ``j`` with ``n_ij = 1`` in increasing order (metric:
-        ``r_ij < r_c``; topological: the ``n_c`` nearest).
+        ``r_ij < r_c``; topological: the ``n_c`` nearest). Read from the run's list
+        (a Verlet list filtered at ``r_c``), computed once per step; the arrays are
+        read-only.
         """
-        c = self.config
-        if c.interaction == "topological":
-            return csr_from_table(
-                topological_neighbours_cells(self._pos, self.box, c.n_c, self._topo_ncell)
-            )
-        if self._adj_geom is None:  # the cell table depends only on box and r_c: build once
-            self._adj_geom = CellGeometry(self.box, c.r_c)
-        return self._adj_geom.verlet(self._pos)
+        nl = self._current_list()
+        if self._adj is not None and self._adj[0] is nl and self._adj[1] == self.step_count:
+            return self._adj[2]
+        if nl.exact:
+            offsets, nbrs = nl.offsets, nl.indices
+        else:
+            offsets, nbrs = filter_csr(self._pos, self.box, nl.offsets, nl.indices, nl.r_cut)
+        pair = (_read_only(offsets), _read_only(nbrs))
+        self._adj = (nl, self.step_count, pair)
+        return pair
 
     # ------------------------------------------------------------------- step
     def step(self, n: int = 1) -> Simulation:
@@ -227,109 +263,101 @@ class Simulation:
         if int(n) != n or n < 0:
             raise ValueError(f"n: number of steps must be a non-negative integer, got {n!r}")
         c = self.config
-        law = c.control_code
         n = int(n)
         if self._serial and n >= SERIAL_MIN_STEPS:
-            self._step_serial(n, law)
+            self._step_serial(n)
             return self
-        half_skin2 = (0.5 * c.skin) ** 2
-        shift = np.zeros(3)
+        kp = self._kp
+        brute = c.neighbours == "brute" and c.interaction == "metric"
         for _ in range(n):
-            if c.neighbours == "brute" and c.interaction == "metric":
+            if brute:
                 step_brute_metric(
                     self._pos,
                     self._vel,
                     self._pos_buf,
                     self._vel_buf,
-                    self._r_cut2,
-                    c.J,
-                    law,
                     self._v0,
-                    c.g,
-                    c.lam,
                     self._force,
-                    c.dt,
-                    c.noise_std,
+                    self._counts,
                     self._key,
                     self.step_count,
                     self.box,
-                    self._counts,
+                    kp,
                 )
-                n_bad = count_bad(self._vel_buf, self._limit2)
+                n_bad = count_bad(self._vel_buf, self._params.limit2)
+                drift2 = 0.0
             else:
-                if self._list is None or c.neighbours != "verlet" or c.interaction != "metric":
-                    self._build_list()
-                shift[:] = (self.step_count + 1 - self._ref_step) * c.dt * self._ref_vbar
-                offsets, nbrs = self._list
-                max_d2, n_bad = step_csr(
+                nl = self._current_list()
+                # Threads pay off per step even at N = 27 (6.6 us vs 7.5 us serial per
+                # call on 2 idle cores); small flocks gain from the batch driver instead.
+                drift2, n_bad = step_csr(
                     self._pos,
                     self._vel,
                     self._pos_buf,
                     self._vel_buf,
-                    offsets,
-                    nbrs,
-                    self._r_cut2,
-                    c.J,
-                    law,
+                    nl.offsets,
+                    nl.indices,
                     self._v0,
-                    c.g,
-                    c.lam,
                     self._force,
-                    c.dt,
-                    c.noise_std,
+                    self._counts,
+                    nl.ref_pos,
+                    nl.ref_vbar,
+                    nl.step,
                     self._key,
                     self.step_count,
                     self.box,
-                    self._ref_pos,
-                    shift,
-                    self._counts,
-                    self._limit2,
+                    kp,
                 )
-                if max_d2 > half_skin2:
-                    # Some bird moved > skin/2 relative to the flock's drift: the next
-                    # step could miss a pair, so rebuild before it.
-                    self._list = None
             if n_bad:
                 self._unstable(n_bad)
             self._pos, self._pos_buf = self._pos_buf, self._pos
             self._vel, self._vel_buf = self._vel_buf, self._vel
             self.step_count += 1
-        # Counts written by the kernel belong to the positions before the last step.
-        self._counts_valid = False
+            # The kernel measured the new positions' drift relative to the list: the
+            # next _current_list() rebuilds it if some bird moved more than skin / 2.
+            self._drift2 = drift2
         return self
 
-    def _step_serial(self, n: int, law: int) -> None:
-        c = self.config
-        g = self._geom
-        pos, vel, pbuf, vbuf, done, n_bad = run_metric_serial(
+    def _step_serial(self, n: int) -> None:
+        nl = self._current_list()
+        g = nl.geometry
+        out = run_metric_serial(
             n,
             self._pos,
             self._vel,
             self._pos_buf,
             self._vel_buf,
-            c.r_c,
-            c.skin,
-            c.J,
-            law,
             self._v0,
-            c.g,
-            c.lam,
             self._force,
-            c.dt,
-            c.noise_std,
+            self._counts,
             self._key,
             self.step_count,
             self.box,
-            self._counts,
-            self._limit2,
+            self._kp,
+            nl.offsets,
+            nl.indices,
+            nl.ref_pos,
+            nl.ref_vbar,
+            nl.step,
             g.ncell,
             g.table,
             g.tcount,
         )
+        pos, vel, pbuf, vbuf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar, ref_step = out[:11]
+        drift2, n_builds = out[11:]
         self._pos, self._vel, self._pos_buf, self._vel_buf = pos, vel, pbuf, vbuf
         self.step_count += int(done)
-        self._list = None  # the serial driver keeps its own list
-        self._counts_valid = False
+        if n_builds:  # the driver continued the run's list and rebuilt it on the way
+            self._nl = dataclasses.replace(
+                nl,
+                offsets=offsets,
+                indices=nbrs,
+                ref_pos=ref_pos,
+                ref_vbar=ref_vbar,
+                step=int(ref_step),
+                n_builds=nl.n_builds + int(n_builds),
+            )
+        self._drift2 = float(drift2)
         if n_bad:
             self._unstable(int(n_bad))
 
