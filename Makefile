@@ -2,24 +2,35 @@
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+HASH   := $(shell cksum pyproject.toml | cut -d' ' -f1)
+STAMP  := $(VENV)/.installed-dev-$(HASH)
+CORE   := $(VENV)/.installed-core-$(HASH)
 
 .DEFAULT_GOAL := help
-.PHONY: help setup demo test test-fast test-physics lint format bench bench-full experiment clean
+.PHONY: help setup setup-core demo test test-fast test-physics lint format bench bench-full experiment clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-13s %s\n", $$1, $$2}'
 
-$(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
+# Two install levels: the core (numpy, numba, gymnasium, pettingzoo, ...) is all the demo
+# needs; the dev tools add the test runner, ruff and the train/distributed extras.
+$(CORE): pyproject.toml
+	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e .
+	@rm -f $(VENV)/.installed-core-*
+	@touch $(CORE)
+
+$(STAMP): $(CORE)
 	$(PY) -m pip install -q -e ".[dev]"
-	@rm -f $(VENV)/.installed-*
+	@rm -f $(VENV)/.installed-dev-*
 	@touch $(STAMP)
+
+setup-core: $(CORE)  ## create .venv and install flockenv alone (what the demo needs)
 
 setup: $(STAMP)  ## create .venv and install flockenv with its dev tools
 
-demo: setup  ## run the main job: `flockenv simulate` on the embedded default config
+demo: setup-core  ## run the main job: `flockenv simulate` on the embedded default config
 	$(PY) -m flockenv simulate
 
 test: setup  ## run the whole test suite (unit + physics validation)
