@@ -155,7 +155,11 @@ Version History
 * v0: initial release (flockenv 0.1.0).
 * v0 (unreleased): unknown ``reset(options=...)`` keys raise ``ValueError`` (they
   were ignored); local features read the simulation's own neighbour list, so a
-  topological observation no longer builds a second ``n_c`` table (same values).
+  topological observation no longer builds a second ``n_c`` table (same values);
+  NumPy integer seeds are accepted and bad seeds (negative, non-integer) raise a
+  ``ValueError`` naming the value; a ``None`` action is reported as ``None`` (not
+  as NaN); the Gymnasium view takes ``(N, 1)`` actions like ``step_array``;
+  ``render_mode="human"`` without a display warns once instead of doing nothing.
 
 Fast path
 ---------
@@ -182,6 +186,7 @@ Example:
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -214,6 +219,35 @@ PROBE_OPTIONS = ("options",)
 
 AgentID = str
 ObsArray = NDArray[np.floating]
+
+
+def check_seed(seed: Any) -> int | None:
+    """A reset seed as a Python ``int >= 0`` (``None`` passes through).
+
+    NumPy integers are accepted (``np.int64(3)`` is a common seed); booleans,
+    non-integers and negative values raise a ``ValueError`` naming the value, where
+    Gymnasium's seeding would give a generic error.
+    """
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(f"seed={seed!r}: must be an integer >= 0 or None")
+    if int(seed) < 0:
+        raise ValueError(f"seed={int(seed)}: must be >= 0 (NumPy's seeding takes no negative seed)")
+    return int(seed)
+
+
+def _reject_none(values: Any, names: Any) -> None:
+    """Raise for ``None`` actions, which NumPy would silently turn into NaN."""
+    if values is None:
+        raise ValueError("actions: got None; give one speed force (a number) per bird")
+    if isinstance(values, np.ndarray) and values.dtype != object:
+        return
+    flat = list(np.asarray(values, dtype=object).reshape(-1))
+    for i, v in enumerate(flat):
+        if v is None:
+            raise ValueError(f"action of {names[i]} is None: give a number (the speed force)")
+
 
 __all__ = ["FlockParallelEnv", "env", "parallel_env", "raw_env"]
 
@@ -326,6 +360,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
                 :data:`PROBE_OPTIONS`), or a bad value.
         """
         c = self.config
+        seed = check_seed(seed)
         options = dict(options or {})
         unknown = sorted(
             str(k) for k in options if k not in RESET_OPTIONS and k not in PROBE_OPTIONS
@@ -427,6 +462,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         """
         if self.sim is None or self._done:
             raise RuntimeError("step: no episode is running; call reset() first")
+        _reject_none(actions, self.possible_agents)
         a = np.asarray(actions, dtype=np.float64)
         n = self.n_birds
         if a.shape not in ((n,), (n, 1)):
@@ -476,6 +512,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             missing = [a for a in agents if a not in actions]
             raise ValueError(f"actions: missing action for agent {missing[0]!r}")
         vals = [actions[a] for a in agents]
+        for a, v in zip(agents, vals, strict=True):
+            if v is None:
+                raise ValueError(f"action of {a} is None: give a number (the speed force)")
         try:
             arr = np.asarray(vals, dtype=np.float64)
         except (TypeError, ValueError):
@@ -604,6 +643,14 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             return self.frame()
         if self._viewer is None:
             self._viewer = HumanViewer()
+            if not self._viewer.available:
+                warnings.warn(
+                    "render_mode='human': no interactive matplotlib backend (no display?), "
+                    "so frames are not shown; use render_mode='rgb_array' or "
+                    "flockenv.env.render.record_episode to save them",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
         if self._viewer.available and self.sim is not None:
             info = self._last_info
             self._viewer.show(

@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 
 from flockenv.env.config import FlockEnvConfig
-from flockenv.env.flock import FlockParallelEnv
+from flockenv.env.flock import FlockParallelEnv, check_seed
 
 ENV_ID = "flockenv/Flock-v0"
 
@@ -64,15 +64,18 @@ class FlockGymEnv(gym.Env):
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode (``seed`` seeds the physics, as in the parallel env)."""
+        seed = check_seed(seed)
         super().reset(seed=seed)
         obs, info = self.par_env.reset_array(seed=seed, options=options)
         return self._obs(obs), dict(info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply ``(N,)`` actions; returns the mean bird reward."""
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (self.par_env.n_birds,):
-            raise ValueError(f"action: expected shape ({self.par_env.n_birds},), got {a.shape}")
+        """Apply ``(N,)`` or ``(N, 1)`` actions (as ``step_array``); returns the mean reward."""
+        n = self.par_env.n_birds
+        a = np.asarray(action, dtype=np.float64) if action is not None else None
+        if a is None or a.shape not in ((n,), (n, 1)):
+            shape = None if a is None else a.shape
+            raise ValueError(f"action: expected shape ({n},) or ({n}, 1), got {shape}")
         obs, rew, term, trunc, info = self.par_env.step_array(a * self._scale)
         return self._obs(obs), float(rew.mean()), bool(term), bool(trunc), dict(info)
 
