@@ -53,6 +53,7 @@ class RunData:
         speed_hist: single-bird speed histogram summed over the stored samples.
         speed_edges: its bin edges in units of ``v0``.
         n_hist: number of stored histogram samples (each of ``N`` birds).
+        seed: the run's seed (``-1`` if unknown).
     """
 
     run_id: str
@@ -65,6 +66,7 @@ class RunData:
     speed_hist: np.ndarray
     speed_edges: np.ndarray
     n_hist: int = 0
+    seed: int = -1
 
 
 def law_of(sim: Mapping[str, Any]) -> tuple[str, float]:
@@ -109,6 +111,7 @@ def load_store(store: str | Path) -> list[RunData]:
                 speed_hist=np.asarray(res["speed_hist"], dtype=np.float64).sum(axis=0),
                 speed_edges=np.asarray(res["speed_edges"], dtype=np.float64),
                 n_hist=int(np.asarray(res["speed_hist"]).shape[0]),
+                seed=int(run.get("seed", -1)),
             )
         )
     return out
@@ -212,6 +215,90 @@ def xi_table(runs: list[RunData], n_blocks: int = 5) -> list[dict[str, Any]]:
                 "nn_mean": nn,
                 "nn_final": float(np.mean([r.series["nn_mean"][-1] for r in rs])),
                 "eq5_xi_bulk": eq5,
+                "T": float(sim["T"]),
+                "seeds": _seeds_text(rs),
+            }
+        )
+    return rows
+
+
+def _seeds_text(runs: Iterable[RunData]) -> str:
+    """The seeds of a point as ``"0 1 2"`` (sorted; one CSV cell)."""
+    return " ".join(str(s) for s in sorted({r.seed for r in runs}))
+
+
+#: Sim parameters that must agree between a law and its reference at one size.
+MATCH_KEYS = ("T", "v0", "J", "r_c", "dt")
+
+
+def xi_ratio_table(
+    runs: list[RunData],
+    law: tuple[str, float],
+    ref: tuple[str, float] = ("linear", 1e-3),
+    n_blocks: int = 5,
+    xi_min_L: int = 0,
+) -> list[dict[str, Any]]:
+    """``xi_law(L) / xi_ref(L)`` against a massless reference, from matched runs only.
+
+    At each L the law's runs are paired with the reference's runs of the same production
+    time, seeds and :data:`MATCH_KEYS` (T, v0, J, r_c, dt); of several matching groups the
+    one with the most common seeds (then the longest runs) is used, with those seeds only.
+    The ratio's error propagates the two block errors:
+    ``ratio * sqrt((sem/xi)^2 + (sem_ref/xi_ref)^2)``.
+
+    Why a reference: xi/L is not constant at these sizes even for a massless law (finite-size
+    corrections to eq. 17), so claim (a)'s "scale-free" is judged by this ratio being 1
+    (:mod:`flockenv.paper.claims`).
+
+    Args:
+        runs: loaded runs.
+        law: the law under test, e.g. ``("marginal", 0.1)``.
+        ref: the reference law (linear g = 1e-3: ``xi_bulk`` of eq. 5 far beyond the box).
+        n_blocks: blocks per run for the error bars.
+        xi_min_L: smallest L.
+
+    Returns:
+        Rows ``(L, N, t_run, T, seeds, n_runs, xi, xi_sem, xi_ref, xi_ref_sem, ratio,
+        ratio_err)``, by L; sizes without a matched pair are left out.
+    """
+
+    def key(r: RunData) -> tuple:
+        return (round(r.t_run, 9), *(r.sim.get(k) for k in MATCH_KEYS))
+
+    rows = []
+    for L in sorted({r.L for r in runs if r.law == law and r.L >= xi_min_L}):
+        mine: dict[tuple, dict[int, RunData]] = defaultdict(dict)
+        theirs: dict[tuple, dict[int, RunData]] = defaultdict(dict)
+        for r in runs:
+            if r.L == L and r.law in (law, ref):
+                (mine if r.law == law else theirs)[key(r)].setdefault(r.seed, r)
+        best = None
+        for k in mine.keys() & theirs.keys():
+            seeds = sorted(mine[k].keys() & theirs[k].keys())
+            if seeds and (best is None or (len(seeds), k[0]) > (len(best[1]), best[0][0])):
+                best = (k, seeds)
+        if best is None:
+            continue
+        k, seeds = best
+        a = block_stat([mine[k][s].series["xi"] for s in seeds], n_blocks)
+        b = block_stat([theirs[k][s].series["xi"] for s in seeds], n_blocks)
+        ratio = a.mean / b.mean
+        err = abs(ratio) * math.sqrt((a.sem / a.mean) ** 2 + (b.sem / b.mean) ** 2)
+        first = mine[k][seeds[0]]
+        rows.append(
+            {
+                "L": L,
+                "N": first.N,
+                "t_run": first.t_run,
+                "T": float(first.sim["T"]),
+                "seeds": " ".join(str(s) for s in seeds),
+                "n_runs": len(seeds),
+                "xi": a.mean,
+                "xi_sem": a.sem,
+                "xi_ref": b.mean,
+                "xi_ref_sem": b.sem,
+                "ratio": ratio,
+                "ratio_err": err,
             }
         )
     return rows

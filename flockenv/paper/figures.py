@@ -40,7 +40,39 @@ def _rows(rows: list[dict[str, Any]], control: str, key: str, value: float) -> l
     return [r for r in rows if r["control"] == control and math.isclose(r[key], value)]
 
 
-def fig3(
+def eq5_lines(
+    xi_rows: list[dict[str, Any]], gs: list[float], ylim: tuple[float, float]
+) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """Eq. (5) bulk ξ per linear g, split into those inside ``ylim`` and those off scale.
+
+    Returns:
+        ``(inside, off_scale)``, each a list of ``(g, xi_bulk)`` (the largest L's value).
+    """
+    inside, off = [], []
+    lo, hi = ylim
+    for g in gs:
+        rows = sorted(_rows(xi_rows, "linear", "g", g), key=lambda r: r["L"])
+        if not rows or not np.isfinite(rows[-1]["eq5_xi_bulk"]):
+            continue
+        xi5 = float(rows[-1]["eq5_xi_bulk"])
+        (inside if lo <= xi5 <= hi else off).append((g, xi5))
+    return inside, off
+
+
+def fig3(*args: Any, path: Path, **kwargs: Any) -> Path:
+    """Write the Fig. 3 PNG (panels a-d as in the paper, e: marginal P(s), f: xi/L vs t).
+
+    Arguments as :func:`fig3_figure`, plus the output ``path``.
+    """
+    import matplotlib.pyplot as plt
+
+    fig = fig3_figure(*args, **kwargs)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def fig3_figure(
     xi_rows: list[dict[str, Any]],
     speed_rows: list[dict[str, Any]],
     ps_rows: list[dict[str, Any]],
@@ -52,13 +84,20 @@ def fig3(
     v0: float,
     xi_min_L: int,
     title: str,
-    path: Path,
-) -> Path:
-    """Write the Fig. 3 PNG (panels a-d as in the paper, e: marginal P(s), f: xi/L vs t)."""
+) -> Any:
+    """The Fig. 3 matplotlib figure (panels a-f; :func:`fig3` writes it).
+
+    Panel a draws the eq. (5) bulk ξ of a g as a dotted line (with a legend entry) only
+    where it falls inside the data's axes; values off scale are written in the panel
+    instead. Panel c draws a linear fit with its Pearson r only for at least
+    :data:`flockenv.paper.claims.MIN_SIZES` sizes (two points always give r = 1).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from flockenv.paper.claims import MIN_SIZES
 
     fig, axes = plt.subplots(2, 3, figsize=(13.5, 8.0))
     (a, b, e), (c, d, f) = axes
@@ -84,12 +123,29 @@ def fig3(
             color=_colour("linear", g),
             label=f"linear g={g:g}",
         )
-    for g in gs:
-        rows = _rows(xi_rows, "linear", "g", g)
-        if rows and rows[-1]["eq5_xi_bulk"] < 1.6 * max(ymax, 1e-9):
-            a.axhline(rows[-1]["eq5_xi_bulk"], ls=":", color=_colour("linear", g), lw=1)
-    a.set(xlabel="L", ylabel="ξ (eq. 17)", title="a  linear: ξ vs L (dotted: eq. 5 bulk ξ)")
-    a.legend(fontsize=7)
+    ylim_a = a.get_ylim()
+    inside, off = eq5_lines(xi_rows, gs, ylim_a) if ymax > 0 else ([], [])
+    for g, xi5 in inside:
+        a.axhline(
+            xi5, ls=":", color=_colour("linear", g), lw=1, label=f"eq. (5) g={g:g}: ξ={xi5:.2f}"
+        )
+    a.set_ylim(*ylim_a)
+    if off:
+        a.text(
+            0.98,
+            0.03,
+            "\n".join(["eq. (5) bulk ξ (off scale):", *(f"g={g:g}: ξ = {x:.3g}" for g, x in off)]),
+            transform=a.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=6.5,
+        )
+    a.set(
+        xlabel="L",
+        ylabel="ξ (eq. 17)",
+        title="a  linear: ξ vs L" + (" (dotted: eq. 5 bulk ξ)" if inside else ""),
+    )
+    a.legend(fontsize=7, loc="upper left")
     # (b) linear s/v0 vs N with eq. (6) mean (solid) and eq. (7) typical (dashed).
     for g in gs:
         rows = _rows(speed_rows, "linear", "g", g)
@@ -130,7 +186,7 @@ def fig3(
             color=MARGINAL_COLOUR,
             label=f"marginal λ={lam:g}",
         )
-        if L.size >= 2:
+        if L.size >= MIN_SIZES:
             k, q = np.polyfit(L, y, 1)
             rp = float(np.corrcoef(L, y)[0, 1])
             c.plot(
@@ -202,7 +258,8 @@ def fig3(
         ylabel="P(s) s_typical",
         title="e  marginal P(s): sim (steps) vs theory (dotted)",
     )
-    e.legend(fontsize=7)
+    if e.get_legend_handles_labels()[1]:
+        e.legend(fontsize=7)
     # (f) equilibration: xi/L vs time at the largest L of every law.
     for law in {(r["control"], r["param"]) for r in time_rows}:
         rr = [r for r in time_rows if (r["control"], r["param"]) == law]
@@ -217,12 +274,11 @@ def fig3(
             label=("marginal" if law[0] == "marginal" else f"g={law[1]:g}") + f", L={Lmax}",
         )
     f.set(xlabel="t (production, 1/J)", ylabel="ξ / L", title="f  equilibration: ξ/L vs time")
-    f.legend(fontsize=7)
+    if f.get_legend_handles_labels()[1]:
+        f.legend(fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def fig4(

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -90,6 +91,8 @@ def analyse(
     dens_rows, width_rows = an.single_speed_table(
         runs, [("linear", min(gs)), ("marginal", lam)], sizes
     )
+    # Claim (a) is judged against the massless reference (linear g = 1e-3) run for run.
+    ratio_rows = an.xi_ratio_table(runs, ("marginal", lam), ("linear", 1e-3), n_blocks, xi_min_L)
     sim0 = runs[0].sim
     T, v0 = float(sim0["T"]), float(sim0["v0"])
     written = []
@@ -101,6 +104,7 @@ def analyse(
             write_csv(out / "fig3_speed.csv", speed_rows),
             write_csv(out / "fig3_marginal_ps.csv", ps_rows),
             write_csv(out / "fig3_xi_time.csv", time_rows),
+            write_csv(out / "fig3_xi_ratio.csv", ratio_rows),
             fg.fig3(
                 xi_rows,
                 speed_rows,
@@ -129,6 +133,7 @@ def analyse(
         g_small=min(gs),
         g_large=max(gs),
         xi_min_L=xi_min_L,
+        ratio_rows=ratio_rows,
     )
     write_atomic(out / "claims.json", json.dumps(json_safe(claims), indent=1))
     (out / "claims.md").write_text(cl.claims_markdown(claims, f"Claims measured: {title}"))
@@ -202,7 +207,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             address=args.address,
             threads_per_worker=args.threads_per_worker,
             progress=not args.quiet,
+            handle_signals=True,
         )
+        if report.stopped:
+            name = signal.Signals(report.stopped_by).name
+            print(
+                f"flockenv reproduce: stopped by {name}; {report.ran} runs finished; rerun the "
+                "same command to resume",
+                file=sys.stderr,
+            )
+            return 130
         print(
             f"sweep: {report.ran} ran, {report.skipped + report.reindexed} already done, "
             f"{len(report.failed or {})} failed, {time.time() - t0:.1f} s"

@@ -237,3 +237,29 @@ def test_every_sweep_config_in_the_repo_loads():
     assert files
     for f in files:
         assert load_sweep(f).points
+
+
+def test_xi_ratio_table_and_claims_on_a_store_with_two_sizes(tiny_store, tmp_path):
+    runs = an.load_store(tiny_store.store)
+    rows = an.xi_ratio_table(runs, ("marginal", 0.1), ("linear", 1e-3), n_blocks=4, xi_min_L=3)
+    assert [r["L"] for r in rows] == [3, 4]
+    # At L = 3 the reference's longest run (1600 steps, seed 0) is not the marginal runs'
+    # match: the 800-step runs of both seeds are.
+    r3 = rows[0]
+    assert (r3["t_run"], r3["seeds"], r3["n_runs"]) == (8.0, "0 1", 2)
+    st = Store(tiny_store.store)
+    xi = {}
+    for e in st.entries().values():
+        law = (e["sim"]["control"], e["sim"]["lam" if e["sim"]["control"] == "marginal" else "g"])
+        matched = law in (("marginal", 0.1), ("linear", 1e-3)) and e["run"]["steps"] == 800
+        if e["N"] == 27 and matched:
+            xi.setdefault(law[0], []).append(np.nanmean(load_result(st.root / e["path"])["xi"]))
+    assert r3["ratio"] == pytest.approx(np.mean(xi["marginal"]) / np.mean(xi["linear"]))
+    # Two sizes: no trend claim is made from them, whatever their Pearson r. (From the xi
+    # table alone, (a) has one matched size: L = 3's longest reference run is unmatched.)
+    claims = analyse(tiny_store.store, tmp_path / "o", TINY["analysis"], ("fig4",), "tiny")
+    assert claims["a"]["verdict"].startswith("not enough data (1 size with a matched reference")
+    for k in "bc":
+        assert claims[k]["verdict"].startswith("not enough data (2 ")
+    for k in "abc":
+        assert claims[k]["reproduced"] is False and not claims[k]["enough_data"]
