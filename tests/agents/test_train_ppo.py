@@ -233,13 +233,15 @@ def _promised_scalars(sizes):
 def _scalars(folder):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    steps: dict[str, list[int]] = {}
-    for path in sorted(Path(folder).glob("events.out.tfevents*")):
+    # In the order they were written (file names of two runs started within one second
+    # do not sort in time order).
+    events: dict[str, list[tuple[float, int]]] = {}
+    for path in Path(folder).glob("events.out.tfevents*"):
         acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
         acc.Reload()
         for tag in acc.Tags()["scalars"]:
-            steps.setdefault(tag, []).extend(e.step for e in acc.Scalars(tag))
-    return steps
+            events.setdefault(tag, []).extend((e.wall_time, e.step) for e in acc.Scalars(tag))
+    return {tag: [step for _, step in sorted(ev)] for tag, ev in events.items()}
 
 
 def test_tensorboard_one_events_file_with_every_promised_scalar(tmp_path):
