@@ -159,7 +159,8 @@ Version History
   NumPy integer seeds are accepted and bad seeds (negative, non-integer) raise a
   ``ValueError`` naming the value; a ``None`` action is reported as ``None`` (not
   as NaN); the Gymnasium view takes ``(N, 1)`` actions like ``step_array``;
-  ``render_mode="human"`` without a display warns once instead of doing nothing.
+  ``render_mode="human"`` without a display logs a warning (logger ``flockenv.env``)
+  instead of doing nothing.
 
 Fast path
 ---------
@@ -185,8 +186,8 @@ Example:
 
 from __future__ import annotations
 
+import logging
 import math
-import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -219,6 +220,7 @@ PROBE_OPTIONS = ("options",)
 
 AgentID = str
 ObsArray = NDArray[np.floating]
+_LOG = logging.getLogger("flockenv.env")
 
 
 def check_seed(seed: Any) -> int | None:
@@ -644,12 +646,12 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         if self._viewer is None:
             self._viewer = HumanViewer()
             if not self._viewer.available:
-                warnings.warn(
+                # A log record, not a Python warning: Gymnasium's and PettingZoo's
+                # conformance checks render every mode with warnings as errors.
+                _LOG.warning(
                     "render_mode='human': no interactive matplotlib backend (no display?), "
                     "so frames are not shown; use render_mode='rgb_array' or "
-                    "flockenv.env.render.record_episode to save them",
-                    RuntimeWarning,
-                    stacklevel=2,
+                    "flockenv.env.render.record_episode to save them"
                 )
         if self._viewer.available and self.sim is not None:
             info = self._last_info

@@ -59,14 +59,15 @@ def test_the_gym_view_takes_the_same_action_shapes_as_step_array():
         g.step(np.zeros(26))
 
 
-def test_human_rendering_without_a_display_warns_instead_of_doing_nothing(monkeypatch):
+def test_human_rendering_without_a_display_says_so_instead_of_doing_nothing(monkeypatch, caplog):
     import flockenv.env.render as render
 
     monkeypatch.setattr(render, "_interactive_backend", lambda: False)
     env = _env(render_mode="human")
     env.reset(seed=0)
-    with pytest.warns(RuntimeWarning, match="rgb_array"):
+    with caplog.at_level("WARNING", logger="flockenv.env"), warnings.catch_warnings():
+        warnings.simplefilter("error")  # a log line, not a warning: conformance checks pass
         assert env.render() is None
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        env.render()  # once is enough
+        env.render()
+    said = [r for r in caplog.records if "rgb_array" in r.getMessage()]
+    assert len(said) == 1  # once per env, not once per frame

@@ -255,10 +255,10 @@ def test_xi_ratio_table_and_claims_on_a_store_with_two_sizes(tiny_store, tmp_pat
         if e["N"] == 27 and matched:
             xi.setdefault(law[0], []).append(np.nanmean(load_result(st.root / e["path"])["xi"]))
     assert r3["ratio"] == pytest.approx(np.mean(xi["marginal"]) / np.mean(xi["linear"]))
-    # Two sizes: no trend claim is made from them, whatever their Pearson r. (From the xi
-    # table alone, (a) has one matched size: L = 3's longest reference run is unmatched.)
+    # Two sizes: no trend claim is made from them, whatever their Pearson r (the run-by-run
+    # ratio table matches both sizes).
     claims = analyse(tiny_store.store, tmp_path / "o", TINY["analysis"], ("fig4",), "tiny")
-    assert claims["a"]["verdict"].startswith("not enough data (1 size with a matched reference")
+    assert claims["a"]["verdict"].startswith("not enough data (2 sizes with a matched reference")
     for k in "bc":
         assert claims[k]["verdict"].startswith("not enough data (2 ")
     for k in "abc":
