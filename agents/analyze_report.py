@@ -73,7 +73,7 @@ from agents.analyze_config import AnalyzeConfig
 from agents.analyze_shape import marginal_shape
 from flockenv.config import ConfigError
 from flockenv.env.config import FlockEnvConfig
-from flockenv.io import json_safe, write_atomic
+from flockenv.io import json_safe, save_figure, write_atomic
 from flockenv.rollout import SPEED_BINS
 
 #: The ``format`` tag of ``analysis.json``.
@@ -247,11 +247,7 @@ def plot_forces(results: Sequence[Mapping[str, Any]], cfg: AnalyzeConfig, path: 
     ax.set_ylabel("f (force along v)")
     ax2.set_ylabel("f / R")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_evaluation(
@@ -340,11 +336,7 @@ def plot_evaluation(
         a.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_json(

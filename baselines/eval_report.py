@@ -37,7 +37,7 @@ import numpy as np
 from baselines.controllers import controller_label
 from baselines.eval_config import EvalConfig
 from flockenv.env.config import FlockEnvConfig
-from flockenv.io import write_atomic
+from flockenv.io import save_figure, write_atomic
 
 #: Columns of the controller x size table averaged over seeds (each with a ``*_sd``).
 TABLE_KEYS = (
@@ -403,10 +403,7 @@ def plot(rows: Sequence[Mapping[str, Any]], labels: Sequence[str], path: Path) -
         "Baseline speed controllers on flock_v0 (L = longest box side; error bars: seed std)"
     )
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    write_atomic(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 # ---------------------------------------------------------------------------- files

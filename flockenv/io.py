@@ -85,6 +85,23 @@ def savez_atomic(path: str | Path, arrays: Mapping[str, Any]) -> Path:
     return path
 
 
+def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
+    """Render a matplotlib figure to PNG, write it atomically to ``path``, close the figure.
+
+    Rendering to memory first means a crash mid-render leaves the old file whole.
+    """
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return write_atomic(path, buf.getvalue(), fsync=False)
+
+
 def json_safe(obj: Any) -> Any:
     """Plain-JSON copy: mappings/sequences recursively, numpy to Python, NaN/inf to ``None``.
 
@@ -236,6 +253,7 @@ def progress_enabled(requested: bool) -> bool:
 
 
 __all__ = [
+    "save_figure",
     "check_readable_file",
     "check_writable_dir",
     "check_writable_file",

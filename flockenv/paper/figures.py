@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from flockenv.io import save_figure
 from flockenv.theory import linear_mean_speed_moments, linear_typical_speed, marginal_typical_speed
 
 #: Colours in the paper's spirit: dark red (g = 1e-3) ... light yellow (g = 1), blue (marginal).
@@ -64,12 +65,8 @@ def fig3(*args: Any, path: Path, **kwargs: Any) -> Path:
 
     Arguments as :func:`fig3_figure`, plus the output ``path``.
     """
-    import matplotlib.pyplot as plt
-
     fig = fig3_figure(*args, **kwargs)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=80)
 
 
 def fig3_figure(
@@ -326,6 +323,4 @@ def fig4(
         ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=80)
