@@ -129,7 +129,8 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
     Each stage calls its tool's function (:func:`agents.train_ppo.train`,
     :func:`agents.search_law.run_search`, :func:`agents.analyze.run`) with the stage's
     config file and overrides, its output folder under ``cfg.output`` and progress bars
-    unless ``quiet``; the tools' reports are printed as their commands print them.
+    unless ``quiet``; the tools' reports are printed as their commands print them
+    (``quiet``: one line per stage instead).
 
     Raises:
         RuntimeError: a stage failed on its input (bad config, unreadable file, a
@@ -142,6 +143,10 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
     log_path = out / "experiment.json"
     log = json.loads(log_path.read_text()) if log_path.exists() else {"stages": {}}
     progress = not quiet
+
+    def say(stage: str, report: str, path: Path, wall: float) -> None:
+        # --quiet: one line per stage; otherwise the tool's report, as its command prints it.
+        print(f"experiment: {stage} done in {wall:.1f} s: {path}" if quiet else report)
 
     def done(stage: str, t0: float) -> None:
         wall = time.perf_counter() - t0
@@ -164,7 +169,7 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
                 _resolve(cfg.train.config), [*cfg.train.overrides, f"output={model_dir}"]
             )
             model = train_ppo.train(tcfg, progress=progress)
-        print(train_ppo.report(model))
+        say("train", train_ppo.report(model), model, time.perf_counter() - t0)
         done("train", t0)
     law_paths = []
     for spec in cfg.search:
@@ -178,7 +183,8 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
                     [*spec.overrides, f"output={sdir}"],
                 )
                 summary = search_law.run_search(scfg, progress=progress)
-            print(search_law.format_report(summary, sdir))
+            report = search_law.format_report(summary, sdir)
+            say(f"search:{spec.name}", report, sdir, time.perf_counter() - t0)
             done(f"search:{spec.name}", t0)
     adir = cfg.stage_dir("analysis")
     if "analyze" in stages:
@@ -201,9 +207,8 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
                 plot_path=adir / "force.png",
                 progress=progress,
             )
-        if not quiet:
-            print(result.report.rstrip())
-            print(f"\nwrote {', '.join(str(p) for p in result.paths.values())}")
+        wrote = ", ".join(str(p) for p in result.paths.values())
+        say("analyze", f"{result.report.rstrip()}\n\nwrote {wrote}", adir, time.perf_counter() - t0)
         done("analyze", t0)
     return adir / "analysis.json"
 

@@ -106,9 +106,12 @@ def test_search_stage_calls_run_search_in_process(tmp_path, monkeypatch, capsys)
     monkeypatch.setattr(sl, "main", no_cli)
     snap = f"env.snapshot_dir={tmp_path / 'snapshots'}"
     path = _experiment_yaml(tmp_path, search_overrides=[snap])
-    experiment.run(experiment.load_config(path), stages=["search"], quiet=True)
+    experiment.run(experiment.load_config(path), stages=["search"], quiet=False)
     sdir = tmp_path / "exp" / "search" / "poly"
     assert "best law" in capsys.readouterr().out  # the search's report, as the CLI prints it
+    experiment.run(experiment.load_config(path), stages=["search"], quiet=True)  # finished
+    quiet = capsys.readouterr().out.strip().splitlines()
+    assert len(quiet) == 1 and quiet[0].startswith("experiment: search:poly done in")
     log = json.loads((tmp_path / "exp" / "experiment.json").read_text())
     assert set(log["stages"]) == {"search:poly"} and "flockenv" in log["code_version"]
     direct = sl.run_search(
