@@ -20,3 +20,6 @@ Every episode is run by :func:`flockenv.rollout.run_episode` and every batch of 
 Layering: ``agents`` imports ``flockenv`` (env, wrappers) and ``baselines``, never the
 other way round.
 """
+
+#: Marks this package as flockenv's (``flockenv.cli`` checks it: the name is generic).
+FLOCKENV_PACKAGE = True

@@ -25,3 +25,7 @@ __all__ = [
     "ZeroController",
     "make_controller",
 ]
+
+
+#: Marks this package as flockenv's (``flockenv.cli`` checks it: the name is generic).
+FLOCKENV_PACKAGE = True

@@ -208,11 +208,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def check_own_package(name: str) -> None:
+    """Raise ``ConfigError`` if the importable package ``name`` is not flockenv's own.
+
+    ``baselines`` and ``agents`` are generic import names (OpenAI's ``baselines`` and
+    PyPI's ``agents`` are common): a command that would silently run another project's
+    code stops with a message naming the path instead.
+    """
+    import importlib
+
+    from flockenv.config import ConfigError
+
+    module = importlib.import_module(name)
+    if not getattr(module, "FLOCKENV_PACKAGE", False):
+        where = getattr(module, "__file__", None) or list(getattr(module, "__path__", []))
+        raise ConfigError(
+            f"the package {name!r} found at {where} is not flockenv's (another project uses "
+            f"the name); install and run flockenv in its own virtual environment"
+        )
+
+
 def _dispatch(argv: list[str]) -> int:
     if argv[:1] and argv[0] in DELEGATED:
         import importlib
 
-        return int(importlib.import_module(DELEGATED[argv[0]]).main(argv[1:]) or 0)
+        module = DELEGATED[argv[0]]
+        top = module.split(".")[0]
+        if top != "flockenv":
+            check_own_package(top)
+        return int(importlib.import_module(module).main(argv[1:]) or 0)
     args = build_parser().parse_args(argv)
     if args.config is not None and "=" in args.config:
         # `flockenv simulate T=0.02` : an override, not a file.

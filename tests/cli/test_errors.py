@@ -308,3 +308,27 @@ def test_snapshot_init_file_that_exists_still_runs(capsys, tmp_path, monkeypatch
     )
     assert rc == 0, err
     assert out.startswith("wrote runs/")
+
+
+def test_a_foreign_package_with_a_generic_name_stops_the_command(tmp_path, monkeypatch, capsys):
+    # OpenAI's `baselines` (or PyPI's `agents`) found first on sys.path must not run.
+    import sys
+
+    foreign = tmp_path / "baselines"
+    foreign.mkdir()
+    (foreign / "__init__.py").write_text("")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for name in [m for m in sys.modules if m == "baselines" or m.startswith("baselines.")]:
+        monkeypatch.delitem(sys.modules, name)
+    from flockenv.cli import main
+
+    assert main(["evaluate", "--help"]) == 2
+    err = capsys.readouterr().err
+    assert "'baselines'" in err and str(foreign) in err and "virtual environment" in err
+
+
+def test_the_project_packages_carry_the_marker():
+    from flockenv.cli import check_own_package
+
+    check_own_package("baselines")
+    check_own_package("agents")
