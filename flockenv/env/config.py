@@ -80,6 +80,11 @@ SIM_FIELDS = tuple(n for n in PHYSICS_FIELDS if n != "neighbours")
 WARM_LAWS = ("none", "linear", "marginal", "quartic", "zero")
 RENDER_MODES = (None, "human", "rgb_array")
 NEIGHBOUR_CHOICES = ("auto", *NEIGHBOUR_METHODS)
+#: ``corr_method="auto"`` computes C(r) over all pairs up to this many birds (the FFT
+#: estimator above); re-exported by :mod:`flockenv.env.flock`.
+EXACT_XI_MAX_N = 8192
+#: Values of ``credit`` (who gets which reward, :mod:`flockenv.env.rewards`).
+CREDITS = ("team", "difference")
 
 
 @dataclass(frozen=True)
@@ -124,6 +129,13 @@ class FlockEnvConfig(EnvPhysics):
             without this a noisy negative first bin gives ``xi = 0``).
         corr_method: ``"exact"``, ``"fast"`` (see :mod:`flockenv.observables.correlation`)
             or ``"auto"``: exact up to ``N = 8192``, fast above.
+        credit: ``"team"`` (every bird gets the team reward ``G``) or
+            ``"difference"``: bird ``i`` gets ``N D_i = N [G(z) - G(z_-i)]``, the
+            difference reward against the flock without bird ``i``
+            (:mod:`flockenv.env.rewards`); needs the exact ``C(r)`` (``corr_method``
+            ``"exact"``, or ``"auto"`` up to ``N = 8192``). Omitted from
+            :meth:`to_dict` when ``"team"`` (configs written before it existed are
+            unchanged).
         unstable_penalty: subtracted from the reward of the step that terminates
             on a numerical instability.
 
@@ -162,6 +174,7 @@ class FlockEnvConfig(EnvPhysics):
     corr_dr: float = 0.25
     corr_min_pairs: float = 0.1
     corr_method: str = "auto"
+    credit: str = "team"
     unstable_penalty: float = 1.0
     # warm start
     warm_start: str = "none"
@@ -225,6 +238,8 @@ class FlockEnvConfig(EnvPhysics):
             raise bad("corr_dr", "bin width must be > 0")
         if self.corr_method not in ("auto", "exact", "fast"):
             raise bad("corr_method", "must be 'auto', 'exact' or 'fast'")
+        if self.credit not in CREDITS:
+            raise bad("credit", f"must be one of {CREDITS}")
         if self.warm_start not in WARM_LAWS:
             raise bad("warm_start", f"must be one of {WARM_LAWS}")
         if self.warm_start in ("linear", "quartic") and self.warm_start_g <= 0:
@@ -240,8 +255,22 @@ class FlockEnvConfig(EnvPhysics):
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
         self.sim_config()  # physics checks (raise ConfigError naming the field)
+        if self.credit == "difference":
+            self._check_difference_credit()
         if self.warm_start not in ("none",):
             self.warm_sim_config()
+
+    def _check_difference_credit(self) -> None:
+        n = self.N
+        if n < 3:
+            raise ConfigError(f"credit='difference': needs N >= 3 birds, got N = {n}")
+        fast = self.corr_method == "fast" or (self.corr_method == "auto" and n > EXACT_XI_MAX_N)
+        if fast:
+            raise ConfigError(
+                f"credit='difference' with corr_method={self.corr_method!r} (N = {n}): the "
+                "difference reward needs the exact all-pairs C(r), not the FFT estimator; "
+                "set corr_method='exact' (O(N^2) per xi refresh) or credit='team'"
+            )
 
     # ---------------------------------------------------------------- derived
     @property
@@ -302,6 +331,8 @@ class FlockEnvConfig(EnvPhysics):
         """Plain-data view (YAML/JSON-serialisable)."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["features"] = list(out["features"])
+        if out["credit"] == "team":
+            del out["credit"]  # the default; keeps team configs' serialisation as it was
         if out["box"] is not None:
             out["box"] = list(out["box"])
         return out

@@ -85,7 +85,32 @@ on a numerical instability also subtracts ``unstable_penalty``. ``infos[agent]``
 (one dict object shared by all birds when ``w_ind = 0``) holds every term:
 ``corr_term, drift_term, drift_penalty, individual_term`` (mean over birds),
 ``team_reward, xi, xi_over_L, xi_lower_bound, xi_age, mean_speed, s_over_v0,
-polarization, t, cycle, unstable``.
+polarization, t, cycle, unstable`` and ``credit`` (``"team"`` or ``"difference"``).
+
+**Credit** (``credit``). ``"team"`` (default): every bird gets the team reward ``G``
+as above. ``"difference"``: bird ``i`` instead receives the scaled difference reward
+(Wolpert & Tumer)
+
+.. math::
+
+    r_i = N\,[G(z) - G(z_{-i})]
+          - w_\mathrm{ind}\left(\frac{|v_i| - v_{0,i}}{v_{0,i}}\right)^2
+
+with ``G`` the team reward and ``z_-i`` the counterfactual flock *without bird i*
+(removal: the others keep their positions and velocities, same box and ``L``; the
+group speed and, with ``v0_spread > 0``, the reference speed ``v0_bar`` are the
+others' means; ``xi`` is the exact eq. (17) value of the ``N - 1`` birds, their
+fluctuations about their own mean, pair threshold ``corr_min_pairs * (N - 1)``).
+``G`` moves by ``O(1/N)`` when one bird acts; ``N D_i`` is ``O(1)``, on the scale of
+``G``, and depends on bird ``i``'s own velocity exactly as ``N G`` does (factored).
+Both terms are exact (one O(N^2) pair pass, :mod:`flockenv.observables.leave_one_out`);
+the correlation part is refreshed with ``xi`` and held in between, the drift part
+is per step. An unstable step charges every bird ``unstable_penalty``. It needs the
+exact ``C(r)``: ``corr_method="fast"`` (or ``"auto"`` above ``N = 8192``) raises
+``ConfigError``. The info then also holds ``credit_corr`` and ``credit_drift``, the
+``(N,)`` arrays (bird order) of the two parts of ``N D_i`` (the reward is their sum,
+less the penalties); ``team_reward`` and the terms above are still ``G``'s. See
+:mod:`flockenv.env.rewards` for the formulas and the smoothness of ``D_i``.
 
 Starting State
 --------------
@@ -139,6 +164,7 @@ argument               default        meaning
 ``corr_every``         50             env steps between ``xi`` refreshes
 ``corr_dr``            0.25           ``C(r)`` bin width
 ``corr_method``        "auto"         all pairs up to N = 8192, FFT estimator above
+``credit``             see above      "team" (default) or "difference" (``N [G - G_-i]``)
 ``unstable_penalty``   1.0            reward subtracted on an unstable step
 ``warm_start``         "none"         thermalising law of the snapshots
 ``warm_start_time``    100.0          thermalisation time
@@ -161,6 +187,9 @@ Version History
   as NaN); the Gymnasium view takes ``(N, 1)`` actions like ``step_array``;
   ``render_mode="human"`` without a display logs a warning (logger ``flockenv.env``)
   instead of doing nothing.
+* v0 (unreleased): ``credit="difference"``: exact difference rewards ``N D_i``
+  (bird removal); infos gain ``credit`` (and, under difference credit,
+  ``credit_corr``, ``credit_drift``). The default ``credit="team"`` is unchanged.
 
 Fast path
 ---------
@@ -181,7 +210,7 @@ Example:
     >>> actions = {a: env.action_space(a).sample() for a in env.agents}
     >>> obs, rewards, terms, truncs, infos = env.step(actions)
     >>> sorted(infos["bird_0"])[:3]
-    ['corr_term', 'cycle', 'drift_penalty']
+    ['corr_term', 'credit', 'cycle']
 """
 
 from __future__ import annotations
@@ -198,8 +227,10 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
 from flockenv.env import rewards as R
+from flockenv.env.config import EXACT_XI_MAX_N as _EXACT_XI_MAX_N
 from flockenv.env.config import FlockEnvConfig
 from flockenv.env.features import COLUMNS, NeighbourFeatures, clip_actions, speed_summary
+from flockenv.env.inputs import actions_from_dict, check_seed, reject_none
 from flockenv.env.render import HumanViewer, render_frame
 from flockenv.env.snapshots import thermalised_state
 from flockenv.env.spaces import action_space
@@ -207,8 +238,9 @@ from flockenv.observables.correlation import correlation_length, speed_correlati
 from flockenv.sim import SimState, Simulation, SimulationUnstableError
 from flockenv.sim.rng import noise_key
 
-#: ``corr_method="auto"`` computes C(r) over all pairs up to this many birds.
-EXACT_XI_MAX_N = 8192
+#: ``corr_method="auto"`` computes C(r) over all pairs up to this many birds
+#: (defined in :mod:`flockenv.env.config`, which checks ``credit`` against it).
+EXACT_XI_MAX_N = _EXACT_XI_MAX_N
 
 #: The keys ``reset(options=...)`` understands; any other raises ``ValueError``
 #: (a misspelt key would otherwise silently give a different start) ...
@@ -221,34 +253,6 @@ PROBE_OPTIONS = ("options",)
 AgentID = str
 ObsArray = NDArray[np.floating]
 _LOG = logging.getLogger("flockenv.env")
-
-
-def check_seed(seed: Any) -> int | None:
-    """A reset seed as a Python ``int >= 0`` (``None`` passes through).
-
-    NumPy integers are accepted (``np.int64(3)`` is a common seed); booleans,
-    non-integers and negative values raise a ``ValueError`` naming the value, where
-    Gymnasium's seeding would give a generic error.
-    """
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed={seed!r}: must be an integer >= 0 or None")
-    if int(seed) < 0:
-        raise ValueError(f"seed={int(seed)}: must be >= 0 (NumPy's seeding takes no negative seed)")
-    return int(seed)
-
-
-def _reject_none(values: Any, names: Any) -> None:
-    """Raise for ``None`` actions, which NumPy would silently turn into NaN."""
-    if values is None:
-        raise ValueError("actions: got None; give one speed force (a number) per bird")
-    if isinstance(values, np.ndarray) and values.dtype != object:
-        return
-    flat = list(np.asarray(values, dtype=object).reshape(-1))
-    for i, v in enumerate(flat):
-        if v is None:
-            raise ValueError(f"action of {names[i]} is None: give a number (the speed force)")
 
 
 __all__ = ["FlockParallelEnv", "env", "parallel_env", "raw_env"]
@@ -309,6 +313,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._xi = 0.0
         self._xi_lower = False
         self._xi_age = 0
+        self._xi_loo = np.zeros(self.n_birds)  # credit="difference": xi without bird i
         self._force = np.zeros(self.n_birds)
         self._viewer: HumanViewer | None = None
         self._np_random: np.random.Generator | None = None
@@ -464,7 +469,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         """
         if self.sim is None or self._done:
             raise RuntimeError("step: no episode is running; call reset() first")
-        _reject_none(actions, self.possible_agents)
+        reject_none(actions, self.possible_agents)
         a = np.asarray(actions, dtype=np.float64)
         n = self.n_birds
         if a.shape not in ((n,), (n, 1)):
@@ -496,48 +501,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         return obs, rew, terminated, truncated, info
 
     def _actions_from_dict(self, actions: Mapping[AgentID, Any]) -> np.ndarray:
-        if not isinstance(actions, Mapping):
-            raise ValueError(
-                f"actions: expected a dict agent -> action, got {type(actions).__name__}"
-            )
-        if self._done:
+        if self._done and isinstance(actions, Mapping):
             raise RuntimeError("step: no episode is running; call reset() first")
-        agents = self.agents
-        if len(actions) != len(agents) or actions.keys() != self._possible_set:
-            live = set(agents)
-            unknown = [a for a in actions if a not in live]
-            if unknown:
-                raise ValueError(
-                    f"actions: unknown agent {unknown[0]!r} "
-                    f"(agents are bird_0 ... bird_{self.n_birds - 1})"
-                )
-            missing = [a for a in agents if a not in actions]
-            raise ValueError(f"actions: missing action for agent {missing[0]!r}")
-        vals = [actions[a] for a in agents]
-        for a, v in zip(agents, vals, strict=True):
-            if v is None:
-                raise ValueError(f"action of {a} is None: give a number (the speed force)")
-        try:
-            arr = np.asarray(vals, dtype=np.float64)
-        except (TypeError, ValueError):
-            arr = None
-        n = self.n_birds
-        if arr is None or arr.shape not in ((n,), (n, 1)):
-            for a, v in zip(agents, vals, strict=True):
-                shape = np.shape(v)
-                if shape not in ((), (1,)):
-                    raise ValueError(f"action of {a}: expected shape (1,), got {shape}")
-                try:
-                    float(np.asarray(v, dtype=np.float64).reshape(()))
-                except (TypeError, ValueError) as exc:
-                    raise ValueError(f"action of {a}: not a number ({v!r})") from exc
-            arr = np.array([np.asarray(v, dtype=np.float64).reshape(()) for v in vals])
-        arr = arr.reshape(n)
-        finite = np.isfinite(arr)
-        if not finite.all():
-            i = int(np.flatnonzero(~finite)[0])
-            raise ValueError(f"action of {agents[i]} is not finite: {arr[i]!r}")
-        return arr
+        return actions_from_dict(actions, self.agents, self._possible_set)
 
     # ----------------------------------------------------------- observations
     def _speeds(self) -> np.ndarray:
@@ -577,6 +543,15 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
     # ----------------------------------------------------------------- reward
     def _refresh_xi(self) -> None:
         c = self.config
+        if c.credit == "difference":
+            # Exact all pairs (the config rules out the FFT estimator): xi and, from the
+            # same pair pass, xi of the flock without each bird.
+            cc = R.correlation_credit(
+                self.sim.pos, self.sim.vel, self.box, c.corr_dr, c.corr_min_pairs
+            )
+            self._xi, self._xi_lower, self._xi_loo = cc.xi, cc.xi_lower_bound, cc.xi_loo
+            self._xi_age = 0
+            return
         method = c.corr_method
         if method == "auto":
             # All pairs beat the FFT estimator here up to ~10^4 birds (0.06 s vs 0.45 s
@@ -604,7 +579,25 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         team = R.team_reward(xi_l, drift, c.w_corr, c.w_drift)
         if terminated:
             team -= c.unstable_penalty
-        rew = np.full(self.n_birds, team)
+        extra: dict[str, Any] = {"credit": c.credit}
+        if c.credit == "difference":
+            _, drift_loo = R.drift_credit(speed, s, self._v0)
+            corr_d, drift_d = R.difference_terms(
+                self.n_birds,
+                xi_l,
+                self._xi_loo / self.length,
+                drift,
+                drift_loo,
+                c.w_corr,
+                c.w_drift,
+            )
+            rew = corr_d + drift_d
+            if terminated:
+                rew -= c.unstable_penalty
+            extra["credit_corr"] = corr_d
+            extra["credit_drift"] = drift_d
+        else:
+            rew = np.full(self.n_birds, team)
         ind_mean = 0.0
         if c.w_ind > 0:
             ind = R.individual_penalty(speed, self._v0)
@@ -627,6 +620,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             "individual_term": -c.w_ind * ind_mean,
             "team_reward": team,
             "unstable": bool(terminated),
+            **extra,
         }
         return rew, info
 
@@ -681,6 +675,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
                 "done": self._done,
                 "agents": list(self.agents),
                 "xi": (self._xi, self._xi_lower, self._xi_age),
+                "xi_loo": self._xi_loo.copy(),
                 "sim_seed": self._sim_seed,
             }
         return d
@@ -694,6 +689,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._np_random = ep["np_random"]
         self._cycle, self._done, self.agents = ep["cycle"], ep["done"], ep["agents"]
         self._xi, self._xi_lower, self._xi_age = ep["xi"]
+        self._xi_loo = np.array(ep.get("xi_loo", np.zeros(self.n_birds)))
         self._sim_seed = ep["sim_seed"]
         self._v0 = np.array(self.sim.v0)
         self._v0_bar = float(self._v0.mean())

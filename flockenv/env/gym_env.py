@@ -20,7 +20,8 @@ import numpy as np
 from gymnasium import spaces
 
 from flockenv.env.config import FlockEnvConfig
-from flockenv.env.flock import FlockParallelEnv, check_seed
+from flockenv.env.flock import FlockParallelEnv
+from flockenv.env.inputs import check_seed
 
 ENV_ID = "flockenv/Flock-v0"
 

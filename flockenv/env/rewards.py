@@ -25,11 +25,44 @@ Why these terms (the paper's two experimental traits):
   which blow up in small flocks under weak linear control (``g = 1e-3``). A
   squared-mean penalty ``(<s> - v0)^2`` cannot separate marginal from linear
   control (reference NOTES).
+
+Difference credit (``credit="difference"``, Wolpert & Tumer): the team reward ``G``
+moves by ``O(1/N)`` when one bird changes its speed, so under ``credit="team"`` a
+shared policy's gradient is buried in the other birds' noise. The difference reward
+``D_i = G(z) - G(z_-i)`` compares ``G`` with ``G`` of the counterfactual flock
+``z_-i``; it has the same dependence on bird ``i``'s own state as ``G`` (factored)
+and little of the others'. Bird ``i`` receives ``N D_i``: ``D_i`` is ``O(1/N)``, so the
+scaled reward is ``O(1)``, comparable to ``G`` (the weights and PPO settings of the
+team setting carry over), and ``N dD_i/d|v_i| = N dG/d|v_i|``. The counterfactual is
+**removal**: the flock without bird ``i``, the others keeping their positions and
+velocities (same box, same ``L``):
+
+* drift: ``s_-i = (N s - |v_i|) / (N - 1)``, and the reference speed is the mean over
+  the others, ``v0_-i = (N v0_bar - v0_i) / (N - 1)`` (equal to ``v0`` unless
+  ``v0_spread > 0``); ``N D_i^drift = -N w_drift [d(s, v0_bar) - d(s_-i, v0_-i)]``
+  with ``d`` the drift penalty. Charged at every step.
+* correlation: ``xi'_i`` of the ``N - 1`` birds, fluctuations about their own mean
+  speed (:mod:`flockenv.observables.leave_one_out`, exact, one pair pass), bins with
+  fewer than ``ceil(corr_min_pairs (N - 1))`` ordered pairs dropped (the env's rule for
+  ``N - 1`` birds); ``N D_i^corr = N w_corr (xi - xi'_i) / L``. Refreshed with ``xi``
+  (every ``corr_every`` steps) and held in between, like ``xi`` itself. ``xi`` is
+  piecewise smooth in the velocities: ``D_i^corr`` jumps where a bin crosses the
+  pair threshold or the first valid ``C`` sample changes sign (see that module).
+
+The unstable-step penalty and the individual term are not differences: every bird
+of an unstable step is charged ``unstable_penalty``, and ``w_ind`` acts per bird as
+under team credit.
 """
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING, NamedTuple
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from flockenv.env.config import FlockEnvConfig
 
 
 def drift_penalty(s: float, v0: float) -> float:
@@ -63,3 +96,147 @@ def individual_penalty(speed: np.ndarray, v0: np.ndarray) -> np.ndarray:
 def team_reward(xi_over_l: float, drift: float, w_corr: float, w_drift: float) -> float:
     r"""Shared reward :math:`w_\mathrm{corr}\,\xi/L - w_\mathrm{drift}\,\mathrm{drift}`."""
     return float(w_corr * xi_over_l - w_drift * drift)
+
+
+def min_pairs_rule(min_pairs_frac: float, n: int) -> int:
+    """The env's pair threshold of ``C(r)`` bins for ``n`` birds: ``max(1, ceil(frac n))``."""
+    return max(1, math.ceil(min_pairs_frac * n))
+
+
+class CorrelationCredit(NamedTuple):
+    """``xi`` of the flock and of the flock without each bird (env conventions).
+
+    Attributes:
+        xi: eq. (17) correlation length (length; 0 when undefined, as the env holds it).
+        xi_lower_bound: ``C`` never reached zero (``xi`` is a lower bound).
+        xi_loo: ``(N,)`` ``xi`` without bird ``i`` (length; 0 when undefined).
+    """
+
+    xi: float
+    xi_lower_bound: bool
+    xi_loo: np.ndarray
+
+
+def correlation_credit(
+    pos: np.ndarray, vel: np.ndarray, box: np.ndarray, dr: float, min_pairs_frac: float
+) -> CorrelationCredit:
+    """Exact ``xi`` and leave-one-out ``xi'_i`` with the env's pair-threshold rule.
+
+    Args:
+        pos: ``(N, 3)`` positions (length).
+        vel: ``(N, 3)`` velocities (length/time).
+        box: ``(3,)`` box sides (length).
+        dr: ``C(r)`` bin width (length).
+        min_pairs_frac: ``corr_min_pairs``: thresholds ``ceil(frac N)`` for the flock and
+            ``ceil(frac (N - 1))`` for each counterfactual flock.
+    """
+    from flockenv.observables.leave_one_out import leave_one_out_xi
+
+    n = int(np.shape(pos)[0])
+    res = leave_one_out_xi(
+        pos,
+        vel,
+        box,
+        dr,
+        min_pairs_rule(min_pairs_frac, n),
+        min_pairs_rule(min_pairs_frac, n - 1),
+    )
+    xi = float(res.xi) if math.isfinite(res.xi) else 0.0
+    xi_loo = np.where(np.isfinite(res.xi_loo), res.xi_loo, 0.0)
+    return CorrelationCredit(xi, bool(not math.isfinite(res.r0)), xi_loo)
+
+
+def drift_credit(speed: np.ndarray, s: float, v0: np.ndarray) -> tuple[float, np.ndarray]:
+    r"""Drift penalty of the flock and of the flock without each bird (dimensionless).
+
+    .. math::
+
+        s_{-i} = \frac{N s - |v_i|}{N - 1},\qquad
+        \bar v_{0,-i} = \frac{N \bar v_0 - v_{0,i}}{N - 1},\qquad
+        d_{-i} = \left(\frac{s_{-i} - \bar v_{0,-i}}{\bar v_{0,-i}}\right)^2
+
+    Args:
+        speed: ``(N,)`` speeds ``|v_i|`` (length/time).
+        s: their mean (length/time; the env's rounding).
+        v0: ``(N,)`` reference speeds ``v0_i`` (length/time).
+
+    Returns:
+        ``(d, d_loo (N,))`` with ``d = ((s - v0_bar)/v0_bar)^2``.
+    """
+    n = speed.shape[0]
+    v0_bar = float(v0.mean())
+    s_loo = (n * s - speed) / (n - 1)
+    v0_loo = (n * v0_bar - v0) / (n - 1)
+    d = (s_loo - v0_loo) / v0_loo
+    return drift_penalty(s, v0_bar), d * d
+
+
+def difference_terms(
+    n: int,
+    xi_over_l: float,
+    xi_loo_over_l: np.ndarray,
+    drift: float,
+    drift_loo: np.ndarray,
+    w_corr: float,
+    w_drift: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Scaled difference rewards ``N D_i`` split into their two terms.
+
+    ``N D_i^corr = N w_corr (xi - xi'_i)/L`` and
+    ``N D_i^drift = -N w_drift (d - d_-i)`` (dimensionless).
+
+    Returns:
+        ``(corr (N,), drift (N,))``; the reward is their sum.
+    """
+    corr = n * w_corr * (xi_over_l - xi_loo_over_l)
+    drift_part = -n * w_drift * (drift - drift_loo)
+    return corr, drift_part
+
+
+class DifferenceReward(NamedTuple):
+    """The team reward and the scaled difference rewards of one state.
+
+    Attributes:
+        team: ``G`` (dimensionless).
+        reward: ``(N,)`` ``N D_i = N [G(z) - G(z_-i)]``.
+        corr: ``(N,)`` its correlation part.
+        drift: ``(N,)`` its drift part.
+        team_loo: ``(N,)`` ``G(z_-i)``.
+    """
+
+    team: float
+    reward: np.ndarray
+    corr: np.ndarray
+    drift: np.ndarray
+    team_loo: np.ndarray
+
+
+def difference_reward(
+    pos: np.ndarray, vel: np.ndarray, v0: np.ndarray, config: FlockEnvConfig
+) -> DifferenceReward:
+    """``G`` and ``N D_i`` of a state, as a pure function (fresh ``xi``, no holding).
+
+    The env computes the same terms (``xi`` held between refreshes).
+
+    Args:
+        pos: ``(N, 3)`` positions (length).
+        vel: ``(N, 3)`` velocities (length/time).
+        v0: ``(N,)`` reference speeds (length/time).
+        config: the env's :class:`~flockenv.env.config.FlockEnvConfig` (box, weights,
+            ``corr_dr``, ``corr_min_pairs``).
+    """
+    box = config.sim_config().box_array
+    length = float(np.max(box))
+    vel = np.asarray(vel, dtype=np.float64)
+    v0 = np.asarray(v0, dtype=np.float64)
+    n = vel.shape[0]
+    speed = np.sqrt(np.einsum("ij,ij->i", vel, vel))
+    cc = correlation_credit(pos, vel, box, config.corr_dr, config.corr_min_pairs)
+    drift, drift_loo = drift_credit(speed, float(speed.mean()), v0)
+    xi_l = correlation_term(cc.xi, length)
+    team = team_reward(xi_l, drift, config.w_corr, config.w_drift)
+    corr, drift_part = difference_terms(
+        n, xi_l, cc.xi_loo / length, drift, drift_loo, config.w_corr, config.w_drift
+    )
+    team_loo = config.w_corr * cc.xi_loo / length - config.w_drift * drift_loo
+    return DifferenceReward(team, corr + drift_part, corr, drift_part, team_loo)

@@ -16,6 +16,11 @@ from flockenv.observables.correlation import (
     speed_correlation_counts,
     speed_fluctuations,
 )
+from flockenv.observables.leave_one_out import (
+    LeaveOneOutXi,
+    leave_one_out_xi,
+    leave_one_out_xi_bruteforce,
+)
 from flockenv.observables.order import (
     adjacency,
     energy,
@@ -29,10 +34,13 @@ from flockenv.observables.order import (
 
 __all__ = [
     "MIN_PAIRS",
+    "LeaveOneOutXi",
     "SpeedCorrelation",
     "adjacency",
     "correlation_length",
     "energy",
+    "leave_one_out_xi",
+    "leave_one_out_xi_bruteforce",
     "mean_speed",
     "neighbour_count_distribution",
     "neighbour_counts",
