@@ -61,5 +61,5 @@ analysis:
   gs: [1.0e-3, 1.0e-2, 1.0e-1, 1.0]
   fig4_L: [4, 8, 12]      # N = 64, 512, 1728
   n_blocks: 5
-  xi_min_L: 4             # at L = 3 C(r) carries little xi signal (NOTES.md)
+  xi_min_L: 4             # at L = 3 C(r) carries little xi signal
   time_window: 25.0

@@ -12,7 +12,7 @@ Bins without pairs have ``C = NaN``.
 
 Sum rule: when the bins cover all pairs (the default ``r_max=None``),
 ``sum_b numerator_b = sum_{i != j} dv_i dv_j = (sum_i dv_i)^2 - sum_i dv_i^2
-= -sum_i dv_i^2``, which is why ``C`` always has a zero (NOTES.md).
+= -sum_i dv_i^2``, which is why ``C`` always has a zero.
 
 Eq. (17)::
 

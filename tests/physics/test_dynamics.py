@@ -92,8 +92,8 @@ def test_linear_control_group_speed_matches_eq6(L, run_time):
 def test_marginal_control_keeps_group_speed_near_v0(L):
     """Same N and T as the eq. (6) test: marginal control keeps s within a few % of v0.
 
-    The marginal P(s) predicts a mean within 0.3 % of v0 here (computed below); NOTES.md
-    measured a ~1 % deficit from individual-speed fluctuations. We assert |s/v0 - 1| < 3 %
+    The marginal P(s) predicts a mean within 0.3 % of v0 here (computed below); reference
+    runs measured a ~1 % deficit from individual-speed fluctuations. We assert |s/v0 - 1| < 3 %
     (against +22 % / +11 % for linear g = 0.014) and a run precise enough to tell.
     """
     lam, T, v0 = 1.0, 0.1, 1.0
