@@ -104,8 +104,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from agents.train_config import (  # noqa: F401 - re-exported: the config lives there
     DEFAULT_CONFIG,
     POLICY_KWARGS_SPECS,
@@ -120,7 +118,10 @@ from agents.train_config import (  # noqa: F401 - re-exported: the config lives 
 )
 from flockenv.config import ConfigError
 from flockenv.io import check_writable_dir, progress_enabled, write_atomic
+from flockenv.rollout import summarize_by
 
+#: Episode means logged per flock size (``size_N/<key>``).
+SIZE_SCALARS = ("return", "corr_term", "drift_penalty", "s_over_v0", "polarization", "xi_over_L")
 EPISODE_FIELDS = (
     "timesteps",
     "flock",
@@ -182,24 +183,15 @@ def _make_callback(vec: Any, out: Path, total: int, progress: bool):
             return True
 
         def _on_rollout_end(self) -> None:
-            by_size: dict[int, list[dict]] = {}
-            for ep in vec.pop_finished_episodes():
+            finished = vec.pop_finished_episodes()
+            for ep in finished:
                 row = {k: ep.get(k) for k in EPISODE_FIELDS if k != "timesteps"}
                 self.writer.writerow({"timesteps": self.model.num_timesteps, **row})
-                by_size.setdefault(int(ep["N"]), []).append(ep)
             self.csv_file.flush()
-            for n, eps in sorted(by_size.items()):
-                for key in (
-                    "return",
-                    "corr_term",
-                    "drift_penalty",
-                    "s_over_v0",
-                    "polarization",
-                    "xi_over_L",
-                ):
-                    vals = [float(e[key]) for e in eps if e.get(key) is not None]
-                    if vals:
-                        self.logger.record(f"size_{n}/{key}", float(np.mean(vals)))
+            # Every key is in every record (flockenv.rollout.EpisodeMeans).
+            for row in summarize_by(finished, "N", SIZE_SCALARS):
+                for key in SIZE_SCALARS:
+                    self.logger.record(f"size_{row['N']}/{key}", row[key])
 
         def _on_training_end(self) -> None:
             self._flush_update()

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from flockenv.io import progress_enabled
-from flockenv.parallel import JobPool
+from flockenv.parallel import JobPool, set_numba_threads
 from flockenv.sweep.grid import RunPoint, SweepSpec, run_identity
 from flockenv.sweep.store import Store, make_entry
 
@@ -94,9 +94,7 @@ def _set_threads(threads: int) -> None:
     if "numba" in sys.modules:
         # Already imported (in-process run, or a reused worker): numba refuses a
         # changed NUMBA_NUM_THREADS once its threads exist, so only set the count.
-        import numba
-
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        set_numba_threads(threads)
     else:
         os.environ["NUMBA_NUM_THREADS"] = str(threads)
 
