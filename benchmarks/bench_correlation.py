@@ -6,8 +6,14 @@ Times ``speed_correlation`` + ``correlation_length`` for N = 4096, 32768, 262144
 polarization ~0.998, a scale-free and a short-range speed field), and reports
 the relative error of xi against the exact O(N^2) kernel.
 
-Methods: ``fast`` (grid/FFT + exact short pairs), ``exact`` (numba O(N^2);
-at N = 262144 only with ``--full``, ~2.5 min per snapshot) and freud's
+Methods: ``fast`` (grid/FFT + exact short pairs, the default ``auto`` above
+N = 8192), ``today`` (the fast estimator before issue #12, frozen in
+``benchmarks/frozen/correlation.py``; timed interleaved with ``fast``, best of
+each, and the ``speed-up`` column is their ratio), ``exact`` (numba O(N^2);
+at N = 262144 only with ``--full``, ~2.5 min per snapshot; for a large
+``--snapshot`` the reference is otherwise ``exact<12``, the fast estimator with
+every pair closer than 12 binned exactly, which gives the exact xi whenever
+r0 < 12) and freud's
 ``CorrelationFunction`` where installed (``pip install freud-analysis``; N <= 32768,
 r_max = L/2 - dr because freud refuses L/2; only N = 4096 with ``--quick``).
 
@@ -15,9 +21,13 @@ r_max = L/2 - dr because freud refuses L/2; only N = 4096 with ``--quick``).
 in :mod:`flockenv.observables.correlation` (N = 4096: 10 seeds, N = 32768: 3
 seeds; position jitter 0.1, 0.3 and 5 (~uniform); both speed fields; ~2 min).
 
+``--snapshot FILE.npz`` (arrays ``pos``, ``vel``, ``box``; e.g. a
+:class:`flockenv.sim.Simulation` run) benchmarks a saved snapshot instead.
+
 Usage::
 
     .venv/bin/python benchmarks/bench_correlation.py [--quick | --full | --sweep] [--seed S]
+    .venv/bin/python benchmarks/bench_correlation.py --snapshot FILE.npz [--full]
 """
 
 from __future__ import annotations
@@ -25,7 +35,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -36,6 +48,9 @@ from flockenv.observables.correlation import (
     speed_fluctuations,
 )
 from flockenv.observables.synthetic import synthetic_flock
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from frozen import correlation as frozen_correlation  # noqa: E402
 
 SIDES = (16, 32, 64)
 KINDS = ("scale_free", "short_range")
@@ -53,10 +68,58 @@ def _timed(fn, repeat: int, *args) -> tuple[float, float, object]:
     return best[0], best[1], out
 
 
-def _ours(pos, vel, box, method: str) -> tuple[float, float]:
-    edges, num, cnt = speed_correlation_counts(pos, vel, box, dr=DR, method=method)
+def _ours(pos, vel, box, method: str, **options) -> tuple[float, float]:
+    if method == "today":
+        counts = frozen_correlation.speed_correlation_counts
+        method = "fast"
+    else:
+        counts = speed_correlation_counts
+    if method == "exact<12":
+        method, options = "fast", {"r_exact": 12.0}
+    edges, num, cnt = counts(pos, vel, box, dr=DR, method=method, **options)
     c = np.divide(num, cnt, out=np.full(num.shape, np.nan), where=cnt > 0)
     return correlation_length(0.5 * (edges[1:] + edges[:-1]), c, cnt)
+
+
+def _timed_interleaved(methods, repeat: int, pos, vel, box) -> dict:
+    """Best (wall, CPU) time and result per method, the methods run alternately."""
+    best = {m: (math.inf, math.inf) for m in methods}
+    out = {}
+    for _ in range(repeat):
+        for m in methods:
+            t0, c0 = time.perf_counter(), time.process_time()
+            out[m] = _ours(pos, vel, box, m)
+            best[m] = min(best[m], (time.perf_counter() - t0, time.process_time() - c0))
+    return {m: (*best[m], out[m]) for m in methods}
+
+
+def _table(label: str, n: int, pos, vel, box, ref: str | None, freud_ok: bool, rows_out) -> None:
+    """Time the reference (``exact``, ``exact<12`` or none), today's and the live fast one."""
+    rows = []
+    xi_ref = math.nan
+    if ref is not None:
+        t, c, (xi_ref, r0) = _timed(_ours, 1, pos, vel, box, ref)
+        rows.append((ref, t, c, xi_ref, r0, ""))
+        if ref == "exact<12" and not r0 < 12.0:
+            xi_ref = math.nan  # the reference is exact only when r0 < 12
+    repeat = 3 if n <= 32768 else 5
+    res = _timed_interleaved(("today", "fast"), repeat, pos, vel, box)
+    speedup = res["today"][0] / res["fast"][0]
+    for m in ("today", "fast"):
+        t, c, (xi, r0) = res[m]
+        rows.append((m, t, c, xi, r0, f"{speedup:.2f}x" if m == "fast" else ""))
+    if freud_ok:
+        t, c, (xi, r0) = _timed(_freud, 1, pos, vel, box)
+        rows.append(("freud", t, c, xi, r0, ""))
+    for method, t, c, xi, r0, sp in rows:
+        err = xi / xi_ref - 1.0 if math.isfinite(xi_ref) else math.nan
+        err_s = "—" if math.isnan(err) or method.startswith("exact") else f"{err:+.2e}"
+        print(
+            f"| {n} | {label} | {method} | {t:.3f} ({c:.2f}) | {sp} | {xi:.4f} | {r0:.3f} "
+            f"| {err_s} |",
+            flush=True,
+        )
+        rows_out.append((n, label, method, t, xi, err))
 
 
 def _freud(pos, vel, box) -> tuple[float, float]:
@@ -116,6 +179,7 @@ def main() -> None:
     mode.add_argument("--full", action="store_true", help="also exact at N=262144 (~5 min)")
     mode.add_argument("--sweep", action="store_true", help="error statistics only (~2 min)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--snapshot", type=Path, help="benchmark this .npz (pos, vel, box)")
     args = ap.parse_args()
     if args.sweep:
         sweep()
@@ -128,38 +192,29 @@ def main() -> None:
         freud.parallel.set_num_threads(numba.get_num_threads())
     # Compile (or load the numba cache) outside the timings.
     p, v, b = synthetic_flock(6, seed=0)
-    for m in ("exact", "fast"):
+    for m in ("exact", "fast", "today"):
         _ours(p, v, b, m)
 
     print(
         f"threads: numba {numba.get_num_threads()}, cpus {os.cpu_count()}; dr = {DR}; "
         f"seed {args.seed}; seconds = best wall time (CPU time of that run)\n"
     )
-    print("| N | snapshot | method | seconds | xi | r0 | rel. error of xi vs exact |")
-    print("|---|---|---|---|---|---|---|")
+    print("| N | snapshot | method | seconds | speed-up vs today | xi | r0 | rel. error of xi |")
+    print("|---|---|---|---|---|---|---|---|")
+    rows: list = []
+    if args.snapshot is not None:
+        d = np.load(args.snapshot)
+        pos, vel, box = d["pos"], d["vel"], np.asarray(d["box"], dtype=float)
+        ref = "exact" if len(pos) <= 32768 or args.full else "exact<12"
+        _table(args.snapshot.name, len(pos), pos, vel, box, ref, False, rows)
+        return
     for side in SIDES:
         n = side**3
         for kind in KINDS:
             pos, vel, box = synthetic_flock(side, kind=kind, seed=args.seed)
-            rows = []
-            xi_exact = math.nan
-            if n <= 32768 or args.full:
-                t, c, (xi_exact, r0) = _timed(_ours, 1, pos, vel, box, "exact")
-                rows.append(("exact", t, c, xi_exact, r0))
-            repeat = 3 if n <= 32768 else 5
-            t, c, (xi, r0) = _timed(_ours, repeat, pos, vel, box, "fast")
-            rows.append(("fast", t, c, xi, r0))
-            if have_freud and (n <= 4096 or (n <= 32768 and not args.quick)):
-                t, c, (xi, r0) = _timed(_freud, 1, pos, vel, box)
-                rows.append(("freud", t, c, xi, r0))
-            for method, t, c, xi, r0 in rows:
-                err = xi / xi_exact - 1.0 if math.isfinite(xi_exact) else math.nan
-                err_s = "—" if math.isnan(err) else f"{err:+.2e}"
-                print(
-                    f"| {n} | {kind} | {method} | {t:.3f} ({c:.2f}) | {xi:.4f} | {r0:.3f} "
-                    f"| {err_s} |",
-                    flush=True,
-                )
+            freud_ok = have_freud and (n <= 4096 or (n <= 32768 and not args.quick))
+            ref = "exact" if n <= 32768 or args.full else None
+            _table(kind, n, pos, vel, box, ref, freud_ok, rows)
     if not have_freud:
         print("\nfreud not installed (pip install freud-analysis): its rows are skipped.")
 

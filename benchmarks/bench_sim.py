@@ -6,8 +6,14 @@ cell-list engine (``neighbours="cells"``: a fresh cell list every step) measured
 in the same run. The "noise floor" row times only the counter-based Gaussian
 draws (3 per particle-step), the part no neighbour scheme can remove.
 
+The first table times the live engine against the frozen copy of the engine
+before issue #12 (:mod:`benchmarks/frozen`, the baseline): same config, same
+process, runs interleaved and the best of ``--repeats`` kept for each, so the
+ratio holds on a loaded machine where absolute rates do not.
+
 Run: ``python benchmarks/bench_sim.py`` (``--full`` adds N = 262144 and uses
-1000 steps; ``--quick`` for a 1-minute smoke run).
+1000 steps; ``--quick`` for a 1-minute smoke run; ``--frozen-only`` prints the
+baseline table alone).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -25,6 +32,9 @@ from numba import njit, prange
 import flockenv.sim.simulation as simmod
 from flockenv.sim import SimConfig, Simulation
 from flockenv.sim.rng import gaussian3
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from frozen.simulation import Simulation as FrozenSimulation  # noqa: E402
 
 
 @njit(parallel=True, cache=True)
@@ -59,6 +69,49 @@ def time_engine(L: int, neighbours: str, steps: int, serial_max: int | None = No
     }
 
 
+def _rate(sim_cls, L: int, steps: int) -> tuple[float, int]:
+    """Particle-steps/s of ``steps`` steps (after a 20-step warm-up) and the rebuilds."""
+    cfg = SimConfig(L=L, control="marginal", T=0.05)
+    sim = sim_cls(cfg, seed=0)
+    sim.step(20)
+    r0 = sim.n_rebuilds
+    t = time.perf_counter()
+    sim.step(steps)
+    return cfg.N * steps / (time.perf_counter() - t), sim.n_rebuilds - r0
+
+
+def vs_frozen(sides, steps: int, repeats: int, threads: int) -> list[dict]:
+    """Live engine vs the frozen baseline, interleaved, best of ``repeats`` each."""
+    numba.set_num_threads(threads)
+    rows = []
+    for L in sides:
+        n_steps = max(steps, 2_000_000 // L**3)  # small flocks: enough steps to time
+        best = {"frozen": (0.0, 0), "live": (0.0, 0)}
+        for _ in range(repeats):
+            for name, cls in (("frozen", FrozenSimulation), ("live", Simulation)):
+                rate, rebuilds = _rate(cls, L, n_steps)
+                if rate > best[name][0]:
+                    best[name] = (rate, rebuilds)
+        ratio = best["live"][0] / best["frozen"][0]
+        rows.append(
+            {
+                "N": L**3,
+                "threads": threads,
+                "engine": "live vs frozen",
+                "frozen_rate": best["frozen"][0],
+                "rate": best["live"][0],
+                "ratio": ratio,
+                "steps": n_steps,
+            }
+        )
+        print(
+            f"| {L**3} | {threads} | {best['frozen'][0] / 1e6:.2f} | {best['live'][0] / 1e6:.2f} "
+            f"| {ratio:.2f}x | {best['frozen'][1]} / {best['live'][1]} |",
+            flush=True,
+        )
+    return rows
+
+
 def time_noise(n: int, reps: int) -> float:
     out = np.empty((n, 3))
     _noise_floor(out, np.uint64(1), 0)
@@ -72,16 +125,28 @@ def main(argv=None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--full", action="store_true")
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--frozen-only", action="store_true", help="only the baseline table")
+    p.add_argument("--repeats", type=int, default=None, help="interleaved runs per engine")
     p.add_argument("--json", type=Path, help="also write the rows as JSON here")
     a = p.parse_args(argv)
     sizes = [16, 32] if not a.full else [16, 32, 64]
     steps = 1000 if a.full else (200 if a.quick else 500)
     max_threads = numba.config.NUMBA_NUM_THREADS
-    rows = []
+    repeats = a.repeats or (2 if a.quick else 3)
     print(
         f"# engine benchmark ({platform.machine()}, {max_threads} threads max, "
         f"{steps} steps, marginal T=0.05 lattice start)\n"
     )
+    print("| N | threads | frozen baseline M/s | live M/s | live / frozen | rebuilds f / l |")
+    print("|---|---|---|---|---|---|")
+    frozen_sides = [8, 16, 32] + ([64] if a.full else [])
+    rows = vs_frozen(frozen_sides, steps, repeats, max_threads)
+    if a.frozen_only:
+        numba.set_num_threads(max_threads)
+        if a.json:
+            a.json.write_text(json.dumps(rows, indent=1))
+        return rows
+    print()
     print("| N | threads | engine | M particle-steps/s | vs cells (same threads) | rebuilds |")
     print("|---|---|---|---|---|---|")
     for L in sizes:

@@ -28,8 +28,9 @@ Estimators (``method``):
   autocorrelations by FFT (``scipy.fft``), histogrammed by the length of the grid
   displacement in the SAME bins; the self-pairs are removed exactly from bin 0,
   and a cell-list pass moves every pair closer than ``r_exact`` (default
-  ``4.0 a``) -- in true distance or in grid displacement -- from its grid bin to
-  its exact bin. Consequences:
+  ``4.0 a`` up to N ~ 50000, down to ``2.0 a`` at N = 262144: a fixed work budget,
+  :data:`FAST_REACH_BUDGET`) -- in true distance or in grid displacement -- from
+  its grid bin to its exact bin. Consequences:
 
   - bins below ``r_exact`` are EXACT (a cloud-in-cell estimator's errors sit at
     r < 2, on the lattice-like shells of the pair distribution);
@@ -58,7 +59,26 @@ Estimators (``method``):
   (N = 262144: sigma = 0.2, seed 1, errors -1.4e-4 scale-free and +6e-5
   short-range; "busy": while other jobs shared the 2 cores. The sweeps used
   seeds 0-9 at N = 4096 and 0-2 at N = 32768, and ``correlation_length`` with
-  the pair counts, i.e. as :class:`SpeedCorrelation` computes it.)
+  the pair counts, i.e. as :class:`SpeedCorrelation` computes it. These rows
+  predate the budgeted ``r_exact``, i.e. used ``4 a`` at every N.)
+
+  Since issue #12 (``r_exact = 2 a`` at N = 262144, and a branch-free
+  short-pair pass), on simulated weak-rewiring flocks (marginal control,
+  ``v0 = 0.1``, ``T = 5e-4``, ``lam = 0.1``, lattice start; xi ~ 1, r0 ~ 4-10):
+
+  ======  ====================  =========  ===========================
+  N       time units simulated  xi error   fast: wall s, 2 busy cores
+  ======  ====================  =========  ===========================
+  4096    100-300 (3 snaps.)    <= 2.6e-3  (exact path under "auto")
+  32768   100-300 (3 snaps.)    <= 8.2e-4  --
+  262144  50                    +1.7e-3    0.46-0.65 (was 1.15-2.06)
+  ======  ====================  =========  ===========================
+
+  (N = 262144 reference: the same estimator with ``r_exact = 12``, i.e. exact
+  in every bin below r = 12 > r0, which agrees with ``"exact"`` to 1e-15 at
+  N = 32768. Near-lattice snapshots, 30 time units after the lattice start,
+  are the hard case: at N = 32768 ``r_exact = 2`` gave 1.1e-2, ``4`` gives
+  5.8e-3, hence the budget keeps ``4 a`` there.)
 
   ``r0`` moves more (up to ~2 % for the short-range field, whose zero crossing
   is flat and noisy). Commands: ``benchmarks/bench_correlation.py --full``
@@ -97,8 +117,18 @@ AUTO_EXACT_MAX_N = 8192
 #: Default grid spacing of the fast estimator, in units of the mean interparticle
 #: distance ``a = (V/N)^(1/3)`` (an upper bound; the grid is fitted to the box).
 FAST_GRID_SPACING = 0.5
-#: Default distance below which the fast estimator bins every pair exactly, in units of ``a``.
+#: Default distance below which the fast estimator bins every pair exactly, in units of
+#: ``a``: the largest default; large flocks get less (:data:`FAST_REACH_BUDGET`).
 FAST_R_EXACT = 4.0
+#: Smallest default exact distance, in units of ``a``: the NGP grid's own errors sit at
+#: ``r < 2`` (lattice-like shells of the pair distribution).
+FAST_R_EXACT_MIN = 2.0
+#: Work budget of the exact short-pair pass, ``N (r_exact + |h|)^3 / a^3``: the default
+#: ``r_exact`` is the largest within it, clipped to ``[FAST_R_EXACT_MIN, FAST_R_EXACT] a``.
+#: Chosen so that N = 262144 gets ``r_exact = 2 a`` (0.5 s in all; 4 a took 1.1 s) while
+#: N <= 32768 keeps ``4 a``, which near-lattice snapshots (a few tens of time units
+#: after a lattice start) need there to stay within 1 %.
+FAST_REACH_BUDGET = 5.1e6
 #: The default grid has at least this many points along the longest box side: below
 #: N ~ 500k a finer grid costs little (160^3 points: ~0.25 s CPU for FFTs and histogram)
 #: and cuts the error at N = 4096 from 1.3e-2 (h = 0.5) to 2e-3 (h = 0.1).
@@ -224,7 +254,7 @@ def _fast_counts(
     edges: np.ndarray,
     r_hi2: float,
     grid_spacing: float,
-    r_exact: float,
+    r_exact: float | None,
     workers: int | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     dr = edges[1] - edges[0]
@@ -235,9 +265,14 @@ def _fast_counts(
         dtype=np.int64,
     )
     h = box / ngrid
+    h_diag = float(np.sqrt(np.sum(h * h)))
+    if r_exact is None:
+        a = float(np.prod(box) / pos.shape[0]) ** (1.0 / 3.0)
+        r_budget = a * (FAST_REACH_BUDGET / pos.shape[0]) ** (1.0 / 3.0) - h_diag
+        r_exact = min(FAST_R_EXACT * a, max(FAST_R_EXACT_MIN * a, r_budget))
     # A grid displacement is off the true one by < h_a per axis, so every pair to
     # correct is closer than r_exact + |h|.
-    reach = r_exact + float(np.sqrt(np.sum(h * h))) * (1.0 + 1e-9) + 1e-12
+    reach = r_exact + h_diag * (1.0 + 1e-9) + 1e-12
     if 2.0 * reach > float(box.min()):
         # The image-shift cell loop needs L_a >= 2 reach; such boxes are small
         # (or thin): bin every pair exactly.
@@ -338,7 +373,9 @@ def scalar_correlation_counts(
             ``min(FAST_GRID_SPACING * a, max(box) / FAST_MIN_GRID)`` with
             ``a = (V/N)^(1/3)`` (0.4 at L = 64, 0.2 at L = 32, density 1).
         r_exact: fast only: pairs closer than this (length units) are binned
-            exactly; default ``FAST_R_EXACT * a`` (4.0 at density 1).
+            exactly; default ``FAST_R_EXACT * a`` (4.0 at density 1) down to
+            ``FAST_R_EXACT_MIN * a`` for large N (:data:`FAST_REACH_BUDGET`:
+            2.0 at N = 262144, about 2.7 at N = 131072, 4.0 up to N ~ 50000).
         workers: fast only: FFT threads (default: numba's thread count).
 
     Returns:
@@ -364,11 +401,9 @@ def scalar_correlation_counts(
     a = float(np.prod(b) / p.shape[0]) ** (1.0 / 3.0)  # mean interparticle distance
     if grid_spacing is None:
         grid_spacing = min(FAST_GRID_SPACING * a, float(b.max()) / FAST_MIN_GRID)
-    if r_exact is None:
-        r_exact = FAST_R_EXACT * a
     if not (math.isfinite(grid_spacing) and grid_spacing > 0):
         raise ValueError(f"grid_spacing must be a finite number > 0, got {grid_spacing!r}")
-    if not (math.isfinite(r_exact) and r_exact >= 0):
+    if r_exact is not None and not (math.isfinite(r_exact) and r_exact >= 0):
         raise ValueError(f"r_exact must be a finite number >= 0, got {r_exact!r}")
     n_grid = float(np.prod(np.ceil(b / grid_spacing)))
     if n_grid > _MAX_GRID_POINTS:

@@ -23,6 +23,12 @@ The run's scalars arrive as one :class:`~flockenv.sim.params.KernelParams` tuple
 (``SimConfig.kernel_params``); the neighbour list is the caller's
 (:class:`~flockenv.sim.neighbour_list.NeighbourList`, owned by the simulation).
 :func:`step_brute_metric` is the independent all-pairs twin.
+
+Speed (issue #12): rows of birds whose ``r_c``-ball lies inside the box
+(:func:`~flockenv.sim.neighbors.interior_ball`; ~80 % of them at L = 32) skip the
+periodic fold of every candidate, which is exact bitwise (see ``_csr_body``), and the
+noise draws use a polynomial Box–Muller angle (:mod:`flockenv.sim.rng`). Measured
+against the engine before the issue (``benchmarks/bench_sim.py``, frozen baseline).
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.sim.jit import parallel_and_serial
-from flockenv.sim.neighbors import verlet_list_cells_serial
+from flockenv.sim.neighbors import interior_ball, verlet_list_cells_serial
 from flockenv.sim.rng import gaussian3
 from flockenv.sim.space import fold_1d, minimum_image_1d
 
@@ -141,20 +147,48 @@ def _csr_body(
     sz = 0.0
     nn = 0
     xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-    for k in range(offsets[i], offsets[i + 1]):
-        j = nbrs[k]
-        dx = fold_1d(pos[j, 0] - xi, bx, hx)
-        dy = fold_1d(pos[j, 1] - yi, by, hy)
-        dz = fold_1d(pos[j, 2] - zi, bz, hz)
-        # Branch-free accumulation: whether a candidate interacts is close to a coin
-        # flip in a disordered flock, and mispredicted branches cost ~1.8x here.
-        # Adding w * v with w = 0 leaves each sum bitwise unchanged, so the result
-        # still equals the brute-force twin exactly.
-        w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
-        sx += w * vel[j, 0]
-        sy += w * vel[j, 1]
-        sz += w * vel[j, 2]
-        nn += int(w)
+    if interior_ball(xi, yi, zi, bx, by, bz, r_cut2):
+        # The ball of radius r_c around i lies inside the box: a neighbour closer
+        # than r_c has the raw difference as its minimum image (bitwise), and a
+        # farther one has a raw distance >= its minimum-image one, so it does not
+        # interact either. Skipping the fold makes the loop ~1.5x faster.
+        for k in range(offsets[i], offsets[i + 1]):
+            j = nbrs[k]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
+            w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
+            sx += w * vel[j, 0]
+            sy += w * vel[j, 1]
+            sz += w * vel[j, 2]
+            nn += int(w)
+    else:
+        # The same argument axis by axis: only the axes along which the ball crosses
+        # a face need the fold (a bird near a face is usually near one only).
+        rc = math.sqrt(r_cut2) * (1.0 + 1e-9) + 1e-12
+        fold_x = not (xi >= rc and xi + rc <= bx)
+        fold_y = not (yi >= rc and yi + rc <= by)
+        fold_z = not (zi >= rc and zi + rc <= bz)
+        for k in range(offsets[i], offsets[i + 1]):
+            j = nbrs[k]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
+            if fold_x:
+                dx = fold_1d(dx, bx, hx)
+            if fold_y:
+                dy = fold_1d(dy, by, hy)
+            if fold_z:
+                dz = fold_1d(dz, bz, hz)
+            # Branch-free accumulation: whether a candidate interacts is close to a
+            # coin flip in a disordered flock, and mispredicted branches cost ~1.8x
+            # here. Adding w * v with w = 0 leaves each sum bitwise unchanged, so the
+            # result still equals the brute-force twin exactly.
+            w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
+            sx += w * vel[j, 0]
+            sy += w * vel[j, 1]
+            sz += w * vel[j, 2]
+            nn += int(w)
     counts[i] = nn
     _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
     ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, hx) - cx

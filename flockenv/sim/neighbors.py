@@ -9,9 +9,15 @@ All lists are returned with each bird's neighbours sorted by index. The force
 kernels sum neighbour velocities in that order, so the floating-point result
 does not depend on when a Verlet list was built, on the cell layout, or on the
 thread count: the fast paths and their brute-force twins agree bitwise.
+
+Rows of birds far enough from the box faces (:func:`interior_ball`) compare raw
+coordinate differences instead of minimum images: the same pairs, without a
+division and a rounding per candidate.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit, prange
@@ -30,6 +36,18 @@ def _dist2(pos: np.ndarray, i: int, j: int, box: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
+def interior_ball(x, y, z, bx, by, bz, r2):
+    """Whether the ball of squared radius ``r2`` around ``(x, y, z)`` lies inside the box.
+
+    With a relative margin of 1e-9, so that rounding in the coordinate differences
+    cannot matter; false for ``r2 = inf`` (topological tables) and for boxes
+    narrower than ``2 r``.
+    """
+    r = math.sqrt(r2) * (1.0 + 1e-9) + 1e-12
+    return x >= r and y >= r and z >= r and x + r <= bx and y + r <= by and z + r <= bz
+
+
+@njit(cache=True, inline="always")
 def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
     for k in range(lo + 1, hi):
         x = a[k]
@@ -45,6 +63,22 @@ def _scan_row_capped(i, pos, box, r2, cell_of, cell_start, cell_particles, table
     """Write up to ``cap`` list entries of ``i`` into ``buf[i]``; return the true count."""
     c = cell_of[i]
     k = 0
+    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+    if interior_ball(xi, yi, zi, box[0], box[1], box[2], r2):
+        # Raw differences are the minimum images of every pair within the radius
+        # (see interior_ball): the same list as with _dist2, without its divisions.
+        for t in range(tcount[c]):
+            o = table[c, t]
+            for q in range(cell_start[o], cell_start[o + 1]):
+                j = cell_particles[q]
+                dx = pos[j, 0] - xi
+                dy = pos[j, 1] - yi
+                dz = pos[j, 2] - zi
+                if j != i and dx * dx + dy * dy + dz * dz < r2:
+                    if k < cap:
+                        buf[i, k] = j
+                    k += 1
+        return k
     for t in range(tcount[c]):
         o = table[c, t]
         for q in range(cell_start[o], cell_start[o + 1]):

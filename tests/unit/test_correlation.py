@@ -326,3 +326,34 @@ def test_bad_input_raises_naming_the_argument():
         correlation_length(np.arange(3.0), np.ones(3), n_pairs=np.ones(2))
     with pytest.raises(ValueError, match="dr"):
         SpeedCorrelation(dr=0.0)
+
+
+def _weak_rewiring_snapshot(side: int, steps: int):
+    """A marginal-control flock after ``steps`` steps (v0 = 0.1, T = 5e-4, lam = 0.1)."""
+    from flockenv.sim import SimConfig, Simulation
+
+    cfg = SimConfig(L=side, v0=0.1, T=5e-4, J=1.0, r_c=1.2, control="marginal", lam=0.1)
+    sim = Simulation(cfg, seed=0).step(steps)
+    return np.array(sim.pos), np.array(sim.vel), sim.box
+
+
+def _xi(pos, vel, box, method):
+    return SpeedCorrelation(method=method).compute(pos, vel, box).xi
+
+
+@pytest.mark.slow
+def test_fast_xi_within_1_percent_on_a_simulated_flock():
+    # A real snapshot (200 time units of the weak-rewiring flock, N = 4096): xi ~ 1,
+    # so C(r) up to its zero (r0 ~ 4-10) carries xi, and the grid part r >= r_exact = 2
+    # matters. Measured |error| 1e-4 to 3e-3 on such snapshots (N = 4096 to 262144).
+    pos, vel, box = _weak_rewiring_snapshot(16, 20_000)
+    xe = _xi(pos, vel, box, "exact")
+    assert 0.5 < xe < 3.0
+    assert abs(_xi(pos, vel, box, "fast") / xe - 1.0) < 0.01
+
+
+@pytest.mark.slow
+def test_auto_xi_within_1_percent_on_a_simulated_flock_n13824():
+    # N = 13824 > AUTO_EXACT_MAX_N: "auto" runs the fast estimator.
+    pos, vel, box = _weak_rewiring_snapshot(24, 10_000)
+    assert abs(_xi(pos, vel, box, "auto") / _xi(pos, vel, box, "exact") - 1.0) < 0.01

@@ -1,0 +1,389 @@
+r"""Euler step of the SPP flock (paper, Methods, eq. 18) as fused numba kernels.
+
+.. math::
+
+    \mathbf v_i(t+\Delta t) &= \mathbf v_i + \Delta t\,[\mathbf F^{int}_i + \mathbf F^{sc}_i]
+        + \sqrt{2T\Delta t}\,\boldsymbol\zeta_i, \qquad \boldsymbol\zeta_i\sim N(0,1)^3 \\
+    \mathbf x_i(t+\Delta t) &= \mathbf x_i + \Delta t\,\mathbf v_i(t) \\
+    \mathbf F^{int}_i &= -J \sum_j n_{ij} (\mathbf v_i - \mathbf v_j)
+        = -J\,(n_i \mathbf v_i - \textstyle\sum_{j\in\partial i} \mathbf v_j)
+
+Both updates use the velocities at time ``t`` (Itô/forward Euler); forces are
+evaluated on the old configuration. The noise per component has variance
+``2 T dt`` (the paper's ``2 d T dt`` is the variance of the 3-vector).
+
+Speed control ``F_sc = a_i v_i`` with the scalar factor ``a_i`` of
+:func:`speed_factor` (``law`` codes in :data:`flockenv.sim.config.CONTROL_CODE`).
+
+Layout: the per-bird update (:func:`_csr_body`) and the step over all birds
+(:func:`step_csr`) are written once; ``step_csr`` is compiled multi-threaded and
+``step_csr_serial`` single-threaded from the same body (:mod:`flockenv.sim.jit`),
+and the small-flock driver :func:`run_metric_serial` loops over ``step_csr_serial``.
+The run's scalars arrive as one :class:`~flockenv.sim.params.KernelParams` tuple
+(``SimConfig.kernel_params``); the neighbour list is the caller's
+(:class:`~flockenv.sim.neighbour_list.NeighbourList`, owned by the simulation).
+:func:`step_brute_metric` is the independent all-pairs twin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .jit import parallel_and_serial
+from .neighbors import verlet_list_cells_serial
+from .rng import gaussian3
+from .space import fold_1d, minimum_image_1d
+
+LAW_NONE, LAW_LINEAR, LAW_MARGINAL, LAW_QUARTIC, LAW_EXTERNAL = 0, 1, 2, 3, 4
+
+
+@njit(cache=True, inline="always")
+def speed_factor(law: int, speed: float, v0: float, g: float, lam: float, f_ext: float) -> float:
+    """Scalar ``a`` such that the speed-control force is ``F_sc = a v``.
+
+    Args:
+        law: 0 none, 1 linear, 2 marginal, 3 quartic, 4 external.
+        speed: ``|v|``.
+        v0: the bird's reference speed.
+        g: linear/quartic stiffness.
+        lam: marginal amplitude.
+        f_ext: external scalar force along ``v_hat`` (law 4 only).
+
+    Returns:
+        linear ``2 g (v0 - |v|) / |v|``; marginal ``8 lam / v0^6 (v0^2 - v^2)^3``;
+        quartic ``g / v0^2 (v0^2 - v^2)``; external ``f_ext / |v|``; none 0. A bird
+        at exactly zero speed has no direction: the linear and external laws give 0.
+    """
+    if law == LAW_LINEAR:
+        if speed > 0.0:
+            return 2.0 * g * (v0 - speed) / speed
+        return 0.0
+    if law == LAW_MARGINAL:
+        d = v0 * v0 - speed * speed
+        v02 = v0 * v0
+        return 8.0 * lam / (v02 * v02 * v02) * d * d * d
+    if law == LAW_QUARTIC:
+        return g / (v0 * v0) * (v0 * v0 - speed * speed)
+    if law == LAW_EXTERNAL:
+        if speed > 0.0:
+            return f_ext / speed
+        return 0.0
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p):
+    """Euler update of bird ``i`` from its neighbour sums ``(sx, sy, sz)`` and count ``nn``.
+
+    ``F_int = -J (nn v_i - sum_j v_j)``, ``F_sc = a v_i``; the new velocity adds the
+    counter-based noise of ``(key, step, i)``, the new position uses the old velocity.
+    """
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    n = pos.shape[0]
+    vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+    fx = -J * (nn * vx - sx)
+    fy = -J * (nn * vy - sy)
+    fz = -J * (nn * vz - sz)
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    a = speed_factor(law, speed, v0[i], g, lam, f_ext[i])
+    fx += a * vx
+    fy += a * vy
+    fz += a * vz
+    z0, z1, z2 = gaussian3(key, step, i, n)
+    vel_new[i, 0] = vx + dt * fx + noise_std * z0
+    vel_new[i, 1] = vy + dt * fy + noise_std * z1
+    vel_new[i, 2] = vz + dt * fz + noise_std * z2
+    for a_ in range(3):
+        x = pos[i, a_] + dt * vel[i, a_]
+        # One fold suffices: |dt v| << L (checked by the stability guard).
+        if x >= box[a_]:
+            x -= box[a_]
+        elif x < 0.0:
+            x += box[a_]
+            if x >= box[a_]:  # x was a tiny negative number
+                x = 0.0
+        pos_new[i, a_] = x
+
+
+@njit(cache=True, inline="always")
+def _csr_body(
+    i,
+    pos,
+    vel,
+    pos_new,
+    vel_new,
+    offsets,
+    nbrs,
+    v0,
+    f_ext,
+    counts,
+    ref_pos,
+    cx,
+    cy,
+    cz,
+    key,
+    step,
+    box,
+    p,
+):
+    """Update bird ``i`` from its CSR candidates; returns its squared drift since the build.
+
+    The drift is measured relative to the expected common displacement ``(cx, cy, cz)``.
+    """
+    bx, by, bz = box[0], box[1], box[2]
+    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    nn = 0
+    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+    for k in range(offsets[i], offsets[i + 1]):
+        j = nbrs[k]
+        dx = fold_1d(pos[j, 0] - xi, bx, hx)
+        dy = fold_1d(pos[j, 1] - yi, by, hy)
+        dz = fold_1d(pos[j, 2] - zi, bz, hz)
+        # Branch-free accumulation: whether a candidate interacts is close to a coin
+        # flip in a disordered flock, and mispredicted branches cost ~1.8x here.
+        # Adding w * v with w = 0 leaves each sum bitwise unchanged, so the result
+        # still equals the brute-force twin exactly.
+        w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
+        sx += w * vel[j, 0]
+        sy += w * vel[j, 1]
+        sz += w * vel[j, 2]
+        nn += int(w)
+    counts[i] = nn
+    _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
+    ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, hx) - cx
+    ey = fold_1d(pos_new[i, 1] - ref_pos[i, 1], by, hy) - cy
+    ez = fold_1d(pos_new[i, 2] - ref_pos[i, 2], bz, hz) - cz
+    return ex * ex + ey * ey + ez * ez
+
+
+def step_csr(
+    pos,
+    vel,
+    pos_new,
+    vel_new,
+    offsets,
+    nbrs,
+    v0,
+    f_ext,
+    counts,
+    ref_pos,
+    ref_vbar,
+    ref_step,
+    key,
+    step,
+    box,
+    p,
+):
+    """One Euler step with neighbours from a CSR candidate list.
+
+    Written once, compiled twice (:mod:`flockenv.sim.jit`): ``step_csr`` runs the
+    birds on threads, ``step_csr_serial`` on one (small flocks, and the inner step
+    of :func:`run_metric_serial`). Both give bitwise the same result.
+
+    Args:
+        pos, vel: ``(N, 3)`` state at time ``t`` (read only).
+        pos_new, vel_new: ``(N, 3)`` output buffers for ``t + dt``.
+        offsets, nbrs: CSR candidates, each row sorted (a
+            :class:`~flockenv.sim.neighbour_list.NeighbourList`); candidates farther
+            than ``sqrt(r_cut2)`` are skipped (``inf`` for topological tables).
+        v0: ``(N,)`` reference speeds. f_ext: ``(N,)`` external scalar forces.
+        counts: ``(N,)`` int64 output: interacting neighbours ``n_i`` of each bird.
+        ref_pos: ``(N, 3)`` positions when the list was built.
+        ref_vbar, ref_step: mean velocity and step counter at the build; the drift is
+            measured relative to ``shift = (step + 1 - ref_step) dt ref_vbar``, the
+            flock's expected common displacement (co-moving frame: a polarised flock
+            translating as a whole does not force rebuilds).
+        key, step: noise stream key and global step counter.
+        box: ``(3,)`` box sides.
+        p: :class:`~flockenv.sim.params.KernelParams` or the plain tuple of its
+            values in field order (what the simulation passes: numba types a plain
+            tuple ~1 us faster per call); unpacked by position.
+
+    Returns:
+        ``(max_rel_disp2, n_bad)``: the largest squared displacement since the build
+        relative to ``shift`` (for the rebuild rule) and the number of birds whose
+        new speed is not finite or exceeds ``sqrt(limit2)``.
+    """
+    n = pos.shape[0]
+    max_d2 = 0.0
+    n_bad = 0
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    # Scalars, not a (3,) array: a heap allocation per call shows at N = 27.
+    elapsed = (step + 1 - ref_step) * dt
+    cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
+    for i in prange(n):
+        d2 = _csr_body(
+            i,
+            pos,
+            vel,
+            pos_new,
+            vel_new,
+            offsets,
+            nbrs,
+            v0,
+            f_ext,
+            counts,
+            ref_pos,
+            cx,
+            cy,
+            cz,
+            key,
+            step,
+            box,
+            p,
+        )
+        max_d2 = max(max_d2, d2)
+        s2 = vel_new[i, 0] ** 2 + vel_new[i, 1] ** 2 + vel_new[i, 2] ** 2
+        if not s2 < limit2:  # also true for NaN
+            n_bad += 1
+    return max_d2, n_bad
+
+
+step_csr, step_csr_serial = parallel_and_serial(step_csr, "step_csr_serial")
+
+
+@njit(cache=True)
+def run_metric_serial(
+    n_steps,
+    pos,
+    vel,
+    pos_buf,
+    vel_buf,
+    v0,
+    f_ext,
+    counts,
+    key,
+    step0,
+    box,
+    p,
+    offsets,
+    nbrs,
+    ref_pos,
+    ref_vbar,
+    ref_step,
+    ncell,
+    table,
+    tcount,
+):
+    """``n_steps`` metric Verlet-list steps in one single-threaded call (small flocks).
+
+    Each step is :func:`step_csr_serial` (the body of :func:`step_csr`), so the
+    trajectory is bitwise that of repeated per-step calls; this driver exists
+    because for a few tens of birds the per-call overhead of Python exceeds the
+    work. It continues the simulation's Verlet list (valid for ``pos`` on entry)
+    and rebuilds it whenever a bird drifted more than ``skin / 2`` from the flock's
+    mean motion (``half_skin2``), as the per-step path does.
+
+    Args:
+        n_steps: steps to run.
+        pos, vel, pos_buf, vel_buf: state and output buffers (swapped internally).
+        v0, f_ext, counts, key, step0, box, p: as for :func:`step_csr` (``step0``:
+            step counter of ``pos``).
+        offsets, nbrs, ref_pos, ref_vbar, ref_step: the current Verlet list
+            (:class:`~flockenv.sim.neighbour_list.NeighbourList` fields).
+        ncell, table, tcount: its cell geometry (radius ``r_list``).
+
+    Returns:
+        ``(pos, vel, pos_buf, vel_buf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar,
+        ref_step, drift2, n_builds)``: the state arrays, the completed steps, the
+        runaway count of the failed step (0 if all completed), the list now held,
+        the squared drift of the returned ``pos`` relative to it, and how many
+        lists were built.
+    """
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    drift2 = 0.0  # of the current pos: the list is valid for it on entry
+    n_builds = 0
+    rebuild = False
+    for s in range(n_steps):
+        step = step0 + s
+        if rebuild:
+            offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_list)
+            # Fresh arrays, never written in place: the previous list may be lent out.
+            ref_pos = pos.copy()
+            ref_vbar = np.empty(3)
+            for a in range(3):
+                ref_vbar[a] = vel[:, a].mean()
+            ref_step = step
+            n_builds += 1
+            drift2 = 0.0
+        max_d2, n_bad = step_csr_serial(
+            pos,
+            vel,
+            pos_buf,
+            vel_buf,
+            offsets,
+            nbrs,
+            v0,
+            f_ext,
+            counts,
+            ref_pos,
+            ref_vbar,
+            ref_step,
+            key,
+            step,
+            box,
+            p,
+        )
+        if n_bad:
+            return (
+                pos, vel, pos_buf, vel_buf, s, n_bad,
+                offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds,
+            )  # fmt: skip
+        drift2 = max_d2
+        rebuild = max_d2 > half_skin2
+        pos, pos_buf = pos_buf, pos
+        vel, vel_buf = vel_buf, vel
+    return (
+        pos, vel, pos_buf, vel_buf, n_steps, 0,
+        offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def step_brute_metric(pos, vel, pos_new, vel_new, v0, f_ext, counts, key, step, box, p):
+    """Brute-force twin of :func:`step_csr` for metric neighbours (all pairs, serial).
+
+    Same arguments as :func:`step_csr` without the list and rebuild bookkeeping.
+    Neighbours are visited in increasing index order, like the sorted lists, so
+    the result is bitwise identical to the fast path.
+    """
+    n = pos.shape[0]
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    for i in range(n):
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        nn = 0
+        for j in range(n):
+            if j == i:
+                continue
+            # General minimum image (division + rounding): an independent
+            # implementation from the fast path's fold_1d.
+            dx = minimum_image_1d(pos[j, 0] - pos[i, 0], box[0])
+            dy = minimum_image_1d(pos[j, 1] - pos[i, 1], box[1])
+            dz = minimum_image_1d(pos[j, 2] - pos[i, 2], box[2])
+            if dx * dx + dy * dy + dz * dz < r_cut2:
+                sx += vel[j, 0]
+                sy += vel[j, 1]
+                sz += vel[j, 2]
+                nn += 1
+        counts[i] = nn
+        _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
+
+
+@njit(cache=True)
+def count_bad(vel: np.ndarray, limit2: float) -> int:
+    """Number of birds whose speed is not finite or above ``sqrt(limit2)``."""
+    bad = 0
+    for i in range(vel.shape[0]):
+        s2 = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
+        if not s2 < limit2:
+            bad += 1
+    return bad

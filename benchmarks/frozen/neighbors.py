@@ -1,0 +1,346 @@
+"""Neighbour-list builders: metric Verlet lists (CSR) and topological ``n_c``-nearest tables.
+
+These are the kernels; the list a run keeps, with its rebuild rule, is the
+:class:`~flockenv.sim.neighbour_list.NeighbourList` that :class:`~flockenv.sim.Simulation`
+owns and lends to the env and the observables. The cell-list builders are written
+once and compiled multi- and single-threaded (:mod:`flockenv.sim.jit`).
+
+All lists are returned with each bird's neighbours sorted by index. The force
+kernels sum neighbour velocities in that order, so the floating-point result
+does not depend on when a Verlet list was built, on the cell layout, or on the
+thread count: the fast paths and their brute-force twins agree bitwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .cells import build_cell_list, cell_grid, neighbour_cell_table
+from .jit import parallel_and_serial
+from .space import fold_1d, minimum_image_1d
+
+
+@njit(cache=True, inline="always")
+def _dist2(pos: np.ndarray, i: int, j: int, box: np.ndarray) -> float:
+    dx = minimum_image_1d(pos[j, 0] - pos[i, 0], box[0])
+    dy = minimum_image_1d(pos[j, 1] - pos[i, 1], box[1])
+    dz = minimum_image_1d(pos[j, 2] - pos[i, 2], box[2])
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, inline="always")
+def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
+    for k in range(lo + 1, hi):
+        x = a[k]
+        m = k - 1
+        while m >= lo and a[m] > x:
+            a[m + 1] = a[m]
+            m -= 1
+        a[m + 1] = x
+
+
+@njit(cache=True, inline="always")
+def _scan_row_capped(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap):
+    """Write up to ``cap`` list entries of ``i`` into ``buf[i]``; return the true count."""
+    c = cell_of[i]
+    k = 0
+    for t in range(tcount[c]):
+        o = table[c, t]
+        for q in range(cell_start[o], cell_start[o + 1]):
+            j = cell_particles[q]
+            if j != i and _dist2(pos, i, j, box) < r2:
+                if k < cap:
+                    buf[i, k] = j
+                k += 1
+    return k
+
+
+def verlet_list_cells(
+    pos: np.ndarray,
+    box: np.ndarray,
+    ncell: np.ndarray,
+    table: np.ndarray,
+    tcount: np.ndarray,
+    r_list: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs closer than ``r_list``, as a CSR list built with a cell list.
+
+    One pass over the cells fills a per-bird buffer of fixed capacity (64, doubled
+    and repeated if a bird has more candidates), then rows are compacted into CSR
+    and sorted: about half the work of a count-then-fill build.
+
+    This one body is compiled twice (:mod:`flockenv.sim.jit`): ``verlet_list_cells``
+    runs the rows on threads, ``verlet_list_cells_serial`` on one (small flocks,
+    where starting threads costs more than the build); their outputs are equal.
+
+    Args:
+        pos: ``(N, 3)`` positions in the box.
+        box: ``(3,)`` box sides.
+        ncell: ``(3,)`` cells per axis, each side ``>= r_list``.
+        table: ``(n_cells, 27)`` neighbour-cell table (:func:`neighbour_cell_table`).
+        tcount: ``(n_cells,)`` valid entries per table row.
+        r_list: list radius (``r_c + skin`` for a Verlet list).
+
+    Returns:
+        ``(offsets, nbrs)``: the neighbours of ``i`` are
+        ``nbrs[offsets[i]:offsets[i + 1]]``, sorted increasingly, ``i`` excluded.
+    """
+    n = pos.shape[0]
+    r2 = r_list * r_list
+    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    cap = 64
+    while True:
+        buf = np.empty((n, cap), dtype=np.int32)
+        n_over = 0
+        for i in prange(n):
+            k = _scan_row_capped(
+                i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap
+            )
+            counts[i + 1] = k
+            if k > cap:
+                n_over += 1
+        if n_over == 0:
+            break
+        cap *= 2
+    offsets = np.cumsum(counts)
+    nbrs = np.empty(offsets[n], dtype=np.int64)
+    for i in prange(n):
+        o = offsets[i]
+        for q in range(counts[i + 1]):
+            nbrs[o + q] = buf[i, q]
+        _insertion_sort(nbrs, o, offsets[i + 1])
+    return offsets, nbrs
+
+
+verlet_list_cells, verlet_list_cells_serial = parallel_and_serial(
+    verlet_list_cells, "verlet_list_cells_serial"
+)
+
+
+@njit(cache=True)
+def verlet_list_brute(
+    pos: np.ndarray, box: np.ndarray, r_list: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Brute-force O(N^2) twin of :func:`verlet_list_cells` (same output format)."""
+    n = pos.shape[0]
+    r2 = r_list * r_list
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        for j in range(n):
+            if j != i and _dist2(pos, i, j, box) < r2:
+                counts[i + 1] += 1
+    offsets = np.cumsum(counts)
+    nbrs = np.empty(offsets[n], dtype=np.int64)
+    for i in range(n):
+        k = offsets[i]
+        for j in range(n):
+            if j != i and _dist2(pos, i, j, box) < r2:
+                nbrs[k] = j
+                k += 1
+    return offsets, nbrs
+
+
+@njit(cache=True, inline="always")
+def _before(d2a: float, ja: int, d2b: float, jb: int) -> bool:
+    # Strict order on (distance, index): ties broken by the smaller index, so the
+    # selection is unique and the fast and brute paths pick the same set.
+    return d2a < d2b or (d2a == d2b and ja < jb)
+
+
+@njit(cache=True, inline="always")
+def _offer(best_d: np.ndarray, best_j: np.ndarray, i: int, m: int, d2: float, j: int) -> int:
+    """Insert (d2, j) into row i of the sorted top-m buffers; returns the new fill."""
+    n_c = best_d.shape[1]
+    if m == n_c and not _before(d2, j, best_d[i, n_c - 1], best_j[i, n_c - 1]):
+        return m
+    p = m if m < n_c else n_c - 1
+    while p > 0 and _before(d2, j, best_d[i, p - 1], best_j[i, p - 1]):
+        best_d[i, p] = best_d[i, p - 1]
+        best_j[i, p] = best_j[i, p - 1]
+        p -= 1
+    best_d[i, p] = d2
+    best_j[i, p] = j
+    return m + 1 if m < n_c else m
+
+
+def topological_neighbours_cells(
+    pos: np.ndarray, box: np.ndarray, n_c: int, ncell: np.ndarray
+) -> np.ndarray:
+    """The ``n_c`` nearest neighbours of every bird, found with a cell list.
+
+    Cells within ``k`` steps along each axis are searched, starting at ``k = 1``;
+    they contain every bird within ``k * min(cell side)``. If the ``n_c``-th
+    nearest candidate is farther than that, ``k`` grows, so the result is exact.
+    Ties in distance go to the lower index.
+
+    Args:
+        pos: ``(N, 3)`` positions.
+        box: ``(3,)`` box sides.
+        n_c: neighbours per bird (``< N``).
+        ncell: ``(3,)`` cells per axis.
+
+    Returns:
+        ``(N, n_c)`` int64 neighbour indices, each row sorted increasingly.
+
+    Compiled twice like :func:`verlet_list_cells`:
+    ``topological_neighbours_cells_serial`` is the single-threaded twin.
+    """
+    n = pos.shape[0]
+    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    side = min(box[0] / nx, min(box[1] / ny, box[2] / nz))
+    best_d = np.empty((n, n_c))
+    best_j = np.empty((n, n_c), dtype=np.int64)
+    for i in prange(n):
+        c = cell_of[i]
+        cx = c // (ny * nz)
+        cy = (c // nz) % ny
+        cz = c % nz
+        k = 1
+        while True:
+            # Offsets -k..k, clipped so that no cell is visited twice along an axis.
+            kx0, kx1 = (-k, k) if 2 * k + 1 < nx else (0, nx - 1)
+            ky0, ky1 = (-k, k) if 2 * k + 1 < ny else (0, ny - 1)
+            kz0, kz1 = (-k, k) if 2 * k + 1 < nz else (0, nz - 1)
+            m = 0
+            for ox in range(kx0, kx1 + 1):
+                ix = (cx + ox) % nx
+                for oy in range(ky0, ky1 + 1):
+                    iy = (cy + oy) % ny
+                    for oz in range(kz0, kz1 + 1):
+                        o = (ix * ny + iy) * nz + (cz + oz) % nz
+                        for q in range(cell_start[o], cell_start[o + 1]):
+                            j = cell_particles[q]
+                            if j != i:
+                                m = _offer(best_d, best_j, i, m, _dist2(pos, i, j, box), j)
+            full = 2 * k + 1 >= nx and 2 * k + 1 >= ny and 2 * k + 1 >= nz
+            reach = k * side
+            if full or (m == n_c and best_d[i, n_c - 1] <= reach * reach):
+                break
+            k += 1
+        _insertion_sort(best_j[i], 0, n_c)
+    return best_j
+
+
+topological_neighbours_cells, topological_neighbours_cells_serial = parallel_and_serial(
+    topological_neighbours_cells, "topological_neighbours_cells_serial"
+)
+
+
+@njit(cache=True)
+def topological_neighbours_brute(pos: np.ndarray, box: np.ndarray, n_c: int) -> np.ndarray:
+    """Brute-force twin of :func:`topological_neighbours_cells` (full sort per bird)."""
+    n = pos.shape[0]
+    out = np.empty((n, n_c), dtype=np.int64)
+    d2 = np.empty(n)
+    for i in range(n):
+        for j in range(n):
+            d2[j] = _dist2(pos, i, j, box)
+        d2[i] = np.inf
+        # argsort is stable ("mergesort"), so equal distances keep index order.
+        order = np.argsort(d2, kind="mergesort")
+        sel = np.sort(order[:n_c])
+        out[i] = sel
+    return out
+
+
+def csr_from_table(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Turn an ``(N, n_c)`` neighbour table into the CSR ``(offsets, nbrs)`` form."""
+    n, n_c = table.shape
+    offsets = np.arange(0, (n + 1) * n_c, n_c, dtype=np.int64)
+    return offsets, np.ascontiguousarray(table, dtype=np.int64).reshape(-1)
+
+
+class CellGeometry:
+    """Cell grid and neighbour-cell table for one box and list radius (built once).
+
+    Args:
+        box: ``(3,)`` box sides.
+        r_list: smallest cell side (the list radius).
+    """
+
+    def __init__(self, box: np.ndarray, r_list: float) -> None:
+        self.box = np.asarray(box, dtype=np.float64)
+        self.r_list = float(r_list)
+        self.ncell = cell_grid(self.box, self.r_list)
+        self.table, self.tcount = neighbour_cell_table(self.ncell)
+
+    def verlet(self, pos: np.ndarray, serial: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """CSR list of all pairs closer than ``r_list`` (``serial``: on one thread)."""
+        build = verlet_list_cells_serial if serial else verlet_list_cells
+        return build(pos, self.box, self.ncell, self.table, self.tcount, self.r_list)
+
+
+@njit(cache=True, parallel=True)
+def filter_csr(
+    pos: np.ndarray, box: np.ndarray, offsets: np.ndarray, nbrs: np.ndarray, r_cut: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs of a candidate list closer than ``r_cut``: exact ``n_ij`` from a Verlet list.
+
+    The distance test is the builders' own (general minimum image, strict ``<``), so
+    filtering a Verlet list that covers ``pos`` gives exactly what a fresh build at
+    radius ``r_cut`` would (rows stay sorted).
+
+    Args:
+        pos: ``(N, 3)`` positions.
+        box: ``(3,)`` box sides.
+        offsets, nbrs: CSR candidates (a superset of the pairs within ``r_cut``).
+        r_cut: interaction radius (length).
+
+    Returns:
+        ``(offsets, nbrs)`` of the pairs with ``r_ij < r_cut``.
+    """
+    n = pos.shape[0]
+    r2 = r_cut * r_cut
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in prange(n):
+        k = 0
+        for q in range(offsets[i], offsets[i + 1]):
+            if _dist2(pos, i, nbrs[q], box) < r2:
+                k += 1
+        counts[i + 1] = k
+    out_off = np.cumsum(counts)
+    out = np.empty(out_off[n], dtype=np.int64)
+    for i in prange(n):
+        k = out_off[i]
+        for q in range(offsets[i], offsets[i + 1]):
+            j = nbrs[q]
+            if _dist2(pos, i, j, box) < r2:
+                out[k] = j
+                k += 1
+    return out_off, out
+
+
+@njit(cache=True)
+def max_relative_drift2(pos: np.ndarray, ref_pos: np.ndarray, box: np.ndarray) -> float:
+    r"""Largest squared displacement since ``ref_pos`` relative to the mean one.
+
+    With :math:`d_i` the minimum-image displacement of bird ``i`` and :math:`\bar d`
+    their mean, returns :math:`\max_i |d_i - \bar d|^2`. A Verlet list of radius
+    ``r_c + skin`` built at ``ref_pos`` still holds every pair closer than ``r_c`` at
+    ``pos`` while this is at most ``(skin / 2)^2``: any common shift may be removed,
+    and displacements only matter modulo the box, so folding is safe even after the
+    flock crossed the box (a fold that splits the flock can only force a rebuild).
+
+    Args:
+        pos: ``(N, 3)`` current positions in the box.
+        ref_pos: ``(N, 3)`` positions when the list was built.
+        box: ``(3,)`` box sides.
+    """
+    n = pos.shape[0]
+    d = np.empty((n, 3))
+    mean = np.zeros(3)
+    for i in range(n):
+        for a in range(3):
+            d[i, a] = fold_1d(pos[i, a] - ref_pos[i, a], box[a], 0.5 * box[a])
+            mean[a] += d[i, a]
+    mean /= n
+    best = 0.0
+    for i in range(n):
+        ex = d[i, 0] - mean[0]
+        ey = d[i, 1] - mean[1]
+        ez = d[i, 2] - mean[2]
+        best = max(best, ex * ex + ey * ey + ez * ez)
+    return best
