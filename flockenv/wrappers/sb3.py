@@ -7,7 +7,9 @@ shared by all birds. It drives each flock through
 step, no per-agent dicts), which is what makes it faster than the generic
 SuperSuit path (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``), and it
 has none of that path's SB3 pitfalls: ``PPO(seed=...)`` works, ``seed`` fixes the
-whole stream of episode seeds, and ``TimeLimit.truncated`` is set.
+whole stream of episode seeds, and ``TimeLimit.truncated`` is set. With several
+small flocks their physics runs in one :class:`~flockenv.sim.BatchSimulation` call
+per step (``batched``; same outputs bit for bit, :mod:`flockenv.env.batch`).
 
 Example:
     >>> from flockenv.wrappers import FlockVecEnv
@@ -38,7 +40,9 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from flockenv.env.batch import BATCH_MAX_N, LockstepPhysics
 from flockenv.env.config import FlockEnvConfig
+from flockenv.env.features import clip_actions
 from flockenv.env.flock import FlockParallelEnv
 from flockenv.rollout import EpisodeMeans
 
@@ -111,9 +115,20 @@ class FlockVecEnv(VecEnv):
             per flock (mappings are validated by ``FlockEnvConfig.from_dict``).
         seed: seed of the adapter generator that draws the episode seeds (``None``:
             fresh entropy).
+        batched: step the physics of all flocks in one
+            :class:`~flockenv.sim.BatchSimulation` call per vector step
+            (:mod:`flockenv.env.batch`; each env then runs its own ``step_array`` on
+            a view of its flock), instead of one ``Simulation.step`` per flock.
+            Observations, rewards, infos and episode records are bitwise the same
+            either way; only the speed differs. ``None`` (default): batched when
+            there are several flocks, none above
+            :data:`flockenv.env.batch.BATCH_MAX_N` birds.
 
     Attributes:
         envs: the flock envs, one per config.
+        physics: the :class:`~flockenv.env.batch.LockstepPhysics` stepping all flocks
+            in one batch (each env's ``sim`` is then a view of its flock), or
+            ``None`` (each env steps its own ``Simulation``).
         flock_sizes: ``N_j`` of each flock.
         slices: ``slices[j]`` are the slots of flock ``j``.
         num_envs: number of slots, ``sum_j N_j``.
@@ -135,6 +150,8 @@ class FlockVecEnv(VecEnv):
         self,
         configs: Sequence[FlockEnvConfig | Mapping[str, Any]],
         seed: int | None = None,
+        *,
+        batched: bool | None = None,
     ) -> None:
         if isinstance(configs, FlockEnvConfig | Mapping | str):
             raise TypeError(
@@ -183,6 +200,11 @@ class FlockVecEnv(VecEnv):
         self._episode_seeds: list[int | None] = [None for _ in self.envs]
         self._finished: deque[dict[str, Any]] = deque(maxlen=MAX_PENDING_EPISODES)
         self._closed = False
+        if batched is None:
+            batched = len(self.envs) > 1 and max(self.flock_sizes) <= BATCH_MAX_N
+        self.physics: LockstepPhysics | None = LockstepPhysics(self.envs) if batched else None
+        self._a_max = float(e0.config.a_max)  # a SHARED_FIELD
+        self._forces = np.zeros(n)
 
     # ------------------------------------------------------------------ layout
     def flock_of(self, slot: int) -> int:
@@ -222,6 +244,8 @@ class FlockVecEnv(VecEnv):
             seed = self._draw_seed() if seed is None else int(seed)
             obs[sl] = self._reset_flock(j, seed, self._options[first] or None)
             self.last_infos[j] = self.reset_infos[first]
+        if self.physics is not None:
+            self.physics.attach_all()
         # SB3 semantics: seeds and options apply to one reset only.
         self._reset_seeds()
         self._reset_options()
@@ -301,6 +325,11 @@ class FlockVecEnv(VecEnv):
         rewards = np.empty(n, dtype=np.float32)
         dones = np.zeros(n, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(n)]
+        if self.physics is not None:
+            # All flocks' physics in one call; each env's step_array below then takes
+            # its flock's result from its sim (a view of the batch). The env's own clip.
+            clip_actions(a, self._a_max, self._forces)
+            self.physics.advance(self._forces)
         for j, (env, sl) in enumerate(zip(self.envs, self.slices, strict=True)):
             try:
                 o, r, terminated, truncated, info = env.step_array(a[sl])
@@ -319,6 +348,8 @@ class FlockVecEnv(VecEnv):
                     infos[i]["TimeLimit.truncated"] = time_limit
                 self._finish_episode(j, bool(terminated), time_limit)
                 o = self._reset_flock(j, self._draw_seed(), None)
+                if self.physics is not None:
+                    self.physics.attach(j)
             obs[sl] = o
         return obs, rewards, dones, infos
 
@@ -399,7 +430,10 @@ class FlockVecEnv(VecEnv):
         return self.envs[0].render()
 
     def __repr__(self) -> str:
-        return f"FlockVecEnv(flock_sizes={self.flock_sizes}, num_envs={self.num_envs})"
+        return (
+            f"FlockVecEnv(flock_sizes={self.flock_sizes}, num_envs={self.num_envs}, "
+            f"batched={self.physics is not None})"
+        )
 
 
 class ScaledActions(VecEnvWrapper):

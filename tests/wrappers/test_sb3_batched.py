@@ -1,0 +1,147 @@
+"""FlockVecEnv with batched physics: every output bitwise that of the per-env path."""
+
+import numpy as np
+import pytest
+
+from flockenv.env.batch import LockstepFlock
+from flockenv.sim import SimState
+from flockenv.wrappers import FlockVecEnv
+
+# Sizes 27, 36, 64, 27, 64 (the last topological); substeps, xi refreshes and
+# episode lengths differ per flock so that resets fall on different steps; flock 3
+# blows up under a strong push.
+CONFIGS = [
+    {"L": 3, "max_cycles": 7, "corr_every": 3},
+    {"box": [4, 3, 3], "max_cycles": 11, "substeps": 2, "T": 0.1},
+    {"L": 4, "max_cycles": 5, "init": "random", "T": 0.3, "corr_every": 2, "v0_spread": 0.1},
+    {"L": 3, "max_cycles": 50, "max_speed_factor": 1.3, "dt": 0.02},
+    {"L": 4, "max_cycles": 6, "interaction": "topological", "n_c": 5, "T": 0.2, "corr_every": 4},
+]
+
+
+def actions_for(venv, rng, push_flock=3):
+    a = rng.normal(0.0, 0.5, (venv.num_envs, 1)).astype(np.float32)
+    a[venv.slices[push_flock]] = 5.0  # speeds run past max_speed_factor * v0
+    return a
+
+
+def assert_infos_equal(x, y):
+    assert len(x) == len(y)
+    for a, b in zip(x, y, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert np.array_equal(a[k], b[k]), k
+
+
+def test_batched_collection_is_bitwise_the_per_env_path():
+    ref = FlockVecEnv(CONFIGS, seed=0, batched=False)
+    fast = FlockVecEnv(CONFIGS, seed=0, batched=True)
+    assert ref.physics is None and fast.physics is not None
+    assert np.array_equal(ref.reset(), fast.reset())
+    assert_infos_equal(ref.reset_infos, fast.reset_infos)
+    assert all(isinstance(e.sim, LockstepFlock) for e in fast.envs)
+    rng = np.random.default_rng(1)
+    ends = 0
+    for k in range(40):
+        act = actions_for(ref, rng)
+        o1, r1, d1, i1 = ref.step(act)
+        o2, r2, d2, i2 = fast.step(act)
+        assert np.array_equal(o1, o2), f"step {k}: observations differ"
+        assert np.array_equal(r1, r2), f"step {k}: rewards differ"
+        assert np.array_equal(d1, d2)
+        assert_infos_equal(i1, i2)
+        assert_infos_equal(ref.last_infos, fast.last_infos)
+        ends += int(d1.any())
+    assert ends > 5
+    assert ref.episode_stats == fast.episode_stats
+    done_ref, done_fast = ref.pop_finished_episodes(), fast.pop_finished_episodes()
+    assert done_ref == done_fast
+    assert any(e["terminated"] for e in done_ref)  # flock 3's instability was exercised
+    assert {e["flock"] for e in done_ref} == {0, 1, 2, 3, 4}
+    for e1, e2 in zip(ref.envs, fast.envs, strict=True):
+        s1, s2 = e1.sim.get_state(), e2.sim.get_state()
+        assert np.array_equal(s1.pos, s2.pos) and np.array_equal(s1.vel, s2.vel)
+        assert s1.step == s2.step
+
+
+def test_seed_and_reset_options_batched():
+    ref = FlockVecEnv(CONFIGS[:3], seed=3, batched=False)
+    fast = FlockVecEnv(CONFIGS[:3], seed=3, batched=True)
+    start = FlockVecEnv(CONFIGS[1:2], batched=False)
+    start.reset()
+    start.step(np.zeros((36, 1)))
+    state = start.envs[0].sim.get_state()
+    for venv in (ref, fast):
+        venv.seed(11)
+        options = [{} for _ in range(venv.num_envs)]
+        options[27] = {"state": state}  # flock 1's first slot
+        venv.set_options(options)
+    assert np.array_equal(ref.reset(), fast.reset())
+    assert isinstance(state, SimState)
+    rng = np.random.default_rng(2)
+    for _ in range(12):
+        act = rng.normal(0.0, 0.5, (ref.num_envs, 1))
+        o1, r1, *_ = ref.step(act)
+        o2, r2, *_ = fast.step(act)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+
+
+def test_env_stepped_alone_through_its_view():
+    # An env stepped outside the vector step advances its own flock only, as a
+    # Simulation would (the other flocks do not move).
+    venv = FlockVecEnv(CONFIGS[:2], seed=0, batched=True)
+    venv.reset()
+    other = venv.envs[1].sim.get_state()
+    ref = FlockVecEnv(CONFIGS[:2], seed=0, batched=False)
+    ref.reset()
+    o1, r1, *_ = venv.envs[0].step_array(np.full(27, 0.1))
+    o2, r2, *_ = ref.envs[0].step_array(np.full(27, 0.1))
+    assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+    assert np.array_equal(venv.envs[1].sim.get_state().vel, other.vel)
+
+
+def test_batched_selection():
+    assert FlockVecEnv(CONFIGS[:2]).physics is not None  # several small flocks: batched
+    assert FlockVecEnv(CONFIGS[:1]).physics is None  # one flock: its own Simulation
+    assert FlockVecEnv([{"L": 10}, {"L": 3}]).physics is None  # N = 1000: per flock
+    assert FlockVecEnv([{"L": 10}, {"L": 3}], batched=True).physics is not None
+    assert "batched=True" in repr(FlockVecEnv(CONFIGS[:2]))
+
+
+def test_env_forces_other_than_the_batch_clip_raise(monkeypatch):
+    # Should the env's step_array derive its forces otherwise than the vector env's
+    # clip, the batch would have stepped the wrong forces: an error, never silence.
+    import flockenv.env.flock as flockmod
+
+    venv = FlockVecEnv(CONFIGS[:2], seed=0, batched=True)
+    venv.reset()
+    real = flockmod.clip_actions
+
+    def halved(actions, a_max, out):
+        bad = real(actions, a_max, out)
+        out *= 0.5
+        return bad
+
+    monkeypatch.setattr(flockmod, "clip_actions", halved)
+    with pytest.raises(RuntimeError, match="flock 0: the env set speed force 0.1 for bird 0"):
+        venv.step(np.full((venv.num_envs, 1), 0.2))
+
+
+def test_flock_whose_physics_changes_at_a_reset_rebuilds_the_batch():
+    # A flock reset under another physics (here a hotter T) cannot reuse its slot: the
+    # batch is rebuilt around the other flocks' current states, outputs unchanged.
+    ref = FlockVecEnv(CONFIGS[:3], seed=5, batched=False)
+    fast = FlockVecEnv(CONFIGS[:3], seed=5, batched=True)
+    for venv in (ref, fast):
+        venv.reset()
+        env = venv.envs[2]
+        env._sim_config = env._sim_config.replace(T=0.05)  # used from its next reset on
+    old = fast.physics.batch
+    rng = np.random.default_rng(4)
+    for _ in range(12):  # flock 2 ends its 5-step episode twice
+        act = rng.normal(0.0, 0.5, (ref.num_envs, 1))
+        o1, r1, *_ = ref.step(act)
+        o2, r2, *_ = fast.step(act)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+    assert fast.physics.batch is not old
+    assert fast.physics.batch.configs[2].T == 0.05
