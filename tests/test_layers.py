@@ -20,10 +20,11 @@ LAYERS = (
     ("flockenv.parallel", "base", 0),
     ("flockenv.sim", "sim", 1),
     ("flockenv.observables", "observables", 2),
-    ("flockenv.theory", "theory", 2),
+    ("flockenv.theory", "theory", 2.5),  # pure theory over the observables (eq. 17 code path)
     ("flockenv.simulate", "simulate", 3),
     ("flockenv.env", "env", 3),
     ("flockenv.flock_v0", "env", 3),
+    ("flockenv.flock_v1", "env", 3),
     ("flockenv.rollout", "rollout", 4),
     ("flockenv.wrappers", "wrappers", 5),
     ("flockenv.sweep", "sweep", 4),
