@@ -26,6 +26,7 @@ DELEGATED = {
     "train": "agents.train_ppo",
     "search-law": "agents.search_law",
     "analyze": "agents.analyze",
+    "frontier": "agents.frontier",
     "experiment": "agents.experiment",
 }
 
@@ -200,6 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser(
         "analyze",
         help="is a controller marginal? flockenv analyze MODEL_OR_LAW (or baseline:linear:g=0.01)",
+    )
+    sub.add_parser(
+        "frontier",
+        help="correlation vs control of law families: flockenv frontier CONFIG",
     )
     sub.add_parser(
         "experiment",
