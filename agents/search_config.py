@@ -43,6 +43,7 @@ key                        meaning (default)
                            (``[3, 4, [32, 4, 4]]``)
 ``seeds_per_size``         episodes per size per candidate (2)
 ``env``                    env overrides (``FlockEnvConfig`` keys except ``L``/``box``)
+``task``                   named env defaults under ``env`` (``flock_v0``; ``flock_v1``)
 ``cma.generations``        generations (70)
 ``cma.popsize``            candidates per generation (10)
 ``cma.sigma0``             initial step size (0.5)
@@ -82,7 +83,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
-from flockenv.env.config import FlockEnvConfig
+from flockenv.env.config import FlockEnvConfig, task_defaults
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = REPO / "configs" / "search" / "default.yaml"
@@ -195,6 +196,8 @@ class SearchConfig:
         seeds_per_size: episodes per size per candidate.
         env: env overrides (:class:`~flockenv.env.config.FlockEnvConfig` keys; ``L`` and
             ``box`` are set per size).
+        task: the env's named defaults under ``env`` (``"flock_v0"``: none, ``"flock_v1"``:
+            :data:`flockenv.env.config.FLOCK_V1_DEFAULTS`).
         cma: CMA-ES settings.
         final_seeds_per_size: episodes per size of the final re-evaluation (0: skip).
         references: policy specs (:func:`agents.policies.load_policy`: baselines or law
@@ -213,6 +216,7 @@ class SearchConfig:
     sizes: tuple = (3, 4, (32, 4, 4))
     seeds_per_size: int = 2
     env: dict = field(default_factory=lambda: dict(DEFAULT_ENV))
+    task: str = "flock_v0"
     cma: CMASpec = CMASpec()
     final_seeds_per_size: int = 16
     references: tuple[str, ...] = DEFAULT_REFERENCES
@@ -306,7 +310,9 @@ class SearchConfig:
     def env_config(self, size: SizeSpec) -> FlockEnvConfig:
         """The env of one training size."""
         try:
-            return FlockEnvConfig.from_dict({**self.env, **size.env_kwargs()})
+            return FlockEnvConfig.from_dict(
+                {**task_defaults(self.task), **self.env, **size.env_kwargs()}
+            )
         except ConfigError as exc:
             raise ConfigError(f"env ({size.label}): {exc}") from exc
 
@@ -342,6 +348,8 @@ class SearchConfig:
         out["sizes"] = [s.box[0] if len(set(s.box)) == 1 else list(s.box) for s in self.sizes]
         out["env"] = json.loads(json.dumps(self.env))
         out["references"] = list(self.references)
+        if out["task"] == "flock_v0":
+            del out["task"]  # the default; keeps older searches' configs (and resumes) equal
         c = dataclasses.asdict(self.cma)
         for key in ("x0", "stds"):
             if c[key] is not None:

@@ -26,7 +26,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
-from flockenv.env.config import FlockEnvConfig
+from flockenv.env.config import FlockEnvConfig, task_defaults
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
@@ -262,6 +262,8 @@ class TrainConfig:
     total_timesteps: float = 2.0e7
     sizes: tuple = (4, 6, 8)
     env: dict = field(default_factory=dict)
+    #: The env's named defaults under ``env`` ("flock_v0": none; "flock_v1": its regime).
+    task: str = "flock_v0"
     ppo: dict = field(default_factory=dict)
     actor_features: tuple | None = None
     critic_features: tuple | None = None
@@ -349,7 +351,7 @@ class TrainConfig:
             geo = {"box": list(size), "L": None} if isinstance(size, tuple) else {"L": int(size)}
             env = {k: v for k, v in self.env.items() if k not in ("L", "box")}
             try:
-                out.append(FlockEnvConfig.from_dict({**env, **geo}))
+                out.append(FlockEnvConfig.from_dict({**task_defaults(self.task), **env, **geo}))
             except ConfigError as exc:
                 raise ConfigError(f"env (size {size}): {exc}") from None
         return out
@@ -358,6 +360,8 @@ class TrainConfig:
         """JSON-ready dict (round-trips through :meth:`from_dict`)."""
         d = asdict(self)
         d["sizes"] = [list(s) if isinstance(s, tuple) else s for s in self.sizes]
+        if d["task"] == "flock_v0":
+            del d["task"]  # the default: older runs' run.json stay equal
         for key in ("actor_features", "critic_features"):
             if getattr(self, key) is not None:
                 d[key] = list(getattr(self, key))

@@ -26,7 +26,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
-from flockenv.env.config import FlockEnvConfig
+from flockenv.env.config import FlockEnvConfig, task_defaults
 
 #: The default evaluation (``flockenv evaluate`` without a config).
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "baselines.yaml"
@@ -133,6 +133,8 @@ class EvalConfig:
     """An evaluation: controllers x sizes x seeds on one env configuration.
 
     Attributes:
+        task: the env's named defaults (``"flock_v0"`` or ``"flock_v1"``,
+            :data:`flockenv.env.config.TASKS`) under ``env``.
         env: :class:`~flockenv.env.config.FlockEnvConfig` overrides shared by all runs
             (``L``, ``max_cycles`` and the warm-start fields are set per run).
         controllers: specs ``{"name": "linear", "g": 0.01}`` etc.
@@ -147,6 +149,7 @@ class EvalConfig:
         reference: label of the controller checked against every linear one.
     """
 
+    task: str = "flock_v0"
     env: dict = field(default_factory=dict)
     controllers: tuple = ()
     sizes: tuple = (3, 4, 6, 8, 12, 16)
@@ -212,7 +215,9 @@ class EvalConfig:
             size = SizeSpec.parse(size)
         n = size.N
         target = self.thermalize.target(spec)
-        base = FlockEnvConfig.from_dict({**self.env, **size.env_kwargs()})
+        base = FlockEnvConfig.from_dict(
+            {**task_defaults(self.task), **self.env, **size.env_kwargs()}
+        )
         # The budget cap never cuts below min_time: every controller gets at least
         # that long for its correlations to develop (what xi/L measures).
         floor = int(round(self.thermalize.min_time / base.dt))

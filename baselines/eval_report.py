@@ -36,7 +36,8 @@ import numpy as np
 
 from baselines.controllers import controller_label
 from baselines.eval_config import EvalConfig
-from flockenv.env.config import FlockEnvConfig
+from flockenv.env.config import FlockEnvConfig, task_defaults
+from flockenv.env.rewards import reward_formula
 from flockenv.io import save_figure, write_atomic
 
 #: Columns of the controller x size table averaged over seeds (each with a ``*_sd``).
@@ -174,9 +175,11 @@ def weight_window(
 ) -> tuple[float, float]:
     """Range of ``w_drift`` over which ``reference`` beats every linear controller.
 
-    The size-averaged reward is linear in the weights, ``R = w_corr xi/L - w_drift pen``
-    (with the measured ``xi/L`` and penalty, which do not depend on the weights), so
-    the window follows from the components without rerunning. ``(nan, nan)`` if empty.
+    The size-averaged reward is linear in the weights, ``R = w_corr c - w_drift pen``
+    (with the measured correlation term ``c`` -- ``xi/L`` or ``xi/xi_ref``, the mean
+    ``corr_term`` divided by the weight it was run with -- and penalty, which do not depend
+    on the weights), so the window follows from the components without rerunning.
+    ``(nan, nan)`` if empty.
     """
     ref = _find(summary, reference)
     lo, hi = 0.0, math.inf
@@ -185,7 +188,7 @@ def weight_window(
     for s in summary:
         if s["controller"] != "linear":
             continue
-        d_corr = w_corr * (ref["xi_over_L"] - s["xi_over_L"])
+        d_corr = ref["corr_term"] - s["corr_term"]  # already weighted by w_corr
         d_pen = ref["drift_penalty"] - s["drift_penalty"]
         # wins iff d_corr - w d_pen > 0
         if d_pen > 0:
@@ -210,10 +213,9 @@ def _fmt(x: float, digits: int = 4) -> str:
 
 def _header(cfg: EvalConfig, env: FlockEnvConfig, wall: float) -> list[str]:
     return [
-        "# Baseline speed controllers on flock_v0",
+        f"# Baseline speed controllers on {cfg.task}",
         "",
-        f"Reward per step: `{env.w_corr:g} * xi/L - {env.w_drift:g} * ((s - v0)/v0)^2`"
-        + (f" `- {env.w_ind:g} * ((v_i - v0_i)/v0_i)^2`" if env.w_ind else "")
+        f"Reward per step: `{reward_formula(env)}`"
         + f"; T = {env.T:g}, J = {env.J:g}, r_c = {env.r_c:g}, v0 = {env.v0:g}, dt = {env.dt:g}, "
         f"substeps = {env.substeps}, xi every {env.corr_every} steps (dr = {env.corr_dr:g}).",
         "Sizes "
@@ -234,7 +236,7 @@ def _ranking(summary: Sequence[Mapping[str, Any]]) -> list[str]:
         "",
         "## Ranking (mean over sizes of the mean over seeds)",
         "",
-        "| rank | controller | reward | ± (seeds) | w_corr·xi/L | -w_drift·pen | s/v0 | xi/L |",
+        "| rank | controller | reward | ± (seeds) | corr term | drift term | s/v0 | xi/L |",
         "|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for s in sorted(summary, key=lambda x: x["rank"]):
@@ -315,7 +317,7 @@ def _controller_by_n(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         "",
         "## Controller x N",
         "",
-        "| controller | size | N | steps | reward | w_corr·xi/L | -w_drift·pen | s/v0 | std(s)/v0 "
+        "| controller | size | N | steps | reward | corr term | drift term | s/v0 | std(s)/v0 "
         "| Phi | xi/L | flags |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
@@ -353,7 +355,9 @@ def markdown_report(
     wall: float,
 ) -> str:
     """The markdown report (ranking, check, per-size tables, controller x N table, flags)."""
-    env = FlockEnvConfig.from_dict({**cfg.env, **cfg.sizes[0].env_kwargs()})
+    env = FlockEnvConfig.from_dict(
+        {**task_defaults(cfg.task), **cfg.env, **cfg.sizes[0].env_kwargs()}
+    )
     lines = _header(cfg, env, wall) + _ranking(summary)
     if checks:
         lines += _conclusion(summary, checks, cfg.reference, env)
@@ -362,7 +366,9 @@ def markdown_report(
 
 
 # ----------------------------------------------------------------------------- plot
-def plot(rows: Sequence[Mapping[str, Any]], labels: Sequence[str], path: Path) -> None:
+def plot(
+    rows: Sequence[Mapping[str, Any]], labels: Sequence[str], path: Path, task: str = "flock_v0"
+) -> None:
     """Four panels: xi/L vs L, s/v0 vs N, drift penalty vs N, reward vs N (PNG at ``path``)."""
     import matplotlib
 
@@ -373,7 +379,7 @@ def plot(rows: Sequence[Mapping[str, Any]], labels: Sequence[str], path: Path) -
     panels = [
         ("L", "xi_over_L", "xi / L", False),
         ("N", "s_over_v0", "s / v0", True),
-        ("N", "drift_penalty", "<((s - v0)/v0)^2>", True),
+        ("N", "drift_penalty", "drift penalty", True),
         ("N", "reward", "mean reward", True),
     ]
     styles = {"marginal": "-o", "linear": "--s"}
@@ -400,7 +406,7 @@ def plot(rows: Sequence[Mapping[str, Any]], labels: Sequence[str], path: Path) -
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(
-        "Baseline speed controllers on flock_v0 (L = longest box side; error bars: seed std)"
+        f"Baseline speed controllers on {task} (L = longest box side; error bars: seed std)"
     )
     fig.tight_layout()
     save_figure(fig, path)
@@ -439,7 +445,7 @@ def write_reports(
     runs = sorted(records, key=lambda r: (labels.index(r["label"]), r["N"], r["size"], r["seed"]))
     write_atomic(paths["runs"], _csv_text(runs))
     write_atomic(paths["md"], markdown_report(cfg, rows, summary, checks, wall))
-    plot(rows, labels, paths["png"])
+    plot(rows, labels, paths["png"], cfg.task)
     return paths
 
 

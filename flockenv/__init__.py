@@ -6,7 +6,7 @@ names below are imported lazily on first use.
 
 from flockenv.provenance import __version__
 
-_ENV_NAMES = ("flock_v0", "parallel_env", "raw_env", "register_envs")
+_ENV_NAMES = ("flock_v0", "flock_v1", "parallel_env", "raw_env", "register_envs")
 __all__ = ["__version__", *_ENV_NAMES]
 
 
@@ -18,6 +18,8 @@ def __getattr__(name: str):
         v0 = importlib.import_module("flockenv.flock_v0")
         from flockenv.env.gym_env import register_envs
 
+        if name == "flock_v1":
+            return importlib.import_module("flockenv.flock_v1")
         return {
             "flock_v0": v0,
             "parallel_env": v0.parallel_env,

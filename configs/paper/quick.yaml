@@ -10,9 +10,13 @@
 #   T = 0.05 (polarization ~0.987, inside the paper's 0.95-0.99), while birds move 10x
 #   less relative to each other and the neighbour count stays near 6 (the paper's
 #   "sharply peaked at n_c = 6"). Time scales 1/(2g), 1/J are unchanged by the rescaling.
-#   Marginal lam = 0.1: a short check at L = 8 (200 time units) gave xi/L = 0.067 (lam = 1),
-#   0.095 (0.1), 0.100 (0.01), and s/v0 = 0.983, 0.977, 0.996 at N = 512 but 0.936 at N = 64
-#   for lam = 0.01; 0.1 is the compromise between long correlations and a flat s(N).
+#   Marginal lam = 0.01, chosen from the regime map (python -m flockenv.paper.regime; window of
+#   flockenv.paper.regime.marginal_window for cubes L <= 12 at tau = 0.05, N_min = 27):
+#   marginal control can be both scale-free (xi/xi_ref >= 0.95 at L = 12) and speed-flat
+#   (|drift| <= 2 % at N = 27) for lam in [0.0046, 0.031]; 0.01 is near its geometric middle.
+#   (The earlier choice, lam = 0.1, lies above the window: too stiff to stay scale-free at
+#   L = 12.) tau = 0.05 is kept because there linear control's window is shut for every
+#   L >= 8 (eq. 10 made quantitative): the reproduction's contrast.
 #
 # Run lengths: 300 time units per run for the xi panels (xi of these sizes relaxes within
 # ~100), and 5000 time units (= 5 relaxation times 1/(2g) at g = 1e-3) at N = 27, 64, 216
@@ -43,7 +47,7 @@ grid:
     - {control: linear, g: 1.0e-2}
     - {control: linear, g: 1.0e-1}
     - {control: linear, g: 1.0}
-    - {control: marginal, lam: 0.1}
+    - {control: marginal, lam: 0.01}
   L: [3, 4, 6, 8, 10, 12]
   seed: [0, 1]
 blocks:
@@ -57,7 +61,7 @@ blocks:
       L: [3, 4, 6]
       seed: [0]
 analysis:
-  lam: 0.1
+  lam: 0.01
   gs: [1.0e-3, 1.0e-2, 1.0e-1, 1.0]
   fig4_L: [4, 8, 12]      # N = 64, 512, 1728
   n_blocks: 5

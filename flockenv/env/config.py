@@ -47,6 +47,55 @@ ENV_PHYSICS_DEFAULTS: dict[str, Any] = {
     "neighbours": "auto",
 }
 
+#: The ``flock_v1`` task: ``flock_v0``'s env with these arguments as its defaults (any of
+#: them can still be passed). Chosen from the regime map and the correlation-control
+#: frontier (README, "Correlation versus control"), not from the outcome of a baseline
+#: ranking; each value with its reason.
+FLOCK_V1_DEFAULTS: dict[str, Any] = {
+    # tau = T / v0^2 = 0.05, the regime of the frontier: in the map's largest box
+    # (64 x 4 x 4) with N_min = 27 neither family can be both scale-free and speed-flat,
+    # so the trade-off decides, and at equal xi/xi_ref linear control drifts ~5x more
+    # than marginal. v0 = 0.1 keeps rewiring weak (the lattice stays intact, as in the
+    # paper's flocks with n_c ~ 6); the velocity statistics are those of v0 = 1, T = 0.05.
+    "v0": 0.1,
+    "T": 5.0e-4,
+    # The map's largest box: where the families separate in correlation (the frontier's
+    # drift end, N = 27, is a second size of the task's evaluation and training mix).
+    "box": (64, 4, 4),
+    # Forces scale with v0 (v -> a v is a symmetry): flock_v0's bound of 5 v0 / time.
+    "a_max": 0.5,
+    # xi / xi_ref: 1 means as correlated as a flock without speed control, in every box.
+    "corr_norm": "reference",
+    # The drift of the mean speed, not its per-step spread: the slowest speed relaxation
+    # near the frontier's optimum is ~1/(2 g) <= 17 time units (g >= 0.03, and marginal's
+    # Hartree stiffness at N = 27); a 50-unit average charges ~1/3 of Var(s) or less.
+    "drift_tau": 50.0,
+    # The frontier's two axes at the exchange rate of the map's tolerances: losing 5 % of
+    # xi/xi_ref (the scale-free threshold 0.95) costs as much as a 2 % drift (the
+    # speed-flat threshold), and the cost is proportional to each: 1 * 0.05 = 2.5 * 0.02.
+    # (A squared penalty would instead charge the wide marginal P(s) of small flocks.)
+    "w_corr": 1.0,
+    "w_drift": 2.5,
+    "drift_power": 1,
+    # xi every time unit; episodes of 200 time units (4 drift_tau).
+    "corr_every": 100,
+    "max_cycles": 20_000,
+}
+
+#: Named tasks: the defaults each versioned entry point puts under the caller's arguments.
+TASKS: dict[str, dict[str, Any]] = {"flock_v0": {}, "flock_v1": FLOCK_V1_DEFAULTS}
+
+
+def task_defaults(task: str) -> dict[str, Any]:
+    """The defaults of a named task (``"flock_v0"``: none; ``"flock_v1"``: its regime).
+
+    Raises:
+        ConfigError: an unknown task name.
+    """
+    if task not in TASKS:
+        raise ConfigError(f"task={task!r}: must be one of {sorted(TASKS)}")
+    return dict(TASKS[task])
+
 
 def _physics_fields() -> list[tuple[str, Any, Any]]:
     """``(name, type, field)`` of SimConfig's fields, less the sim-only ones, env defaults."""
@@ -85,6 +134,17 @@ NEIGHBOUR_CHOICES = ("auto", *NEIGHBOUR_METHODS)
 EXACT_XI_MAX_N = 8192
 #: Values of ``credit`` (who gets which reward, :mod:`flockenv.env.rewards`).
 CREDITS = ("team", "difference")
+#: Values of ``corr_norm`` (what ``xi`` is divided by in the correlation term).
+CORR_NORMS = ("L", "reference")
+#: Reward fields added after the first release, omitted from :meth:`FlockEnvConfig.to_dict`
+#: at these defaults so that configs (and the snapshot/run hashes built from them) written
+#: before they existed serialise as they did.
+LATE_DEFAULTS: dict[str, Any] = {
+    "credit": "team",
+    "corr_norm": "L",
+    "drift_tau": 0.0,
+    "drift_power": 2,
+}
 
 
 @dataclass(frozen=True)
@@ -119,8 +179,24 @@ class FlockEnvConfig(EnvPhysics):
     Reward (shared team term minus an optional per-bird term):
 
     Attributes:
-        w_corr: weight of ``xi / L`` (eq. 17 correlation length over the box side).
-        w_drift: weight of the per-step group-speed penalty ``((s - v0) / v0)^2``.
+        w_corr: weight of the correlation term ``xi / L`` (``corr_norm="L"``) or
+            ``xi / xi_ref`` (``corr_norm="reference"``).
+        w_drift: weight of the group-speed penalty ``((s - v0) / v0)^2`` (``drift_tau =
+            0``) or ``((s_bar - v0) / v0)^2`` with ``s_bar`` the moving average of ``s``
+            over ``drift_tau``.
+        corr_norm: ``"L"``: the correlation term is ``xi / L`` (``L`` the longest box
+            side); ``"reference"``: ``xi / xi_ref``, with ``xi_ref`` the massless reference
+            of the same box (:func:`flockenv.theory.massless_correlation_length`, bins
+            ``corr_dr``), so that 1 means "as correlated as a flock without speed
+            control" in every box and sizes weigh alike.
+        drift_tau: ``0``: the drift penalty is charged on the instantaneous group speed
+            (its episode mean is drift squared plus ``Var(s)``); ``> 0``: on an
+            exponential moving average of ``s`` with this time constant (time units), so
+            it charges the drift of the mean speed and only ``~ tau_s / drift_tau`` of
+            its variance (``tau_s`` the correlation time of ``s``).
+        drift_power: ``2``: the penalty is the squared relative deviation; ``1``: its
+            absolute value, proportional to the drift (a 4 % drift costs twice a 2 %
+            one).
         w_ind: weight of the per-bird penalty ``((|v_i| - v0_i) / v0_i)^2``.
         corr_every: env steps between refreshes of ``xi`` (held in between).
         corr_dr: bin width of ``C(r)`` (length).
@@ -175,6 +251,9 @@ class FlockEnvConfig(EnvPhysics):
     corr_min_pairs: float = 0.1
     corr_method: str = "auto"
     credit: str = "team"
+    corr_norm: str = "L"
+    drift_tau: float = 0.0
+    drift_power: int = 2
     unstable_penalty: float = 1.0
     # warm start
     warm_start: str = "none"
@@ -218,6 +297,7 @@ class FlockEnvConfig(EnvPhysics):
             "warm_start_g",
             "warm_start_lam",
             "speed_obs_max",
+            "drift_tau",
         ):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
@@ -231,6 +311,7 @@ class FlockEnvConfig(EnvPhysics):
             "corr_min_pairs",
             "unstable_penalty",
             "warm_start_time",
+            "drift_tau",
         ):
             if getattr(self, name) < 0:
                 raise bad(name, "must be >= 0")
@@ -240,6 +321,10 @@ class FlockEnvConfig(EnvPhysics):
             raise bad("corr_method", "must be 'auto', 'exact' or 'fast'")
         if self.credit not in CREDITS:
             raise bad("credit", f"must be one of {CREDITS}")
+        if isinstance(self.drift_power, bool) or self.drift_power not in (1, 2):
+            raise bad("drift_power", "must be 1 (|drift|) or 2 (drift squared)")
+        if self.corr_norm not in CORR_NORMS:
+            raise bad("corr_norm", f"must be one of {CORR_NORMS}")
         if self.warm_start not in WARM_LAWS:
             raise bad("warm_start", f"must be one of {WARM_LAWS}")
         if self.warm_start in ("linear", "quartic") and self.warm_start_g <= 0:
@@ -254,7 +339,13 @@ class FlockEnvConfig(EnvPhysics):
             ObservationLayout.build(self.features, self.speed_obs_max, self.obs_dtype)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
-        self.sim_config()  # physics checks (raise ConfigError naming the field)
+        sim = self.sim_config()  # physics checks (raise ConfigError naming the field)
+        if self.corr_norm == "reference" and min(sim.box_array) < 3:
+            raise ConfigError(
+                f"corr_norm='reference' with box {tuple(int(b) for b in sim.box_array)}: the "
+                "massless reference is defined on a lattice with every side >= 3 (6 "
+                "neighbours); use a larger box or corr_norm='L'"
+            )
         if self.credit == "difference":
             self._check_difference_credit()
         if self.warm_start not in ("none",):
@@ -331,8 +422,9 @@ class FlockEnvConfig(EnvPhysics):
         """Plain-data view (YAML/JSON-serialisable)."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["features"] = list(out["features"])
-        if out["credit"] == "team":
-            del out["credit"]  # the default; keeps team configs' serialisation as it was
+        for name, default in LATE_DEFAULTS.items():
+            if out[name] == default:
+                del out[name]  # keeps the serialisation of configs written before it
         if out["box"] is not None:
             out["box"] = list(out["box"])
         return out

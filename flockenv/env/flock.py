@@ -78,6 +78,30 @@ Every bird receives the shared team reward, minus an optional individual term:
 length of the speed fluctuations (``C(r)`` of eq. 15 over all pairs, bins
 ``corr_dr``; bins with fewer than ``corr_min_pairs * N`` ordered pairs count as
 empty) refreshed every ``corr_every`` steps, ``L`` the longest box side.
+
+Three options change the two terms (``flock_v1`` sets all three):
+
+* ``corr_norm="reference"``: the correlation term is ``xi / xi_ref`` instead of
+  ``xi / L``, with ``xi_ref`` the massless reference of the box (eq. 17 on the
+  expected ``C(r)`` of the lattice speed field without speed control,
+  :func:`flockenv.theory.massless_correlation_length`). 1 means "as correlated as
+  an uncontrolled flock", in every box, so sizes weigh alike (``xi / L`` of even
+  the massless field falls with ``L`` at these sizes).
+* ``drift_tau > 0``: the drift penalty is charged on ``s_avg``, the moving average
+  ``s_avg += alpha (s_t - s_avg)``, ``alpha = 1 - exp(-substeps dt / drift_tau)``,
+  started at the reset speed. Its episode mean is then the squared (or absolute)
+  *drift* of the mean speed plus only a fraction ``~ tau_s / drift_tau`` of the
+  variance of ``s`` (``tau_s`` its correlation time), instead of drift plus the whole
+  ``Var(s)``: a law is no longer charged for the width of ``P(s)``, which for
+  marginal control at small ``N`` is wide by design.
+* ``drift_power=1``: the penalty is ``|s - v0| / v0``, proportional to the drift
+  (``2``: its square).
+
+What it does to the optimum: under ``flock_v0``'s reward (``xi / L``, per-step
+squared penalty) a law that pins the mean speed but lets ``s`` fluctuate widely
+loses to a stiff law; under ``flock_v1``'s it is scored by the frontier's two axes,
+``xi / xi_ref`` at its box and the drift of its mean speed, at the exchange rate of
+the regime map's tolerances (5 % of correlation = 2 % of drift).
 Defaults ``w_corr = 1, w_drift = 3, w_ind = 0``: under them, averaged over flock
 sizes, the marginal law earns more than the linear law at every
 ``g in {1e-3, 1e-2, 1e-1, 1}`` (README, ``flockenv evaluate``). A step that ends
@@ -85,7 +109,9 @@ on a numerical instability also subtracts ``unstable_penalty``. ``infos[agent]``
 (one dict object shared by all birds when ``w_ind = 0``) holds every term:
 ``corr_term, drift_term, drift_penalty, individual_term`` (mean over birds),
 ``team_reward, xi, xi_over_L, xi_lower_bound, xi_age, mean_speed, s_over_v0,
-polarization, t, cycle, unstable`` and ``credit`` (``"team"`` or ``"difference"``).
+polarization, t, cycle, unstable``, ``drift_speed`` (the speed the penalty is
+charged on: ``s_t`` or ``s_avg``), ``credit`` (``"team"`` or ``"difference"``) and,
+with ``corr_norm="reference"``, ``xi_ref`` and ``xi_ratio`` (``xi / xi_ref``).
 
 **Credit** (``credit``). ``"team"`` (default): every bird gets the team reward ``G``
 as above. ``"difference"``: bird ``i`` instead receives the scaled difference reward
@@ -97,10 +123,12 @@ as above. ``"difference"``: bird ``i`` instead receives the scaled difference re
           - w_\mathrm{ind}\left(\frac{|v_i| - v_{0,i}}{v_{0,i}}\right)^2
 
 with ``G`` the team reward and ``z_-i`` the counterfactual flock *without bird i*
-(removal: the others keep their positions and velocities, same box and ``L``; the
-group speed and, with ``v0_spread > 0``, the reference speed ``v0_bar`` are the
-others' means; ``xi`` is the exact eq. (17) value of the ``N - 1`` birds, their
-fluctuations about their own mean, pair threshold ``corr_min_pairs * (N - 1)``).
+(removal: the others keep their positions and velocities, same box, ``L`` and
+``xi_ref``; the group speed (or its moving average: averaging is linear, so the
+average without bird ``i`` is exact from per-bird averages) and, with
+``v0_spread > 0``, the reference speed ``v0_bar`` are the others' means; ``xi`` is the
+exact eq. (17) value of the ``N - 1`` birds, their fluctuations about their own mean,
+pair threshold ``corr_min_pairs * (N - 1)``).
 ``G`` moves by ``O(1/N)`` when one bird acts; ``N D_i`` is ``O(1)``, on the scale of
 ``G``, and depends on bird ``i``'s own velocity exactly as ``N G`` does (factored).
 Both terms are exact (one O(N^2) pair pass, :mod:`flockenv.observables.leave_one_out`);
@@ -161,6 +189,9 @@ argument               default        meaning
 ``w_corr``             1.0            weight of ``xi / L``
 ``w_drift``            3.0            weight of ``((s - v0)/v0)^2``
 ``w_ind``              0.0            weight of ``((|v_i| - v0_i)/v0_i)^2``
+``corr_norm``          "L"            ``xi / L`` or "reference": ``xi / xi_ref``
+``drift_tau``          0.0            moving-average time of the drift's speed (0: ``s_t``)
+``drift_power``        2              penalty ``|drift|^p``, ``p`` = 1 or 2
 ``corr_every``         50             env steps between ``xi`` refreshes
 ``corr_dr``            0.25           ``C(r)`` bin width
 ``corr_method``        "auto"         all pairs up to N = 8192, FFT estimator above
@@ -190,6 +221,16 @@ Version History
 * v0 (unreleased): ``credit="difference"``: exact difference rewards ``N D_i``
   (bird removal); infos gain ``credit`` (and, under difference credit,
   ``credit_corr``, ``credit_drift``). The default ``credit="team"`` is unchanged.
+* v0 (unreleased): reward options ``corr_norm``, ``drift_tau``, ``drift_power``
+  (defaults: the v0 reward, unchanged); infos gain ``drift_speed`` (and ``xi_ref``,
+  ``xi_ratio``).
+* v1 (unreleased, ``flockenv.flock_v1``): the same env with the task moved to where
+  linear and marginal control separate (:data:`flockenv.env.config.FLOCK_V1_DEFAULTS`,
+  each value with its reason): ``tau = T / v0^2 = 0.05`` (``v0 = 0.1``,
+  ``T = 5e-4``), box ``64 x 4 x 4``, ``a_max = 0.5``, reward
+  ``xi / xi_ref - 2.5 |s_avg / v0 - 1|`` (``drift_tau = 50``), ``corr_every = 100``,
+  ``max_cycles = 20000``. Its evaluation and training mix add the drift end, ``N = 27``
+  (``configs/eval/flock_v1.yaml``).
 
 Fast path
 ---------
@@ -291,6 +332,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self.n_birds = self._sim_config.N
         self.box = self._sim_config.box_array
         self.length = float(np.max(self.box))
+        #: What xi is divided by in the correlation term: L, or (corr_norm="reference")
+        #: the massless reference xi_ref of this box (it depends on the box and bins only).
+        self.xi_norm = R.correlation_norm(self.box, c)
         self.possible_agents: list[AgentID] = [f"bird_{i}" for i in range(self.n_birds)]
         self._possible_set = frozenset(self.possible_agents)
         self.agents: list[AgentID] = []
@@ -315,6 +359,11 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._xi_age = 0
         self._xi_loo = np.zeros(self.n_birds)  # credit="difference": xi without bird i
         self._force = np.zeros(self.n_birds)
+        # drift_tau > 0: per-bird moving averages of |v_i| (their mean is the group's);
+        # alpha = 1 - exp(-h / drift_tau) per env step of length h (sample-and-hold).
+        self._speed_avg = np.zeros(self.n_birds)
+        h = c.substeps * c.dt
+        self._avg_rate = -math.expm1(-h / c.drift_tau) if c.drift_tau > 0 else 1.0
         self._viewer: HumanViewer | None = None
         self._np_random: np.random.Generator | None = None
         self._last_info: dict[str, Any] = {}
@@ -410,6 +459,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         if self._features is not None:
             self._features.invalidate()
         speed = self._speeds()
+        self._speed_avg[:] = speed
         self._refresh_xi()
         obs = self._observe(speed)
         _, info = self._rewards(speed, False)
@@ -489,6 +539,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._cycle += 1
         truncated = not terminated and self._cycle >= self.config.max_cycles
         speed = self._speeds()
+        if self.config.drift_tau > 0:
+            self._speed_avg += self._avg_rate * (speed - self._speed_avg)
         self._xi_age += 1
         if self._cycle % self.config.corr_every == 0:
             self._refresh_xi()
@@ -574,18 +626,27 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
     def _rewards(self, speed: np.ndarray, terminated: bool) -> tuple[np.ndarray, dict[str, Any]]:
         c = self.config
         s = self._s
-        drift = R.drift_penalty(s, self._v0_bar)
+        # The speeds the drift penalty is charged on: instantaneous, or moving averages.
+        drift_speed, drift_s = speed, s
+        if c.drift_tau > 0:
+            drift_speed = self._speed_avg
+            drift_s = float(drift_speed.mean())
+        drift = R.drift_penalty(drift_s, self._v0_bar, c.drift_power)
         xi_l = R.correlation_term(self._xi, self.length)
-        team = R.team_reward(xi_l, drift, c.w_corr, c.w_drift)
+        corr = R.correlation_term(self._xi, self.xi_norm)
+        team = R.team_reward(corr, drift, c.w_corr, c.w_drift)
         if terminated:
             team -= c.unstable_penalty
         extra: dict[str, Any] = {"credit": c.credit}
+        if c.corr_norm == "reference":
+            extra["xi_ref"] = self.xi_norm
+            extra["xi_ratio"] = corr
         if c.credit == "difference":
-            _, drift_loo = R.drift_credit(speed, s, self._v0)
+            _, drift_loo = R.drift_credit(drift_speed, drift_s, self._v0, c.drift_power)
             corr_d, drift_d = R.difference_terms(
                 self.n_birds,
-                xi_l,
-                self._xi_loo / self.length,
+                corr,
+                self._xi_loo / self.xi_norm,
                 drift,
                 drift_loo,
                 c.w_corr,
@@ -614,7 +675,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             "xi_over_L": xi_l,
             "xi_lower_bound": self._xi_lower,
             "xi_age": self._xi_age,
-            "corr_term": c.w_corr * xi_l,
+            "drift_speed": drift_s,
+            "corr_term": c.w_corr * corr,
             "drift_penalty": drift,
             "drift_term": -c.w_drift * drift,
             "individual_term": -c.w_ind * ind_mean,
@@ -676,6 +738,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
                 "agents": list(self.agents),
                 "xi": (self._xi, self._xi_lower, self._xi_age),
                 "xi_loo": self._xi_loo.copy(),
+                "speed_avg": self._speed_avg.copy(),
                 "sim_seed": self._sim_seed,
             }
         return d
@@ -691,6 +754,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._xi, self._xi_lower, self._xi_age = ep["xi"]
         self._xi_loo = np.array(ep.get("xi_loo", np.zeros(self.n_birds)))
         self._sim_seed = ep["sim_seed"]
+        if "speed_avg" in ep:
+            self._speed_avg[:] = ep["speed_avg"]
         self._v0 = np.array(self.sim.v0)
         self._v0_bar = float(self._v0.mean())
         self._force[:] = ep["state"].speed_force

@@ -56,6 +56,7 @@ under team credit.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -65,19 +66,22 @@ if TYPE_CHECKING:
     from flockenv.env.config import FlockEnvConfig
 
 
-def drift_penalty(s: float, v0: float) -> float:
-    r"""Per-step group-speed penalty :math:`((s - v_0)/v_0)^2` (dimensionless).
+def drift_penalty(s: float, v0: float, power: int = 2) -> float:
+    r"""Group-speed penalty :math:`|(s - v_0)/v_0|^p` (dimensionless), ``p = power``.
 
     Args:
-        s: group mean speed (length/time).
+        s: group mean speed (length/time), or its moving average (``drift_tau > 0``).
         v0: reference speed (length/time), > 0.
+        power: ``2`` (``flock_v0``) or ``1`` (``flock_v1``: proportional to the drift).
 
     Example:
         >>> drift_penalty(1.1, 1.0)  # doctest: +ELLIPSIS
         0.0100...
+        >>> drift_penalty(0.9, 1.0, power=1)  # doctest: +ELLIPSIS
+        0.0999...
     """
     d = (s - v0) / v0
-    return float(d * d)
+    return float(d * d) if power == 2 else float(abs(d))
 
 
 def correlation_term(xi: float, length: float) -> float:
@@ -85,6 +89,44 @@ def correlation_term(xi: float, length: float) -> float:
     if not np.isfinite(xi):
         return 0.0
     return float(xi) / float(length)
+
+
+@functools.lru_cache(maxsize=64)
+def _reference_xi(box: tuple[float, float, float], dr: float) -> float:
+    from flockenv.theory import massless_correlation_length
+
+    return float(massless_correlation_length(box, dr=dr))
+
+
+def reference_xi(box: np.ndarray, dr: float, min_pairs_frac: float = 0.1) -> float:
+    """The massless reference ``xi_ref`` of a box (length): ``corr_norm="reference"``.
+
+    Eq. (17) on the expected ``C(r)`` of the Gaussian speed-fluctuation field of the
+    box's cubic lattice without speed control (:func:`flockenv.theory.massless_correlation_length`,
+    bins ``dr``). It depends on the box and the bins only (not on ``T``, ``J`` or
+    ``v0``), so it is computed once per box and cached. ``min_pairs_frac`` is accepted
+    for symmetry with the measured ``xi``; on the lattice every non-empty bin holds at
+    least ``N`` ordered pairs, so the env's rule drops none of them.
+    """
+    del min_pairs_frac
+    return _reference_xi(tuple(float(x) for x in np.asarray(box).reshape(3)), float(dr))
+
+
+def reward_formula(config: FlockEnvConfig) -> str:
+    """The team reward of a configuration as one line of text (reports, logs).
+
+    Example:
+        >>> from flockenv.env.config import FlockEnvConfig
+        >>> reward_formula(FlockEnvConfig())
+        '1 * xi/L - 3 * ((s - v0)/v0)^2'
+    """
+    corr = "xi/L" if config.corr_norm == "L" else "xi/xi_ref"
+    speed = "s" if config.drift_tau == 0 else f"s_avg[{config.drift_tau:g}]"
+    dev = f"(({speed} - v0)/v0)^2" if config.drift_power == 2 else f"|({speed} - v0)/v0|"
+    text = f"{config.w_corr:g} * {corr} - {config.w_drift:g} * {dev}"
+    if config.w_ind:
+        text += f" - {config.w_ind:g} * ((v_i - v0_i)/v0_i)^2"
+    return text
 
 
 def individual_penalty(speed: np.ndarray, v0: np.ndarray) -> np.ndarray:
@@ -146,29 +188,34 @@ def correlation_credit(
     return CorrelationCredit(xi, bool(not math.isfinite(res.r0)), xi_loo)
 
 
-def drift_credit(speed: np.ndarray, s: float, v0: np.ndarray) -> tuple[float, np.ndarray]:
+def drift_credit(
+    speed: np.ndarray, s: float, v0: np.ndarray, power: int = 2
+) -> tuple[float, np.ndarray]:
     r"""Drift penalty of the flock and of the flock without each bird (dimensionless).
 
     .. math::
 
         s_{-i} = \frac{N s - |v_i|}{N - 1},\qquad
         \bar v_{0,-i} = \frac{N \bar v_0 - v_{0,i}}{N - 1},\qquad
-        d_{-i} = \left(\frac{s_{-i} - \bar v_{0,-i}}{\bar v_{0,-i}}\right)^2
+        d_{-i} = \left|\frac{s_{-i} - \bar v_{0,-i}}{\bar v_{0,-i}}\right|^p
 
     Args:
         speed: ``(N,)`` speeds ``|v_i|`` (length/time).
         s: their mean (length/time; the env's rounding).
         v0: ``(N,)`` reference speeds ``v0_i`` (length/time).
+        power: ``p`` of :func:`drift_penalty`. With moving averages (``drift_tau > 0``),
+            ``speed`` and ``s`` are the per-bird and group averages: the average of
+            ``s_-i`` is ``(N s_avg - |v_i|_avg) / (N - 1)`` exactly (averaging is linear).
 
     Returns:
-        ``(d, d_loo (N,))`` with ``d = ((s - v0_bar)/v0_bar)^2``.
+        ``(d, d_loo (N,))`` with ``d = |(s - v0_bar)/v0_bar|^p``.
     """
     n = speed.shape[0]
     v0_bar = float(v0.mean())
     s_loo = (n * s - speed) / (n - 1)
     v0_loo = (n * v0_bar - v0) / (n - 1)
     d = (s_loo - v0_loo) / v0_loo
-    return drift_penalty(s, v0_bar), d * d
+    return drift_penalty(s, v0_bar, power), (d * d if power == 2 else np.abs(d))
 
 
 def difference_terms(
@@ -211,8 +258,19 @@ class DifferenceReward(NamedTuple):
     team_loo: np.ndarray
 
 
+def correlation_norm(box: np.ndarray, config: FlockEnvConfig) -> float:
+    """What ``xi`` is divided by: ``L`` (``corr_norm="L"``) or ``xi_ref`` of the box."""
+    if config.corr_norm == "L":
+        return float(np.max(box))
+    return reference_xi(box, config.corr_dr, config.corr_min_pairs)
+
+
 def difference_reward(
-    pos: np.ndarray, vel: np.ndarray, v0: np.ndarray, config: FlockEnvConfig
+    pos: np.ndarray,
+    vel: np.ndarray,
+    v0: np.ndarray,
+    config: FlockEnvConfig,
+    drift_speed: np.ndarray | None = None,
 ) -> DifferenceReward:
     """``G`` and ``N D_i`` of a state, as a pure function (fresh ``xi``, no holding).
 
@@ -223,20 +281,25 @@ def difference_reward(
         vel: ``(N, 3)`` velocities (length/time).
         v0: ``(N,)`` reference speeds (length/time).
         config: the env's :class:`~flockenv.env.config.FlockEnvConfig` (box, weights,
-            ``corr_dr``, ``corr_min_pairs``).
+            ``corr_dr``, ``corr_min_pairs``, ``corr_norm``).
+        drift_speed: ``(N,)`` the speeds the drift penalty is charged on: the env's
+            per-bird moving averages when ``drift_tau > 0`` (they carry the history, which
+            a state does not); ``None``: ``|v_i|`` of this state.
     """
     box = config.sim_config().box_array
-    length = float(np.max(box))
+    norm = correlation_norm(box, config)
     vel = np.asarray(vel, dtype=np.float64)
     v0 = np.asarray(v0, dtype=np.float64)
     n = vel.shape[0]
     speed = np.sqrt(np.einsum("ij,ij->i", vel, vel))
+    if drift_speed is not None:
+        speed = np.asarray(drift_speed, dtype=np.float64)
     cc = correlation_credit(pos, vel, box, config.corr_dr, config.corr_min_pairs)
-    drift, drift_loo = drift_credit(speed, float(speed.mean()), v0)
-    xi_l = correlation_term(cc.xi, length)
+    drift, drift_loo = drift_credit(speed, float(speed.mean()), v0, config.drift_power)
+    xi_l = correlation_term(cc.xi, norm)
     team = team_reward(xi_l, drift, config.w_corr, config.w_drift)
     corr, drift_part = difference_terms(
-        n, xi_l, cc.xi_loo / length, drift, drift_loo, config.w_corr, config.w_drift
+        n, xi_l, cc.xi_loo / norm, drift, drift_loo, config.w_corr, config.w_drift
     )
-    team_loo = config.w_corr * cc.xi_loo / length - config.w_drift * drift_loo
+    team_loo = config.w_corr * cc.xi_loo / norm - config.w_drift * drift_loo
     return DifferenceReward(team, corr + drift_part, corr, drift_part, team_loo)

@@ -54,6 +54,7 @@ class RunData:
         speed_edges: its bin edges in units of ``v0``.
         n_hist: number of stored histogram samples (each of ``N`` birds).
         seed: the run's seed (``-1`` if unknown).
+        dr: the ``C(r)`` bin width of its ``xi`` (length).
     """
 
     run_id: str
@@ -67,6 +68,7 @@ class RunData:
     speed_edges: np.ndarray
     n_hist: int = 0
     seed: int = -1
+    dr: float = 0.25
 
 
 def law_of(sim: Mapping[str, Any]) -> tuple[str, float]:
@@ -112,6 +114,7 @@ def load_store(store: str | Path) -> list[RunData]:
                 speed_edges=np.asarray(res["speed_edges"], dtype=np.float64),
                 n_hist=int(np.asarray(res["speed_hist"]).shape[0]),
                 seed=int(run.get("seed", -1)),
+                dr=float(run.get("dr", 0.25)),
             )
         )
     return out
@@ -184,8 +187,40 @@ def block_stat(series: list[np.ndarray], n_blocks: int = 5) -> Stat:
     )
 
 
+def lattice_theory(sim: Mapping[str, Any], law: tuple[str, float], dr: float = 0.25):
+    """``(xi_ref, xi_law)``: the lattice-field predictions for a run's box (length).
+
+    ``xi_ref`` is the massless reference (:func:`flockenv.theory.massless_correlation_length`),
+    ``xi_law`` the law's own prediction: the lattice ``xi`` at ``g`` for linear control,
+    at the Hartree stiffness ``g_eff(lam, T)`` for marginal control; NaN for other laws.
+    """
+    from flockenv.theory import (
+        linear_lattice_correlation_length,
+        marginal_correlation_length,
+        massless_correlation_length,
+    )
+
+    box = sim.get("box") or (sim["L"],) * 3
+    box = tuple(int(b) for b in box)
+    ref = float(massless_correlation_length(box, dr=dr))
+    if law[0] == "linear":
+        own = float(linear_lattice_correlation_length(law[1], box, J=sim["J"], dr=dr))
+    elif law[0] == "marginal":
+        own = float(
+            marginal_correlation_length(law[1], sim["T"], box, J=sim["J"], v0=sim["v0"], dr=dr)
+        )
+    else:
+        own = math.nan
+    return ref, own
+
+
 def xi_table(runs: list[RunData], n_blocks: int = 5) -> list[dict[str, Any]]:
-    """Rows of Fig. 3a/c: xi vs L per law (plus eq. 5 for linear control)."""
+    """Rows of Fig. 3a/c: xi vs L per law (plus eq. 5 for linear control).
+
+    ``xi_ref_theory`` is the massless reference of the lattice theory for the box and
+    ``xi_ratio_theory = xi / xi_ref_theory``; ``xi_theory`` is the law's own lattice
+    prediction (:func:`lattice_theory`).
+    """
     rows = []
     for (law, L), rs in select_longest(runs).items():
         xi = block_stat([r.series["xi"] for r in rs], n_blocks)
@@ -196,6 +231,7 @@ def xi_table(runs: list[RunData], n_blocks: int = 5) -> list[dict[str, Any]]:
             if law[0] == "linear"
             else math.nan
         )
+        ref_th, own_th = lattice_theory(sim, law, rs[0].dr)
         rows.append(
             {
                 "control": law[0],
@@ -215,6 +251,9 @@ def xi_table(runs: list[RunData], n_blocks: int = 5) -> list[dict[str, Any]]:
                 "nn_mean": nn,
                 "nn_final": float(np.mean([r.series["nn_mean"][-1] for r in rs])),
                 "eq5_xi_bulk": eq5,
+                "xi_ref_theory": ref_th,
+                "xi_ratio_theory": xi.mean / ref_th,
+                "xi_theory": own_th,
                 "T": float(sim["T"]),
                 "seeds": _seeds_text(rs),
             }

@@ -305,10 +305,29 @@ def evaluate_claims(
             if "ratio_slope" in ra
             else ""
         )
+        # For information: the same ratio against the lattice theory's massless xi of the
+        # box (no reference runs needed; it carries the theory's few-% model error).
+        th_rows = sorted(
+            (r for r in _pick(xi_rows, "marginal", "lam", lam) if r["L"] >= xi_min_L),
+            key=lambda r: r["L"],
+        )
+        th = [
+            (int(r["L"]), float(r["xi_ratio_theory"]))
+            for r in th_rows
+            if math.isfinite(float(r.get("xi_ratio_theory", math.nan)))
+        ]
+        theory_text = (
+            "; against the lattice theory's massless ξ_ref: "
+            + ", ".join(f"{v:.3f} (L={L})" for L, v in th)
+            if th
+            else ""
+        )
         claim = {
             **xa,
             **sp,
             **ra,
+            "ratio_theory_L": [L for L, _ in th],
+            "ratio_theory": [v for _, v in th],
             "scale_free": scale_free,
             "s_flat": flat,
             "text": (
@@ -317,7 +336,7 @@ def evaluate_claims(
                 f"{RATIO_SIGMAS:g} errors of 1 and no downward trend: "
                 f"{'yes' if scale_free else 'no'}. "
                 + (_span_text(sp) + ". " if sp else "s(N) not measured. ")
-                + f"For information only: {_xi_text(xa)}."
+                + f"For information only: {_xi_text(xa)}{theory_text}."
             ),
         }
         out["a"] = _verdict(claim, reasons, scale_free and flat)

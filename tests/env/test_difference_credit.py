@@ -228,15 +228,21 @@ def test_pickled_env_keeps_the_held_counterfactual():
 
 
 # ------------------------------------------------------------ team credit unchanged
-#: sha256 (first 16 hex digits) of a seeded team-credit episode, recorded before
-#: ``credit`` existed (the script below, run on the code of that time).
+#: sha256 (first 16 hex digits) of a seeded team-credit episode. First recorded before
+#: ``credit`` existed (the script below, run on the code of that time); the reward digests
+#: were re-recorded when the engine's Box-Muller angle became a polynomial (normals change
+#: by < 3e-15, so float64 rewards change in the last bits; the float32 observations did
+#: not change). Checked at that point: the engine commit alone, without the env's new
+#: reward options, gives exactly these digests, and the commit before it the old ones
+#: (``metric_rew`` was ``aecbd492ea3f8217``), so the reward options leave team credit
+#: bit for bit as it was.
 TEAM_DIGESTS = {
     "metric_obs": "a09ed339eb88b2dd",
-    "metric_rew": "aecbd492ea3f8217",
-    "metric_team": "b7f62bf0b47f71ec",
+    "metric_rew": "260e567fbac83e8d",
+    "metric_team": "1b6ca40002139d35",
     "topo_obs": "dd73529710b593c3",
-    "topo_rew": "a6a3c655837258a8",
-    "topo_team": "b670de8f45101be3",
+    "topo_rew": "5e2f229b6d6b911f",
+    "topo_team": "48c139fc0981eb69",
 }
 
 

@@ -10,7 +10,12 @@ import pytest
 import flockenv.env.flock as flock_module
 from flockenv.config import ConfigError
 from flockenv.env import FlockEnvConfig, parallel_env
-from flockenv.env.config import ENV_PHYSICS_DEFAULTS, PHYSICS_FIELDS, SIM_ONLY_FIELDS
+from flockenv.env.config import (
+    ENV_PHYSICS_DEFAULTS,
+    LATE_DEFAULTS,
+    PHYSICS_FIELDS,
+    SIM_ONLY_FIELDS,
+)
 from flockenv.sim import SimConfig
 
 SIM_FIELDS = {f.name: f for f in dataclasses.fields(SimConfig)}
@@ -145,7 +150,9 @@ def _table_defaults():
 def test_docstring_table_defaults_match_the_config():
     table = _table_defaults()
     assert {"L", "T", "J", "neighbours", "render_size"} <= set(table)
-    defaults = FlockEnvConfig().to_dict()
+    cfg = FlockEnvConfig()
+    # to_dict() leaves out the fields added after the first release at their defaults.
+    defaults = {**cfg.to_dict(), **{k: getattr(cfg, k) for k in LATE_DEFAULTS}}
     for name, value in table.items():
         assert defaults[name] == value, name
 
