@@ -62,7 +62,7 @@ Estimators (``method``):
   the pair counts, i.e. as :class:`SpeedCorrelation` computes it. These rows
   predate the budgeted ``r_exact``, i.e. used ``4 a`` at every N.)
 
-  Since issue #12 (``r_exact = 2 a`` at N = 262144, and a branch-free
+  Since the December 2026 speed-ups (``r_exact = 2 a`` at N = 262144, and a branch-free
   short-pair pass), on simulated weak-rewiring flocks (marginal control,
   ``v0 = 0.1``, ``T = 5e-4``, ``lam = 0.1``, lattice start; xi ~ 1, r0 ~ 4-10):
 

@@ -24,7 +24,7 @@ The run's scalars arrive as one :class:`~flockenv.sim.params.KernelParams` tuple
 (:class:`~flockenv.sim.neighbour_list.NeighbourList`, owned by the simulation).
 :func:`step_brute_metric` is the independent all-pairs twin.
 
-Speed (issue #12): rows of birds whose ``r_c``-ball lies inside the box
+Speed: rows of birds whose ``r_c``-ball lies inside the box
 (:func:`~flockenv.sim.neighbors.interior_ball`; ~80 % of them at L = 32) skip the
 periodic fold of every candidate, which is exact bitwise (see ``_csr_body``), and the
 noise draws use a polynomial Box–Muller angle (:mod:`flockenv.sim.rng`). Measured

@@ -18,8 +18,9 @@ truncated at a probability of ``1e-11``).
 The Box–Muller angle goes through :func:`sincos2pi`, a branch-free polynomial
 ``(cos 2 pi u, sin 2 pi u)`` accurate to 1e-15, instead of three libm trigonometric
 calls: the noise of a step costs 1.6x less (N = 32768, 2 threads), and it was a third
-of the step. (Since issue #12; the normals differ from the libm ones by < 3e-15, so
-trajectories differ from earlier versions in the last bits, not in distribution.)
+of the step. (Since the December 2026 speed-ups; the normals differ from the libm ones
+by < 3e-15, so trajectories differ from earlier versions in the last bits, not in
+distribution.)
 """
 
 from __future__ import annotations
