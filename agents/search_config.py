@@ -83,7 +83,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
-from flockenv.env.config import FlockEnvConfig, task_defaults
+from flockenv.env.config import FlockEnvConfig, with_task
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = REPO / "configs" / "search" / "default.yaml"
@@ -310,9 +310,7 @@ class SearchConfig:
     def env_config(self, size: SizeSpec) -> FlockEnvConfig:
         """The env of one training size."""
         try:
-            return FlockEnvConfig.from_dict(
-                {**task_defaults(self.task), **self.env, **size.env_kwargs()}
-            )
+            return FlockEnvConfig.from_dict(with_task(self.task, {**self.env, **size.env_kwargs()}))
         except ConfigError as exc:
             raise ConfigError(f"env ({size.label}): {exc}") from exc
 

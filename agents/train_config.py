@@ -26,7 +26,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
-from flockenv.env.config import FlockEnvConfig, task_defaults
+from flockenv.env.config import FlockEnvConfig, with_task
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
@@ -351,7 +351,7 @@ class TrainConfig:
             geo = {"box": list(size), "L": None} if isinstance(size, tuple) else {"L": int(size)}
             env = {k: v for k, v in self.env.items() if k not in ("L", "box")}
             try:
-                out.append(FlockEnvConfig.from_dict({**task_defaults(self.task), **env, **geo}))
+                out.append(FlockEnvConfig.from_dict(with_task(self.task, {**env, **geo})))
             except ConfigError as exc:
                 raise ConfigError(f"env (size {size}): {exc}") from None
         return out

@@ -26,7 +26,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
-from flockenv.env.config import FlockEnvConfig, task_defaults
+from flockenv.env.config import FlockEnvConfig, with_task
 
 #: The default evaluation (``flockenv evaluate`` without a config).
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "baselines.yaml"
@@ -215,9 +215,7 @@ class EvalConfig:
             size = SizeSpec.parse(size)
         n = size.N
         target = self.thermalize.target(spec)
-        base = FlockEnvConfig.from_dict(
-            {**task_defaults(self.task), **self.env, **size.env_kwargs()}
-        )
+        base = FlockEnvConfig.from_dict(with_task(self.task, {**self.env, **size.env_kwargs()}))
         # The budget cap never cuts below min_time: every controller gets at least
         # that long for its correlations to develop (what xi/L measures).
         floor = int(round(self.thermalize.min_time / base.dt))

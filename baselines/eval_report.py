@@ -36,7 +36,7 @@ import numpy as np
 
 from baselines.controllers import controller_label
 from baselines.eval_config import EvalConfig
-from flockenv.env.config import FlockEnvConfig, task_defaults
+from flockenv.env.config import FlockEnvConfig, with_task
 from flockenv.env.rewards import reward_formula
 from flockenv.io import save_figure, write_atomic
 
@@ -355,9 +355,7 @@ def markdown_report(
     wall: float,
 ) -> str:
     """The markdown report (ranking, check, per-size tables, controller x N table, flags)."""
-    env = FlockEnvConfig.from_dict(
-        {**task_defaults(cfg.task), **cfg.env, **cfg.sizes[0].env_kwargs()}
-    )
+    env = FlockEnvConfig.from_dict(with_task(cfg.task, {**cfg.env, **cfg.sizes[0].env_kwargs()}))
     lines = _header(cfg, env, wall) + _ranking(summary)
     if checks:
         lines += _conclusion(summary, checks, cfg.reference, env)

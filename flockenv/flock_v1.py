@@ -14,7 +14,7 @@ from typing import Any
 
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from flockenv.env.config import FLOCK_V1_DEFAULTS, FlockEnvConfig
+from flockenv.env.config import FLOCK_V1_DEFAULTS, FlockEnvConfig, with_task
 from flockenv.env.flock import FlockParallelEnv
 
 __all__ = ["DEFAULTS", "FlockV1ParallelEnv", "config", "env", "parallel_env", "raw_env"]
@@ -25,7 +25,7 @@ DEFAULTS: dict[str, Any] = dict(FLOCK_V1_DEFAULTS)
 
 def config(**kwargs: Any) -> FlockEnvConfig:
     """The validated v1 configuration, ``kwargs`` overriding its defaults."""
-    return FlockEnvConfig.from_dict({**FLOCK_V1_DEFAULTS, **kwargs})
+    return FlockEnvConfig.from_dict(with_task("flock_v1", kwargs))
 
 
 class FlockV1ParallelEnv(FlockParallelEnv):
@@ -41,7 +41,7 @@ class FlockV1ParallelEnv(FlockParallelEnv):
 
     def __init__(self, config: FlockEnvConfig | None = None, **kwargs: Any) -> None:
         if config is None:
-            config = FlockEnvConfig.from_dict({**FLOCK_V1_DEFAULTS, **kwargs})
+            config = FlockEnvConfig.from_dict(with_task("flock_v1", kwargs))
             kwargs = {}
         super().__init__(config, **kwargs)
 

@@ -97,6 +97,20 @@ def task_defaults(task: str) -> dict[str, Any]:
     return dict(TASKS[task])
 
 
+def with_task(task: str, data: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` over the task's defaults, as :meth:`FlockEnvConfig.from_dict` input.
+
+    A cube side ``L`` in ``data`` without a ``box`` replaces the task's default box (``box``
+    would otherwise win over ``L``: ``flock_v1`` with ``L=3`` must be a 3^3 flock, not its
+    default 64 x 4 x 4).
+    """
+    out = task_defaults(task)
+    if "L" in data and "box" not in data:
+        out.pop("box", None)
+    out.update(data)
+    return out
+
+
 def _physics_fields() -> list[tuple[str, Any, Any]]:
     """``(name, type, field)`` of SimConfig's fields, less the sim-only ones, env defaults."""
     names = {f.name for f in dataclasses.fields(SimConfig)}

@@ -393,3 +393,14 @@ def test_drift_penalty_and_drift_credit_powers():
         assert abs(d_loo[2] - _pen(3.1 / 3 - 1.0, power)) < 1e-15
         # bird 0 removed: s = 3.5/3, v0 = 3.2/3
         assert abs(d_loo[0] - _pen((3.5 - 3.2) / 3.2, power)) < 1e-15
+
+
+def test_flock_v1_cube_side_replaces_its_default_box():
+    from flockenv import flock_v1
+    from flockenv.env.config import with_task
+
+    assert flock_v1.config(L=3).N == 27  # not the default 64 x 4 x 4
+    assert flock_v1.parallel_env(L=4).n_birds == 64
+    assert flock_v1.config(L=3, box=(6, 3, 3)).N == 54  # an explicit box still wins
+    assert "box" not in with_task("flock_v1", {"L": 3})
+    assert with_task("flock_v0", {"L": 3}) == {"L": 3}

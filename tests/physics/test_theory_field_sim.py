@@ -76,13 +76,18 @@ def _run(L, control, par, *, seed, n_snap, every=200, therm=2000):
         num_b.append(num)
         cnt_b.append(cnt)
     r, mp = sc.r, sc.min_pairs
+
+    def mean_c(num, cnt):
+        # Bins no pair reached are empty (NaN), not 0/0.
+        return np.divide(num, cnt, out=np.full(np.shape(num), np.nan), where=cnt > 0)
+
     # min_pairs applies per snapshot; summed counts are compared with per_batch times it.
     xi_b = [
-        correlation_length(r, nb / cb, cb / per_batch, mp)[0]
+        correlation_length(r, mean_c(nb, cb), cb / per_batch, mp)[0]
         for nb, cb in zip(num_b, cnt_b, strict=True)
     ]
     num_all, cnt_all = sum(num_b), sum(cnt_b)
-    xi = correlation_length(r, num_all / cnt_all, cnt_all / (per_batch * N_BATCH), mp)[0]
+    xi = correlation_length(r, mean_c(num_all, cnt_all), cnt_all / (per_batch * N_BATCH), mp)[0]
     return {
         "xi": xi,
         "se": float(np.std(xi_b, ddof=1) / math.sqrt(N_BATCH)),
