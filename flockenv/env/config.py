@@ -66,9 +66,11 @@ FLOCK_V1_DEFAULTS: dict[str, Any] = {
     "a_max": 0.5,
     # xi / xi_ref: 1 means as correlated as a flock without speed control, in every box.
     "corr_norm": "reference",
-    # The drift of the mean speed, not its per-step spread: the slowest speed relaxation
-    # near the frontier's optimum is ~1/(2 g) <= 17 time units (g >= 0.03, and marginal's
-    # Hartree stiffness at N = 27); a 50-unit average charges ~1/3 of Var(s) or less.
+    # The drift of the mean speed rather than its per-step spread: a 50-unit average keeps
+    # ~tau_s / (tau_s + 50) of Var(s), ~1/4 for a speed relaxation time 1/(2 g) <= 17
+    # (linear g >= 0.03; marginal's Hartree stiffness at N = 27). Measured afterwards:
+    # marginal's group speed at N = 27 relaxes more slowly than that, and the average
+    # still moved by 7-8 % (README, "The flock_v1 task").
     "drift_tau": 50.0,
     # The frontier's two axes at the exchange rate of the map's tolerances: losing 5 % of
     # xi/xi_ref (the scale-free threshold 0.95) costs as much as a 2 % drift (the
@@ -206,8 +208,9 @@ class FlockEnvConfig(EnvPhysics):
         drift_tau: ``0``: the drift penalty is charged on the instantaneous group speed
             (its episode mean is drift squared plus ``Var(s)``); ``> 0``: on an
             exponential moving average of ``s`` with this time constant (time units), so
-            it charges the drift of the mean speed and only ``~ tau_s / drift_tau`` of
-            its variance (``tau_s`` the correlation time of ``s``).
+            it charges the drift of the mean speed and a fraction
+            ``~ tau_s / (tau_s + drift_tau)`` of its variance (``tau_s`` the correlation
+            time of ``s``; not small for slowly relaxing laws in small flocks).
         drift_power: ``2``: the penalty is the squared relative deviation; ``1``: its
             absolute value, proportional to the drift (a 4 % drift costs twice a 2 %
             one).

@@ -89,19 +89,22 @@ Three options change the two terms (``flock_v1`` sets all three):
   the massless field falls with ``L`` at these sizes).
 * ``drift_tau > 0``: the drift penalty is charged on ``s_avg``, the moving average
   ``s_avg += alpha (s_t - s_avg)``, ``alpha = 1 - exp(-substeps dt / drift_tau)``,
-  started at the reset speed. Its episode mean is then the squared (or absolute)
-  *drift* of the mean speed plus only a fraction ``~ tau_s / drift_tau`` of the
-  variance of ``s`` (``tau_s`` its correlation time), instead of drift plus the whole
-  ``Var(s)``: a law is no longer charged for the width of ``P(s)``, which for
-  marginal control at small ``N`` is wide by design.
+  started at the reset speed. The average keeps a fraction
+  ``~ tau_s / (tau_s + drift_tau)`` of the variance of ``s`` (``tau_s`` its
+  correlation time), so the penalty charges the *drift* of the mean speed plus that
+  much of the width of ``P(s)``, instead of the whole width. It is small only where
+  ``s`` relaxes faster than ``drift_tau``: marginal control at ``N = 27`` relaxes
+  slowly, and there ``E|s_avg - v0| / v0`` measured 7-8 % at a mean ``s / v0`` of
+  0.99-1.004 (``drift_tau = 50``).
 * ``drift_power=1``: the penalty is ``|s - v0| / v0``, proportional to the drift
   (``2``: its square).
 
 What it does to the optimum: under ``flock_v0``'s reward (``xi / L``, per-step
-squared penalty) a law that pins the mean speed but lets ``s`` fluctuate widely
-loses to a stiff law; under ``flock_v1``'s it is scored by the frontier's two axes,
-``xi / xi_ref`` at its box and the drift of its mean speed, at the exchange rate of
-the regime map's tolerances (5 % of correlation = 2 % of drift).
+squared penalty) a law that pins the mean speed but lets ``s`` fluctuate widely is
+charged the whole ``Var(s)``; under ``flock_v1``'s it is scored nearer to the
+frontier's two axes, ``xi / xi_ref`` at its box and the drift of its mean speed, at
+the exchange rate of the regime map's tolerances (5 % of correlation = 2 % of drift),
+plus the part of the speed width the 50-unit average keeps.
 Defaults ``w_corr = 1, w_drift = 3, w_ind = 0``: under them, averaged over flock
 sizes, the marginal law earns more than the linear law at every
 ``g in {1e-3, 1e-2, 1e-1, 1}`` (README, ``flockenv evaluate``). A step that ends
