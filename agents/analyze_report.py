@@ -73,6 +73,7 @@ from agents.analyze_config import AnalyzeConfig
 from agents.analyze_shape import marginal_shape
 from flockenv.config import ConfigError
 from flockenv.env.config import FlockEnvConfig
+from flockenv.env.rewards import reward_formula
 from flockenv.io import json_safe, save_figure, write_atomic
 from flockenv.rollout import SPEED_BINS
 
@@ -140,8 +141,7 @@ def markdown_report(results: Sequence[Mapping[str, Any]], cfg: AnalyzeConfig, wa
             f"T = {env.T:g}, J = {env.J:g}, dt = {env.dt:g}, substeps = {env.substeps}, "
             f"a_max = {env.a_max:g}; warm start {_warm_text(ws)} shared by all controllers, "
             f"burn-in {pr['burn_in_time']:g} t.u. discarded, {pr['measure_time']:g} t.u. measured; "
-            f"seeds {pr['seeds']}. Reward: {env.w_corr:g} xi/L - {env.w_drift:g} "
-            "((s - v0)/v0)^2 per step.",
+            f"seeds {pr['seeds']}. Reward: {reward_formula(env)} per step.",
         ]
         sizes = pr["sizes"]
         for key, title in (
