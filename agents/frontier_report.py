@@ -500,8 +500,8 @@ def theory_curves(cfg: FrontierConfig, points: int = 60) -> dict[str, Any]:
     ``N_min``. Correlation: the lattice theory's ``xi`` of the ``L_max`` box
     (``linear_lattice_correlation_length``; marginal: ``marginal_correlation_length``,
     the same at the Hartree stiffness ``g_eff``) over the massless ``xi`` of that box;
-    marginal drift: the paper's marginal ``P(s)`` at ``N_min``
-    (``marginal_mean_speed_moments``) plus the local shift ``marginal_speed_shift``. The
+    marginal drift: ``marginal_drift`` (the paper's marginal ``P(s)`` at ``N_min`` plus the
+    local shift of the asymmetric force). The
     theory's ratio does not depend on which ``reference`` the points use. A curve whose
     functions this flockenv lacks is reported as unavailable.
     """
@@ -530,12 +530,7 @@ def theory_curves(cfg: FrontierConfig, points: int = 60) -> dict[str, Any]:
             else:
                 # The paper's marginal P(s) of the uniform mode plus the local shift of the
                 # asymmetric force (the group speed sags below v0 at every N).
-                drift = [
-                    float(th.marginal_mean_speed_moments(nmin.N, p, T, v0)[0]) / v0
-                    - 1.0
-                    + th.marginal_speed_shift(p, T, nmin.box, J=J, v0=v0)
-                    for p in grid
-                ]
+                drift = [th.marginal_drift(p, T, nmin.box, J=J, v0=v0) for p in grid]
                 xi = [
                     _call(
                         th.marginal_correlation_length,

@@ -153,17 +153,15 @@ def linear_window(
 def marginal_drift(lam: float, tau: float, n_min: int = 27, *, J: float = 1.0) -> float:
     """``<s>/v0 - 1`` of marginal control at ``n_min`` birds (dimensionless).
 
-    The paper's uniform-mode ``P(s)`` (:func:`flockenv.theory.marginal_mean_speed_moments`)
-    plus the local shift of the asymmetric force (:func:`flockenv.theory.marginal_speed_shift`,
-    about ``-2.5 W tau``, on the cube of ``n_min`` birds).
+    :func:`flockenv.theory.marginal_drift` (the paper's uniform-mode ``P(s)`` plus the local
+    shift of the asymmetric force) on the cube of ``n_min`` birds, at ``v0 = 1``, ``T = tau``.
     """
-    from flockenv.theory import marginal_mean_speed_moments, marginal_speed_shift
+    from flockenv.theory import marginal_drift as drift
 
     side = round(n_min ** (1 / 3))
     if side**3 != int(n_min) or side < 3:
         raise ValueError(f"n_min={n_min!r}: must be a cube L^3 with L >= 3 (the drift flock)")
-    uniform = float(marginal_mean_speed_moments(n_min, lam, tau, 1.0)[0]) - 1.0
-    return uniform + marginal_speed_shift(lam, tau, (side,) * 3, J=J)
+    return drift(lam, tau, (side,) * 3, J=J)
 
 
 #: The marginal amplitudes scanned by :func:`marginal_window` (its drift need not be

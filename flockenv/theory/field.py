@@ -81,6 +81,7 @@ __all__ = [
     "lattice_speed_variance",
     "linear_lattice_correlation_length",
     "marginal_correlation_length",
+    "marginal_drift",
     "marginal_effective_stiffness",
     "marginal_speed_shift",
     "marginal_xi_ratio",
@@ -789,3 +790,34 @@ def marginal_speed_shift(
     geff = float(marginal_effective_stiffness(lam, T, J=J, v0=v0, box=box, uniform_mode=False))
     var = lattice_speed_variance(box, g=geff, J=J, T=T, uniform_mode=False)
     return -2.5 * var / (v0 * v0)
+
+
+def marginal_drift(
+    lam: float,
+    T: float,
+    box: int | Sequence[int],
+    *,
+    J: float = 1.0,
+    v0: float = 1.0,
+) -> float:
+    """``<s>/v0 - 1`` of marginal control in a flock on the lattice of ``box`` (dimensionless).
+
+    The mean of the paper's uniform-mode ``P(s)`` at ``N = L1 L2 L3``
+    (:func:`flockenv.theory.marginal_mean_speed_moments`) plus the local shift of the
+    asymmetric force (:func:`marginal_speed_shift`): the uniform mode pushes ``s`` above
+    ``v0`` in small flocks, the shift pulls it below at every ``N``, so the sum need not be
+    monotone in ``lam``.
+
+    Args:
+        lam: marginal amplitude (1 / time), ``> 0``.
+        T: noise strength (speed^2 / time), ``>= 0``.
+        box: lattice box (integer sides ``>= 3``).
+        J: alignment strength (1 / time), ``> 0``.
+        v0: reference speed, ``> 0``.
+    """
+    from flockenv.theory.marginal import marginal_mean_speed_moments
+
+    sides = _lattice_box(box)
+    n = sides[0] * sides[1] * sides[2]
+    uniform = float(marginal_mean_speed_moments(n, lam, T, v0)[0]) / v0 - 1.0
+    return uniform + marginal_speed_shift(lam, T, sides, J=J, v0=v0)

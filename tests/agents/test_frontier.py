@@ -360,8 +360,8 @@ def test_simulated_reference_shared_with_a_linear_family_value(tmp_path):
 
 def test_theory_curves_use_the_lattice_theory(monkeypatch):
     # Stand-ins with known values: the wiring (which function gets which arguments, the
-    # ratio to the massless xi, eq. 6 at g; for marginal the paper's P(s) mean plus the
-    # local shift) is what is checked here.
+    # ratio to the massless xi, eq. 6 at g; for marginal the theory's marginal_drift at the
+    # N_min box) is what is checked here.
     import flockenv.theory as th
     from agents.frontier_report import linear_mean, theory_curves
 
@@ -374,13 +374,9 @@ def test_theory_curves_use_the_lattice_theory(monkeypatch):
     def lin_xi(g, box, *, J=1.0, dr=0.25):
         return 10.0 / (1.0 + g)
 
-    def moments(N, lam, T, v0):
-        calls.append(("moments", N))
-        return (v0 * (1.0 + lam), 0.0)
-
-    def shift(lam, T, box, *, J=1.0, v0=1.0):
-        calls.append(("shift", tuple(box)))
-        return -0.5 * lam
+    def marg_drift(lam, T, box, *, J=1.0, v0=1.0):
+        calls.append(("drift", tuple(box), T, v0))
+        return 0.5 * lam
 
     def marg_xi(lam, T, box, *, J=1.0, v0=1.0, dr=0.25):
         return 5.0
@@ -388,8 +384,7 @@ def test_theory_curves_use_the_lattice_theory(monkeypatch):
     for name, fn in (
         ("massless_correlation_length", massless),
         ("linear_lattice_correlation_length", lin_xi),
-        ("marginal_mean_speed_moments", moments),
-        ("marginal_speed_shift", shift),
+        ("marginal_drift", marg_drift),
         ("marginal_correlation_length", marg_xi),
     ):
         monkeypatch.setattr(th, name, fn, raising=False)
@@ -406,7 +401,7 @@ def test_theory_curves_use_the_lattice_theory(monkeypatch):
     np.testing.assert_allclose(marg["drift"], 0.5 * lam, rtol=1e-12)
     np.testing.assert_allclose(marg["xi_ratio"], 0.5)
     assert ("massless", (8, 3, 3), 0.25) in calls
-    assert ("moments", 27) in calls and ("shift", (3, 3, 3)) in calls
+    assert ("drift", (3, 3, 3), 5e-4, 0.1) in calls
 
 
 def test_ppo_run_dir_is_a_marker_with_its_own_env(tmp_path):

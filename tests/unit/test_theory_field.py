@@ -340,3 +340,16 @@ def test_marginal_speed_shift_is_the_gaussian_closure_of_the_quartic_force_term(
     assert marginal_speed_shift(0.0, 0.05, box) == 0.0
     with pytest.raises(ValueError, match="lam"):
         marginal_speed_shift(-1.0, 0.05, box)
+
+
+def test_marginal_drift_is_the_paper_ps_mean_plus_the_local_shift():
+    from flockenv.theory import marginal_drift, marginal_mean_speed_moments, marginal_speed_shift
+
+    box = (4, 3, 3)
+    lam, T, v0 = 0.02, 5e-4, 0.1
+    mean = float(marginal_mean_speed_moments(36, lam, T, v0)[0])
+    assert marginal_drift(lam, T, box, v0=v0) == pytest.approx(
+        mean / v0 - 1.0 + marginal_speed_shift(lam, T, box, v0=v0), rel=0, abs=1e-15
+    )
+    with pytest.raises(ValueError, match="box"):
+        marginal_drift(lam, T, (2, 3, 3))
