@@ -38,7 +38,6 @@ reaches ``ratio_min``); :func:`plot_map` can overlay measured points.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -279,15 +278,10 @@ HEADER = (
 
 
 def write_map(rows: list[dict[str, Any]], path: Path, header: str) -> Path:
-    """CSV with a ``#`` header line; floats with 6 significant digits."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
-        fh.write(header + "\n")
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    return path
+    """CSV with a ``#`` header line; floats with 6 significant digits (the reproduction's)."""
+    from flockenv.paper.reproduce import write_csv
+
+    return write_csv(path, rows, header=header)
 
 
 def plot_map(

@@ -35,11 +35,16 @@ def default_config(scale: str) -> Path:
     return Path(__file__).resolve().parents[2] / "configs" / "paper" / f"{scale}.yaml"
 
 
-def write_csv(path: Path, rows: list[dict[str, Any]]) -> Path:
-    """Write rows (dicts with the same keys) as CSV; floats with 6 significant digits."""
+def write_csv(path: Path, rows: list[dict[str, Any]], header: str | None = None) -> Path:
+    """Write rows (dicts with the same keys) as CSV; floats with 6 significant digits.
+
+    ``header``: a line written before the column names (e.g. a ``#`` comment).
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0]) if rows else []
     with open(path, "w", newline="") as fh:
+        if header is not None:
+            fh.write(header + "\n")
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in rows:
