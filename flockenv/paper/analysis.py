@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from flockenv.sim import SimConfig
 from flockenv.simulate import load_result
 from flockenv.sweep.store import Store
 from flockenv.theory import (
@@ -200,8 +201,8 @@ def lattice_theory(sim: Mapping[str, Any], law: tuple[str, float], dr: float = 0
         massless_correlation_length,
     )
 
-    box = sim.get("box") or (sim["L"],) * 3
-    box = tuple(int(b) for b in box)
+    # The run's box as the simulator derives it (``box``, else the cube of side ``L``).
+    box = tuple(int(b) for b in SimConfig.from_dict(sim).box_array)
     ref = float(massless_correlation_length(box, dr=dr))
     if law[0] == "linear":
         own = float(linear_lattice_correlation_length(law[1], box, J=sim["J"], dr=dr))
