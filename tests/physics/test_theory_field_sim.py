@@ -161,3 +161,35 @@ def test_marginal_xi_ratio_matches_hartree_closure_at_L16():
             f"ratio={ratio:.4f}+-{se:.4f} th={ratio_th:.4f}"
         )
         assert abs(ratio - ratio_th) <= K_SE * se + HARTREE_MODEL_ERROR * ratio_th
+
+
+def test_marginal_group_speed_sags_as_the_local_shift_predicts():
+    """Marginal control's mean speed sits below v0 by ``marginal_drift`` (L = 8, tau = 0.05).
+
+    ``lam = 1`` (Hartree ``g_eff`` ~ 0.74: the speed relaxes within a few time units), 50
+    time units of thermalisation from the lattice, 150 measured, two seeds; the group speed
+    is sampled every time unit and cut into 10 batches per seed for the standard error. The
+    closure is Gaussian, so the test allows its stated 25 % model error
+    (:func:`flockenv.theory.marginal_speed_shift`) plus 3 pooled SE; a wrong sign or a
+    factor 2 in the -2.5 <delta^2>/v0^2 term fails.
+    """
+    from flockenv.theory import marginal_drift
+
+    tau, lam, L = 0.05, 1.0, 8
+    means, ses = [], []
+    for seed in (0, 1):
+        cfg = SimConfig(L=L, control="marginal", lam=lam, v0=V0, T=tau * V0**2, dt=DT, J=1.0)
+        sim = Simulation(cfg, seed=seed)
+        sim.step(5000)
+        s = []
+        for _ in range(150):
+            sim.step(100)
+            s.append(float(np.linalg.norm(sim.vel, axis=1).mean()) / V0)
+        batches = np.asarray(s).reshape(N_BATCH, -1).mean(axis=1)
+        means.append(float(np.mean(s)) - 1.0)
+        ses.append(float(batches.std(ddof=1)) / math.sqrt(N_BATCH))
+    measured = float(np.mean(means))
+    se = math.sqrt(sum(e * e for e in ses)) / len(ses)
+    predicted = marginal_drift(lam, tau * V0**2, (L, L, L), v0=V0)
+    assert predicted < 0
+    assert abs(measured - predicted) <= 0.25 * abs(predicted) + 3.0 * se, (measured, predicted, se)
