@@ -1,24 +1,30 @@
-"""Batched engine: particle-steps/s of B = 64 flocks, BatchSimulation vs a Simulation loop.
+"""Batched flocks: baseline and batched paths timed in the same run, with their ratios.
 
-For N = 27 and N = 64 (L = 3, 4; marginal control, T = 0.05, lattice start), all
-in the same run:
+Three measurements, each variant timed ``reps`` times interleaved with the others
+and summarised by the **median** (the machine may be shared: the median of
+interleaved repetitions is robust to a busy moment without keeping only the
+luckiest one). The engine's and the collectors' results are checked bitwise
+against their baselines:
 
-* ``loop step(1)`` (the baseline of the ratios): today's collector path, one
-  ``Simulation`` per flock and ``sim.step(1)`` for each flock in turn;
-* ``batch step(1)``: one ``BatchSimulation.step(1)`` call advancing all flocks;
-* ``batch step(10)``: one call of 10 steps (sample-and-hold substeps);
-* ``loop step(10)``: the per-flock loop with 10-step calls (each flock then uses
-  the single-threaded multi-step driver), for reference.
+1. **Engine**, ``B = 64`` flocks of ``N = 27`` and ``N = 64`` (L = 3, 4; marginal
+   control, T = 0.05, lattice start), aggregate particle-steps/s:
+   ``loop step(1)`` (the baseline: one ``Simulation`` per flock, ``sim.step(1)`` for
+   each in turn), ``batch step(1)`` (one ``BatchSimulation.step(1)`` call for all
+   flocks), and, for reference, ``batch step(10)`` and ``loop step(10)``
+   (sample-and-hold substeps).
+2. **Collection**, ``FlockVecEnv`` over 64 default flock envs of ``N = 27``
+   (default features, ``xi`` every 50 steps), agent-steps/s of ``venv.step``:
+   ``batched=False`` (the baseline: one ``Simulation.step`` and one ``step_array``
+   per flock), ``batched=True, vectorised=False`` (one batched physics call, then
+   each env's ``step_array`` on its view) and ``vectorised=True`` (batched physics
+   and the vectorised post-physics step, :class:`flockenv.env.batch.LockstepBookkeeping`).
+3. **Env per-call overhead** at ``N = 64``: the time of one env step over the raw
+   physics step of the same flock, ``Simulation.step(1)``: for one env's
+   ``step_array`` (its own ``Simulation``), and per flock for the vectorised
+   collector of 64 such flocks (its step time / 64) -- over the per-flock raw step
+   and over the per-flock share of the ``BatchSimulation`` step it contains.
 
-Then RL collection: ``FlockVecEnv`` over 64 default flock envs of N = 27 (default
-features, ``xi`` every 50 steps), agent-steps/s of ``venv.step`` with
-``batched=True`` (one BatchSimulation call per vector step, each env's own
-``step_array`` on a view of its flock) vs ``batched=False`` (today's path: one
-``Simulation.step`` per flock); the outputs are checked bitwise equal.
-
-The machine may be shared: each variant is timed ``reps`` times, interleaved with
-the others, and the best repetition is kept, so the ratios compare quiet moments
-of every variant. The batch results are checked bitwise against the loop's.
+Each part runs with 1 numba thread and with all of them (``numba.set_num_threads``).
 
 Run: ``python benchmarks/bench_batch.py`` (``--quick`` for a smoke run, ``--full``
 for longer timings, ``--json out.json`` to save the numbers).
@@ -30,10 +36,12 @@ import argparse
 import json
 import platform
 import time
+from collections.abc import Callable
 
 import numba
 import numpy as np
 
+from flockenv.env.flock import FlockParallelEnv
 from flockenv.sim import BatchSimulation, SimConfig, Simulation
 from flockenv.wrappers import FlockVecEnv
 
@@ -41,12 +49,20 @@ B = 64
 SIZES = (3, 4)
 
 
-def _configs(L: int) -> list[SimConfig]:
-    return [SimConfig(L=L, control="marginal", T=0.05) for _ in range(B)]
+def _median_times(variants: dict[str, Callable[[], None]], reps: int) -> dict[str, float]:
+    """Median wall time of each variant over ``reps`` interleaved repetitions."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    for _ in range(reps):
+        for name, fn in variants.items():
+            t = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t)
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
-def measure(L: int, steps: int, reps: int) -> dict:
-    cfgs = _configs(L)
+def measure_engine(L: int, steps: int, reps: int) -> dict:
+    """Aggregate particle-steps/s of ``B`` flocks: per-flock loop vs one batch call."""
+    cfgs = [SimConfig(L=L, control="marginal", T=0.05) for _ in range(B)]
     sims = [Simulation(c, seed=b) for b, c in enumerate(cfgs)]
     batch = BatchSimulation(cfgs, seeds=range(B))
     for s in sims:  # JIT / cache load and the first list builds outside the timing
@@ -77,51 +93,105 @@ def measure(L: int, steps: int, reps: int) -> dict:
         "batch step(10)": batch10,
         "loop step(10)": loop10,
     }
-    best = dict.fromkeys(variants, np.inf)
-    for _ in range(reps):
-        for name, fn in variants.items():
-            t = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - t)
+    med = _median_times(variants, reps)
     # Same seeds, same number of steps each variant: the states must agree bitwise.
     for b in (0, B - 1):
         assert np.array_equal(batch.vel(b), sims[b].vel), "batch and loop diverged"
     n = cfgs[0].N
     steps_done = {k: steps if "(1)" in k else 10 * (steps // 10) for k in variants}
-    rates = {k: B * n * steps_done[k] / best[k] for k in variants}
+    rates = {k: B * n * steps_done[k] / med[k] for k in variants}
     return {"N": n, "B": B, "steps": steps, "reps": reps, "rates": rates}
 
 
-def measure_collection(steps: int, reps: int) -> dict:
-    cfgs = [{"L": 3, "max_cycles": 10**6}] * B
-    venvs = {
-        name: FlockVecEnv(cfgs, seed=0, batched=name == "batched")
-        for name in ("per-env", "batched")
-    }
+COLLECTORS = {
+    "batched=False": {"batched": False},
+    "batched, per-env step": {"batched": True, "vectorised": False},
+    "vectorised": {"batched": True, "vectorised": True},
+}
+
+
+def measure_collection(L: int, steps: int, reps: int) -> dict:
+    """Agent-steps/s of ``FlockVecEnv.step`` over ``B`` flocks, for each collector."""
+    cfgs = [{"L": L, "max_cycles": 10**6}] * B
+    venvs = {name: FlockVecEnv(cfgs, seed=0, **kw) for name, kw in COLLECTORS.items()}
     rng = np.random.default_rng(0)
-    n = venvs["batched"].num_envs
+    n = venvs["vectorised"].num_envs
     actions = [rng.normal(0.0, 0.05, (n, 1)).astype(np.float32) for _ in range(steps)]
-    last = {}
+    last: dict[str, tuple] = {}
     for venv in venvs.values():
         venv.reset()
         for a in actions[:10]:  # JIT / cache load outside the timing
             venv.step(a)
-    best = dict.fromkeys(venvs, np.inf)
-    for _ in range(reps):
-        for name, venv in venvs.items():
-            t = time.perf_counter()
+
+    def run(name: str) -> Callable[[], None]:
+        venv = venvs[name]
+
+        def go() -> None:
             for a in actions:
                 last[name] = venv.step(a)
-            best[name] = min(best[name], time.perf_counter() - t)
-    a, b = last["per-env"], last["batched"]
-    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]), "collection diverged"
+
+        return go
+
+    med = _median_times({name: run(name) for name in venvs}, reps)
+    ref = last["batched=False"]
+    for name in venvs:  # every collector took the same steps: bitwise the same outputs
+        out = last[name]
+        assert np.array_equal(ref[0], out[0]) and np.array_equal(ref[1], out[1]), name
     return {
-        "N": 27,
+        "N": L**3,
         "B": B,
         "steps": steps,
         "reps": reps,
-        "rates": {k: n * steps / v for k, v in best.items()},
+        "seconds_per_step": {k: v / steps for k, v in med.items()},
+        "rates": {k: n * steps / v for k, v in med.items()},
     }
+
+
+def measure_overhead(steps: int, reps: int) -> dict:
+    """Env step time over the raw ``Simulation.step(1)`` time, at ``N = 64``."""
+    env = FlockParallelEnv(L=4, max_cycles=10**6)
+    env.reset_array(seed=0)
+    sim = Simulation(env.config.sim_config(), seed=1)  # the env's physics, no env
+    sim.set_speed_force(np.full(64, 0.01))
+    venv = FlockVecEnv([{"L": 4, "max_cycles": 10**6}] * B, seed=0, vectorised=True)
+    venv.reset()
+    batch = venv.physics.batch
+    act = np.full(64, 0.01)
+    vact = np.full((venv.num_envs, 1), 0.01)
+    for _ in range(10):
+        env.step_array(act)
+        sim.step(1)
+        venv.step(vact)
+
+    def raw() -> None:
+        for _ in range(steps):
+            sim.step(1)
+
+    def env_step() -> None:
+        for _ in range(steps):
+            env.step_array(act)
+
+    def vec_step() -> None:
+        for _ in range(steps):
+            venv.step(vact)
+
+    def batch_step() -> None:  # the physics the vector step contains (held forces)
+        for _ in range(steps):
+            batch.step(1)
+
+    med = _median_times(
+        {
+            "Simulation.step(1)": raw,
+            "env.step_array": env_step,
+            "vectorised / 64": vec_step,
+            "BatchSimulation.step(1) / 64": batch_step,
+        },  # fmt: skip
+        reps,
+    )
+    per_call = {k: v / steps for k, v in med.items()}
+    per_call["vectorised / 64"] /= B
+    per_call["BatchSimulation.step(1) / 64"] /= B
+    return {"N": 64, "steps": steps, "reps": reps, "seconds": per_call}
 
 
 def main(argv=None) -> int:
@@ -130,52 +200,82 @@ def main(argv=None) -> int:
     parser.add_argument("--full", action="store_true", help="longer timings")
     parser.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
-    steps, reps = (20, 2) if args.quick else (200, 7) if args.full else (40, 5)
+    steps, reps = (20, 3) if args.quick else (200, 7) if args.full else (40, 5)
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    thread_counts = sorted({1, max_threads})
     print(
-        f"# batched engine ({platform.machine()}, up to {numba.config.NUMBA_NUM_THREADS} numba "
-        f"threads, B = {B} flocks, marginal T=0.05, best of {reps} interleaved repetitions)\n"
+        f"# batched flocks ({platform.machine()}, up to {max_threads} numba threads, "
+        f"B = {B} flocks, median of {reps} interleaved repetitions)\n"
     )
+    out: dict[str, list] = {"engine": [], "collection": [], "overhead": []}
+
+    print("## 1. Engine: aggregate particle-steps/s (marginal, T = 0.05)\n")
     print(
         "| N | threads | loop step(1) | batch step(1) | batch step(10) | loop step(10) "
-        "| batch step(1) / loop | batch step(10) / loop |"
+        "| batch step(1) / loop step(1) |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
-    rows = []
-    max_threads = numba.config.NUMBA_NUM_THREADS
-    for threads in sorted({1, max_threads}):
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for threads in thread_counts:
         numba.set_num_threads(threads)
         for L in SIZES:
-            r = measure(L, steps, reps)
+            r = measure_engine(L, steps, reps)
             r["threads"] = threads
-            rows.append(r)
+            out["engine"].append(r)
             q = r["rates"]
             base = q["loop step(1)"]
             print(
                 f"| {r['N']} | {threads} | {base / 1e6:.2f} M | {q['batch step(1)'] / 1e6:.2f} M | "
                 f"{q['batch step(10)'] / 1e6:.2f} M | {q['loop step(10)'] / 1e6:.2f} M | "
-                f"{q['batch step(1)'] / base:.2f}x | {q['batch step(10)'] / base:.2f}x |",
+                f"**{q['batch step(1)'] / base:.2f}x** |",
                 flush=True,
             )
-    numba.set_num_threads(max_threads)
-    print("(aggregate particle-steps/s over all flocks; ratios > 1: the batch is faster)")
-    print(f"\nFlockVecEnv collection, {B} flocks of N = 27 (agent-steps/s):\n")
-    print("| threads | batched=False | batched=True | ratio |")
-    print("|---:|---:|---:|---:|")
-    for threads in sorted({1, max_threads}):
+
+    print(f"\n## 2. FlockVecEnv collection, {B} flocks of N = 27: agent-steps/s\n")
+    names = list(COLLECTORS)
+    print(
+        "| threads | "
+        + " | ".join(names)
+        + " | batched per-env / batched=False | vectorised / batched=False |"
+    )
+    print("|---:|" + "---:|" * (len(names) + 2))
+    for threads in thread_counts:
         numba.set_num_threads(threads)
-        col = measure_collection(steps, reps)
+        col = measure_collection(3, steps, reps)
         col["threads"] = threads
+        out["collection"].append(col)
         q = col["rates"]
+        base = q["batched=False"]
+        cells = " | ".join(f"{q[k] / 1e6:.3f} M" for k in names)
         print(
-            f"| {threads} | {q['per-env'] / 1e6:.3f} M | {q['batched'] / 1e6:.3f} M | "
-            f"{q['batched'] / q['per-env']:.2f}x |",
+            f"| {threads} | {cells} | {q['batched, per-env step'] / base:.2f}x | "
+            f"**{q['vectorised'] / base:.2f}x** |",
             flush=True,
         )
-        rows.append({"collection": col})
+
+    print("\n## 3. Env per-call overhead at N = 64 (time per flock step, us)\n")
+    print(
+        "| threads | Simulation.step(1) | env.step_array | vectorised / 64 "
+        "| BatchSimulation.step(1) / 64 | step_array / raw | vectorised / raw "
+        "| vectorised / batch physics |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for threads in thread_counts:
+        numba.set_num_threads(threads)
+        ov = measure_overhead(steps, reps)
+        ov["threads"] = threads
+        out["overhead"].append(ov)
+        t = ov["seconds"]
+        raw, env_t = t["Simulation.step(1)"], t["env.step_array"]
+        vec, phys = t["vectorised / 64"], t["BatchSimulation.step(1) / 64"]
+        print(
+            f"| {threads} | {raw * 1e6:.1f} | {env_t * 1e6:.1f} | {vec * 1e6:.1f} | "
+            f"{phys * 1e6:.1f} | {env_t / raw:.2f}x | **{vec / raw:.2f}x** | {vec / phys:.2f}x |",
+            flush=True,
+        )
     numba.set_num_threads(max_threads)
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(rows, fh, indent=1)
+            json.dump(out, fh, indent=1)
     return 0
 
 

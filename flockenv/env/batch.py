@@ -14,25 +14,67 @@ reading the view. Since every flock of a batch is bitwise the flock stepped alon
 Episode resets stay the env's own (``reset_array`` builds a ``Simulation``);
 :meth:`LockstepPhysics.attach` then moves that state into the batch and installs
 the view.
+
+Vectorised bookkeeping (:class:`LockstepBookkeeping`): running each env's
+``step_array`` after the batched physics costs a few tens of microseconds of
+Python per flock, more than the physics of a small flock. The bookkeeping instead
+does the env's post-physics part -- step and ``xi``-age counters, truncation,
+speeds, group speed and polarisation, moving averages, neighbour features,
+observations, team rewards -- for all flocks at once: one numba pass over the
+shared buffer (:func:`observe_flocks`) writes the stacked ``(sum N, k)``
+observations, and NumPy over per-flock arrays gives the rewards and the team
+infos. Every value is computed with the env's own expressions in the env's order
+(per-flock means of bird arrays with NumPy's own row means, which are bitwise its
+1-D means), so the outputs are bitwise those of ``step_array``; the tests compare
+them over many steps, episode ends and ``xi`` refreshes. ``xi`` itself is
+refreshed by the env's own ``_refresh_xi`` (every ``corr_every`` steps).
+
+It serves the flocks :func:`vectorised_support` accepts. The others -- difference
+credit (per-bird counterfactual rewards), a ``render_mode`` (the env's render reads
+the info of its own step), an observation feature the kernel lacks, a ``step_array``
+replaced on the env instance (e.g. to record its calls) -- and any flock
+whose env no longer runs on its view (reset outside the collector) or has no running
+episode, take their env's own ``step_array`` on the view, as without the bookkeeping.
 """
 
 from __future__ import annotations
 
+import hashlib
+import math
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numba import prange
 
+from flockenv.env import features as _features_module
+from flockenv.env import rewards as R
+from flockenv.env.features import COLUMNS, local_features_csr_serial, speed_summary
 from flockenv.env.flock import FlockParallelEnv
+from flockenv.env.spaces import NBR_COUNT_CAP
 from flockenv.sim import (
     BatchSimulation,
     BatchSimulationUnstableError,
     Simulation,
     SimulationUnstableError,
 )
+from flockenv.sim import batch_kernels as _batch_kernels_module
 from flockenv.sim.batch import FlockView
-from flockenv.sim.batch_kernels import first_mismatch
+from flockenv.sim.batch_kernels import engine_stamp, first_mismatch
+from flockenv.sim.jit import parallel_and_serial
 
-__all__ = ["BATCH_MAX_N", "LockstepFlock", "LockstepPhysics"]
+__all__ = [
+    "BATCH_MAX_N",
+    "INFO_KEYS",
+    "OBS_CODES",
+    "LockstepBookkeeping",
+    "LockstepFlock",
+    "LockstepPhysics",
+    "StepInfos",
+    "observe_flocks",
+    "vectorised_support",
+]
 
 #: ``FlockVecEnv(batched=None)`` batches its flocks when there are several and none
 #: has more birds than this: each flock runs on one thread in a batch, which beats a
@@ -172,11 +214,506 @@ class LockstepPhysics:
         if batch is None:
             raise RuntimeError("advance: attach_all() first (after the envs' reset)")
         batch.set_speed_forces(forces)
-        for j, env in enumerate(self.envs):
-            self.steps[j] = env.config.substeps
+        # One assignment, not one per flock (read every step: set_attr may change it).
+        self.steps[:] = [env.config.substeps for env in self.envs]
         self.errors.clear()
         try:
             batch.step(self.steps)
         except BatchSimulationUnstableError as exc:
             self.errors.update(exc.messages)
         self.pending[:] = True
+
+
+# ------------------------------------------------------------------ bookkeeping
+#: Observation column codes of :func:`observe_flocks`, by feature name: the two
+#: mandatory columns, the neighbour features (``2 + COLUMNS.index``), then the
+#: flock-level ones. A feature missing here is served by the env's own step.
+OBS_CODES: dict[str, int] = {
+    "speed": 0,
+    "ref_speed": 1,
+    **{name: 2 + k for k, name in enumerate(COLUMNS)},
+    "mean_speed": 6,
+    "polarization": 7,
+    "time": 8,
+}
+
+#: The team-info keys of ``FlockParallelEnv.step_array`` under team credit, in its
+#: order (``corr_norm="reference"`` appends ``xi_ref`` and ``xi_ratio``).
+INFO_KEYS: tuple[str, ...] = (
+    "t",
+    "cycle",
+    "mean_speed",
+    "s_over_v0",
+    "polarization",
+    "xi",
+    "xi_over_L",
+    "xi_lower_bound",
+    "xi_age",
+    "drift_speed",
+    "corr_term",
+    "drift_penalty",
+    "drift_term",
+    "individual_term",
+    "team_reward",
+    "unstable",
+    "credit",
+)
+
+
+def _kernel_stamp() -> int:
+    # As engine_stamp: the observation kernel compiles in the feature kernels, so
+    # an edit of them must recompile it (numba's cache keys on this file only).
+    h = hashlib.sha256(engine_stamp().to_bytes(8, "little"))
+    for module in (_features_module, _batch_kernels_module):
+        h.update(Path(module.__file__).read_bytes())
+    return int.from_bytes(h.digest()[:7], "little")
+
+
+def _make_observe_flocks(stamp: int):
+    def observe_flocks(
+        flocks,
+        pos,
+        vel,
+        v0,
+        off,
+        rows,
+        nbrs,
+        seg,
+        box,
+        r2,
+        local,
+        use_avg,
+        avg_rate,
+        v0_ref,
+        cycle,
+        max_cycles,
+        cols,
+        lo,
+        hi,
+        cap,
+        speed,
+        speed_avg,
+        feat,
+        s_out,
+        phi_out,
+        obs,
+    ):
+        """The post-physics observation pass of ``step_array`` for each flock in ``flocks``.
+
+        Per flock ``b`` (rows ``off[b]:off[b + 1]`` of the flat arrays): speeds, mean
+        speed and polarisation (the env's :func:`~flockenv.env.features.speed_summary`),
+        the moving averages ``speed_avg += avg_rate (speed - speed_avg)`` where
+        ``use_avg[b]``, the neighbour features from the flock's list in the batch
+        (``rows``/``nbrs``/``seg`` of :mod:`flockenv.sim.batch_kernels`, squared
+        radius ``r2[b]``: ``inf`` for a topological table) when ``local``, and the
+        observation row of every bird: columns ``cols`` (:data:`OBS_CODES`), clipped
+        to ``[lo, hi]`` with ``np.clip``'s rule, cast to ``obs``'s dtype.
+
+        Writes ``speed``, ``speed_avg``, ``feat`` ``(N_tot, 4)``, ``s_out[b]``,
+        ``phi_out[b]`` and ``obs`` rows; flocks on threads, bitwise the same either way.
+        """
+        if stamp < 0:  # never: only ties numba's cache to the feature kernels' sources
+            return
+        n_cols = cols.shape[0]
+        for q in prange(flocks.shape[0]):
+            b = flocks[q]
+            o0, o1 = off[b], off[b + 1]
+            sp = speed[o0:o1]
+            s, phi = speed_summary(vel[o0:o1], sp)
+            s_out[b] = s
+            phi_out[b] = phi
+            if use_avg[b]:
+                rate = avg_rate[b]
+                for g in range(o0, o1):
+                    speed_avg[g] += rate * (speed[g] - speed_avg[g])
+            if local:
+                local_features_csr_serial(
+                    pos[o0:o1],
+                    vel[o0:o1],
+                    sp,
+                    v0[o0:o1],
+                    box[b],
+                    r2[b],
+                    rows[o0 + b : o1 + b + 1],
+                    nbrs[seg[b] : seg[b + 1]],
+                    cap,
+                    feat[o0:o1],
+                )
+            ref = v0_ref[b]
+            t_frac = cycle[b] / max_cycles[b]
+            for g in range(o0, o1):
+                for k in range(n_cols):
+                    c = cols[k]
+                    if c == 0:
+                        x = speed[g] / v0[g]
+                    elif c == 1:
+                        x = v0[g] / ref
+                    elif c <= 5:
+                        x = feat[g, c - 2]
+                    elif c == 6:
+                        x = s / ref
+                    elif c == 7:
+                        x = phi
+                    else:
+                        x = t_frac
+                    # np.clip on floats: NaN passes, else max(x, lo) then min(., hi),
+                    # each as "a > b ? a : b" (so a -0.0 at a 0.0 bound is NumPy's).
+                    if not math.isnan(x):
+                        x = x if x > lo[k] else lo[k]
+                        x = x if x < hi[k] else hi[k]
+                    obs[g, k] = x
+
+    return parallel_and_serial(observe_flocks, "observe_flocks_serial")
+
+
+observe_flocks, observe_flocks_serial = _make_observe_flocks(_kernel_stamp())
+
+
+def vectorised_support(env: FlockParallelEnv) -> tuple[str, str] | None:
+    """Why :class:`LockstepBookkeeping` cannot serve ``env`` exactly, or ``None``.
+
+    Returns:
+        ``(field, reason)``: the config field and what the vectorised step lacks.
+    """
+    c = env.config
+    if type(env) is not FlockParallelEnv:
+        return "type", f"{type(env).__name__} may override the step; only FlockParallelEnv"
+    if "step_array" in vars(env):  # wrapped on the instance (e.g. to record its calls)
+        return "step_array", "the env's step_array is replaced on the instance"
+    if c.credit != "team":
+        return "credit", f"credit={c.credit!r}: per-bird counterfactual rewards"
+    if c.render_mode is not None:
+        return "render_mode", f"render_mode={c.render_mode!r}: rendering reads the env's info"
+    for name in env.layout.features:
+        if name not in OBS_CODES:
+            return "features", f"feature {name!r} is not implemented by observe_flocks"
+    return None
+
+
+class StepInfos:
+    """The team infos of one vectorised step, as per-flock arrays (dicts on demand).
+
+    Building ``B`` dicts of 17 entries per step would cost more than the step; the
+    collector reads the columns and :meth:`info` builds a flock's dict, with the
+    values (Python floats, ints, bools) and key order ``step_array``'s info has.
+
+    Attributes:
+        flocks: ``int64`` indices of the flocks this step served.
+        mask: ``(B,)`` bool, ``True`` for those flocks.
+        terminated, truncated: ``(B,)`` bool (meaningful for ``flocks``).
+        reward_mean: ``(B,)`` mean reward over each flock's birds (NumPy's mean).
+        columns: key -> ``(B,)`` array, for the keys of :data:`INFO_KEYS` but ``credit``
+            (and ``xi_ref``, ``xi_ratio``).
+        reference: ``(B,)`` bool: the flock's info has ``xi_ref`` and ``xi_ratio``.
+    """
+
+    def __init__(
+        self,
+        flocks: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        reward_mean: np.ndarray,
+        columns: dict[str, np.ndarray],
+        reference: np.ndarray,
+    ) -> None:
+        self.flocks = flocks
+        self.mask = np.zeros(terminated.shape, dtype=bool)
+        self.mask[flocks] = True
+        self.terminated = terminated
+        self.truncated = truncated
+        self.reward_mean = reward_mean
+        self.columns = columns
+        self.reference = reference
+        self._lists: dict[str, list] | None = None
+
+    def info(self, b: int) -> dict[str, Any]:
+        """Flock ``b``'s team info, equal to the dict its ``step_array`` returns."""
+        if self._lists is None:  # once per step, on first use: tolist gives Python scalars
+            self._lists = {k: v.tolist() for k, v in self.columns.items()}
+        q = self._lists
+        info = {k: q[k][b] for k in INFO_KEYS[:-1]}
+        info["credit"] = "team"
+        if self.reference[b]:
+            info["xi_ref"] = q["xi_norm"][b]
+            info["xi_ratio"] = q["corr"][b]
+        return info
+
+
+class LockstepBookkeeping:
+    """The post-physics part of every served env's ``step_array``, for all flocks at once.
+
+    See the module docstring. The env objects stay the source of their state: the
+    counters (``_cycle``, ``_xi_age``), ``xi`` refreshes, the moving averages (the
+    env's ``_speed_avg`` becomes a view of a flat buffer here), the unstable reason
+    and the end of an episode are written to the env, so it continues exactly as
+    after its own ``step_array``. Not written: the env's scratch of the step (its
+    ``_s``, ``_phi``, ``_last_info``, feature buffer), which the env recomputes before
+    any use -- ``_last_info`` is read by ``render`` only, and rendering envs are
+    not served.
+
+    Args:
+        physics: the batch of the envs (after :meth:`LockstepPhysics.attach_all`).
+
+    Attributes:
+        unsupported: per flock, ``(field, reason)`` from :func:`vectorised_support`
+            or ``None`` (served).
+    """
+
+    def __init__(self, physics: LockstepPhysics) -> None:
+        self.physics = physics
+        self.envs = physics.envs
+        n_flocks = len(self.envs)
+        sizes = np.array([e.n_birds for e in self.envs], dtype=np.int64)
+        self.sizes = sizes
+        off = np.zeros(n_flocks + 1, dtype=np.int64)
+        off[1:] = np.cumsum(sizes)
+        self._off = off
+        n_tot = int(off[-1])
+        e0 = self.envs[0]
+        # SHARED_FIELDS of the collector: one layout for every flock.
+        self._cols = np.array([OBS_CODES.get(f, -1) for f in e0.layout.features], np.int64)
+        self._lo = e0._lo
+        self._hi = e0._hi
+        self._local = bool(e0.layout.needs_neighbours)
+        self._speed = np.zeros(n_tot)
+        self._feat = np.zeros((n_tot, len(COLUMNS)))
+        self._rew = np.zeros(n_tot)
+        self._speed_avg = np.zeros(n_tot)
+        for b, env in enumerate(self.envs):
+            # The env's moving averages live in the flat buffer (the env updates them
+            # in place, at its resets too), so the kernel reads and writes them there.
+            sl = slice(int(off[b]), int(off[b + 1]))
+            self._speed_avg[sl] = env._speed_avg
+            env._speed_avg = self._speed_avg[sl]
+        f = np.zeros
+        self._cfg: list[Any] = [None] * n_flocks
+        self.unsupported: list[tuple[str, str] | None] = [None] * n_flocks
+        self._max_cycles = f(n_flocks, np.int64)
+        self._corr_every = f(n_flocks, np.int64)
+        self._power = f(n_flocks, np.int64)
+        self._use_avg = f(n_flocks, bool)
+        self._reference = f(n_flocks, bool)
+        (
+            self._avg_rate,
+            self._v0_ref,
+            self._w_corr,
+            self._w_drift,
+            self._w_ind,
+            self._penalty,
+            self._length,
+            self._xi_norm,
+            self._r2,
+        ) = (f(n_flocks) for _ in range(9))
+        self._arrays_of: BatchSimulation | None = None
+        # The env's dynamic values between steps (re-read after its resets).
+        self._cycle = f(n_flocks, np.int64)
+        self._xi_age = f(n_flocks, np.int64)
+        self._xi = f(n_flocks)
+        self._xi_lower = f(n_flocks, bool)
+        self._v0_bar = f(n_flocks)
+        self._s = f(n_flocks)
+        self._phi = f(n_flocks)
+        self._all = np.arange(n_flocks, dtype=np.int64)
+        # Per-flock means with NumPy's own reduction: flocks grouped by size, each
+        # group one (G, N) row mean (bitwise the 1-D means of its rows).
+        groups: dict[int, list[int]] = {}
+        for b, n in enumerate(sizes.tolist()):
+            groups.setdefault(n, []).append(b)
+        self._groups = [
+            (
+                n,
+                np.array(fl, dtype=np.int64),
+                np.concatenate([np.arange(off[b], off[b + 1]) for b in fl]),
+            )
+            for n, fl in groups.items()
+        ]
+        for b in range(n_flocks):
+            self._load_params(b)
+            self.sync(b)
+
+    # ---------------------------------------------------------------- per flock
+    def _load_params(self, b: int) -> None:
+        env = self.envs[b]
+        c = env.config
+        self._cfg[b] = c
+        self.unsupported[b] = vectorised_support(env)
+        self._max_cycles[b] = c.max_cycles
+        self._corr_every[b] = c.corr_every
+        self._power[b] = c.drift_power
+        self._use_avg[b] = c.drift_tau > 0
+        self._reference[b] = c.corr_norm == "reference"
+        self._avg_rate[b] = env._avg_rate
+        self._v0_ref[b] = c.v0
+        self._w_corr[b] = c.w_corr
+        self._w_drift[b] = c.w_drift
+        self._w_ind[b] = c.w_ind
+        self._penalty[b] = c.unstable_penalty
+        self._length[b] = env.length
+        self._xi_norm[b] = env.xi_norm
+        # The env's feature radius (r_c of its init config); whether the list is a
+        # topological table comes from the batch's physics (_batch_arrays).
+        feats = env._features
+        self._r2[b] = feats.r_c2 if feats is not None else math.inf
+
+    def sync(self, b: int) -> None:
+        """Re-read env ``b``'s parameters, counters, ``xi`` and ``v0_bar``.
+
+        Called after the env's reset (its physics or config may have changed) and after
+        a step it took through its own ``step_array``.
+        """
+        env = self.envs[b]
+        self._load_params(b)
+        self._cycle[b] = env._cycle
+        self._xi_age[b] = env._xi_age
+        self._xi[b] = env._xi
+        self._xi_lower[b] = env._xi_lower
+        self._v0_bar[b] = getattr(env, "_v0_bar", 1.0)  # set by the env's first reset
+
+    def served(self) -> list[int]:
+        """The flocks the next :meth:`step` serves (the others need their ``step_array``)."""
+        physics = self.physics
+        views = physics._views
+        pending = physics.pending
+        out = []
+        cfgs, unsupported = self._cfg, self.unsupported
+        cycles, pend = self._cycle.tolist(), pending.tolist()  # Python scalars: cheap reads
+        for b, (env, view) in enumerate(zip(self.envs, views, strict=True)):
+            if env.config is not cfgs[b] or "step_array" in env.__dict__:
+                # A new config (e.g. set_attr("max_cycles", ...)), or a step_array
+                # wrapped on the instance: re-check what can be served.
+                self._load_params(b)
+            if env._cycle != cycles[b]:  # the env stepped on its own (its step_array)
+                self.sync(b)
+            if unsupported[b] is None and env.sim is view and pend[b] and not env._done:
+                out.append(b)
+        return out
+
+    def _row_means(self, x: np.ndarray) -> np.ndarray:
+        m = np.empty(len(self.envs))
+        for n, fl, rows in self._groups:
+            if len(fl) == len(self.envs):
+                m[fl] = x.reshape(-1, n).mean(axis=1)
+            else:
+                m[fl] = x[rows].reshape(-1, n).mean(axis=1)
+        return m
+
+    # --------------------------------------------------------------------- step
+    def step(self, flocks: Sequence[int], obs: np.ndarray) -> StepInfos:
+        """Take the prepared batched step of ``flocks`` (from :meth:`served`) for their envs.
+
+        Args:
+            flocks: the served flocks, increasing.
+            obs: ``(N_tot, k)`` output (the collector's observation array, obs dtype);
+                the rows of ``flocks`` are written.
+
+        Returns:
+            The step's infos; the ``(N_tot,)`` float64 rewards are :attr:`rewards`
+            (rows of ``flocks``).
+        """
+        physics = self.physics
+        batch = physics.batch
+        envs = self.envs
+        fl = self._all if len(flocks) == len(envs) else np.array(flocks, dtype=np.int64)
+        physics.pending[fl] = False
+        term = np.zeros(len(envs), dtype=bool)
+        errors = physics.errors
+        if errors:
+            served = set(flocks)
+            failed = [b for b in errors if b in served]
+        else:
+            failed = []
+        for b in failed:
+            term[b] = True
+            envs[b]._unstable_reason = errors.pop(b)  # the env's record of why
+        cycle, age = self._cycle, self._xi_age
+        cycle[fl] += 1
+        age[fl] += 1
+        trunc = ~term & (cycle >= self._max_cycles)
+        due = fl[cycle[fl] % self._corr_every[fl] == 0]
+        for b in due.tolist():  # the env's own xi (every corr_every steps)
+            env = envs[b]
+            env._cycle = int(cycle[b])
+            env._refresh_xi()
+            self._xi[b] = env._xi
+            self._xi_lower[b] = env._xi_lower
+            age[b] = env._xi_age
+        for b, c, a in zip(flocks, cycle[fl].tolist(), age[fl].tolist(), strict=True):
+            env = envs[b]
+            env._cycle = c
+            env._xi_age = a
+        if self._local:
+            batch.refresh_neighbours(fl)  # what each env's sim.neighbours would build
+        dt, r2 = self._batch_arrays()
+        kernel = observe_flocks_serial if batch._serial else observe_flocks
+        kernel(
+            fl, batch._pos, batch._vel, batch._v0, batch._off, batch._rows, batch._nbrs,
+            batch._seg, batch._box, r2, self._local, self._use_avg, self._avg_rate,
+            self._v0_ref, cycle, self._max_cycles, self._cols, self._lo, self._hi,
+            float(NBR_COUNT_CAP), self._speed, self._speed_avg, self._feat, self._s,
+            self._phi, obs,
+        )  # fmt: skip
+        s, phi, v0_bar, xi = self._s, self._phi, self._v0_bar, self._xi
+        drift_s = s
+        if self._use_avg[fl].any():
+            drift_s = np.where(self._use_avg, self._row_means(self._speed_avg), s)
+        with np.errstate(all="ignore"):  # flocks not served hold stale values
+            # _rewards of the env, term by term (R.drift_penalty, R.correlation_term,
+            # R.team_reward), on arrays: the same IEEE operations in the same order.
+            d = (drift_s - v0_bar) / v0_bar
+            drift = np.where(self._power == 2, d * d, np.abs(d))
+            finite = np.isfinite(xi)
+            xi_l = np.where(finite, xi / self._length, 0.0)
+            corr = np.where(finite, xi / self._xi_norm, 0.0)
+            team = self._w_corr * corr - self._w_drift * drift
+            team = np.where(term, team - self._penalty, team)
+            rew = self._rew
+            rew[:] = np.repeat(team, self.sizes)
+            ind_mean = np.zeros(len(envs))
+            for b in fl[self._w_ind[fl] > 0].tolist():
+                sl = slice(int(self._off[b]), int(self._off[b + 1]))
+                ind = R.individual_penalty(self._speed[sl], batch._v0[sl])
+                envs[b]._last_individual = ind
+                rew[sl] -= self._w_ind[b] * ind
+                ind_mean[b] = float(ind.mean())
+            columns = {
+                "t": batch._step * dt,
+                "cycle": cycle.copy(),
+                "mean_speed": s.copy(),
+                "s_over_v0": s / v0_bar,
+                "polarization": phi.copy(),
+                "xi": xi.copy(),
+                "xi_over_L": xi_l,
+                "xi_lower_bound": self._xi_lower.copy(),
+                "xi_age": age.copy(),
+                "drift_speed": drift_s.copy(),
+                "corr_term": self._w_corr * corr,
+                "drift_penalty": drift,
+                "drift_term": -self._w_drift * drift,
+                "individual_term": -self._w_ind * ind_mean,
+                "team_reward": team,
+                "unstable": term,
+                "xi_norm": self._xi_norm.copy(),
+                "corr": corr,
+            }
+        for b in fl[(term | trunc)[fl]].tolist():
+            envs[b]._done = True
+            envs[b].agents = []
+        return StepInfos(fl, term, trunc, self._row_means(rew), columns, self._reference.copy())
+
+    @property
+    def rewards(self) -> np.ndarray:
+        """``(N_tot,)`` float64 rewards of the last :meth:`step` (rows of its flocks)."""
+        return self._rew
+
+    def _batch_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        # Per flock of the current batch (rebuilt when a flock's physics changes): the
+        # sim's dt (Simulation.t = step_count * config.dt) and the features' squared
+        # radius, inf for a topological table (every entry interacts, as the env's
+        # NeighbourFeatures.compute treats a topological list).
+        batch = self.physics.batch
+        if self._arrays_of is not batch:
+            self._arrays_of = batch
+            self._dt_of = np.array([c.dt for c in batch.configs])
+            topo = np.array([c.interaction == "topological" for c in batch.configs])
+            self._r2_of = np.where(topo, math.inf, self._r2)
+        return self._dt_of, self._r2_of

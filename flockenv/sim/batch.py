@@ -41,6 +41,8 @@ from flockenv.sim.batch_kernels import (
     advance_all,
     advance_all_serial,
     rebuild_flock,
+    refresh_stale,
+    refresh_stale_serial,
 )
 from flockenv.sim.cells import cell_grid
 from flockenv.sim.config import SimConfig
@@ -196,6 +198,8 @@ class BatchSimulation:
         self._bad = np.zeros(n_flocks, dtype=np.int64)
         self._need = np.zeros(n_flocks, dtype=np.int64)
         self._steps_buf = np.zeros(n_flocks, dtype=np.int64)
+        self._bad_total = np.zeros(n_flocks, dtype=np.int64)
+        self._all_flocks = np.arange(n_flocks, dtype=np.int64)
         self._serial = n_tot <= SERIAL_MAX_BIRDS
         self._external = np.array([c.control == "external" for c in configs])
         # neighbours(b) copies, keyed by (builds, state generation) of the flock.
@@ -403,6 +407,37 @@ class BatchSimulation:
                 self._drift2[b] = 0.0
                 self._n_builds[b] += 1
 
+    def refresh_neighbours(self, flocks: np.ndarray | None = None) -> None:
+        """Bring the lists of ``flocks`` (default: all) up to date, in one kernel call.
+
+        The rebuilds :meth:`neighbours` makes one flock at a time (same rule, same
+        lists, same build counts), for many flocks at once: a collector that observes
+        every flock after a batched step reads all their lists, and one call per
+        flock would pay a dispatch each. Afterwards each flock's list (rows of the
+        flat CSR arrays, see :mod:`flockenv.sim.batch_kernels`) is current for its
+        positions and the next :meth:`step` reuses it.
+
+        Args:
+            flocks: ``int64`` flock indices (``None``: every flock).
+        """
+        if flocks is None:
+            flocks = self._all_flocks
+        kernel = refresh_stale_serial if self._serial else refresh_stale
+        need = self._need
+        while True:
+            kernel(
+                flocks, self._pos, self._vel, self._off, self._rows, self._nbrs, self._seg,
+                self._ref_pos, self._ref_vbar, self._ref_step, self._step, self._box,
+                self._params, self._ncell, self._table, self._tcount, self._cell_off,
+                self._n_c, self._drift2, self._n_builds, need,
+            )  # fmt: skip
+            if not need[flocks].any():
+                return
+            # Some list outgrew its segment: grow those and rebuild them (rare).
+            grow = np.zeros(self.n_flocks, dtype=np.int64)
+            grow[flocks] = need[flocks]
+            self._grow(grow)
+
     def neighbours(self, b: int) -> NeighbourList:
         """Flock ``b``'s neighbour list, current for its present positions.
 
@@ -460,7 +495,9 @@ class BatchSimulation:
                 them, the message names each flock and the likely cause.
         """
         steps = self._steps_buf
-        if np.ndim(n) == 0:
+        if type(n) is int and n >= 0:  # the collector's call: skip NumPy's scalar checks
+            steps.fill(n)
+        elif np.ndim(n) == 0:
             if int(n) != n or n < 0:
                 raise ValueError(f"n: number of steps must be a non-negative integer, got {n!r}")
             steps[:] = int(n)
@@ -474,7 +511,8 @@ class BatchSimulation:
                 raise ValueError(f"n: step counts must be non-negative integers, got {arr!r}")
             steps[:] = arr
         kernel = advance_all_serial if self._serial else advance_all
-        bad = np.zeros(self.n_flocks, dtype=np.int64)
+        bad = self._bad_total  # reused: no allocation per call
+        bad.fill(0)
         while True:
             kernel(
                 steps, self._pos, self._vel, self._pbuf, self._vbuf, self._v0, self._force,

@@ -359,3 +359,73 @@ def first_mismatch(a, b):
         if not a[i] == b[i]:
             return i
     return -1
+
+
+def _make_refresh_stale(stamp: int):
+    def refresh_stale(
+        flocks,
+        pos,
+        vel,
+        off,
+        rows,
+        nbrs,
+        seg,
+        ref_pos,
+        ref_vbar,
+        ref_step,
+        step,
+        box,
+        params,
+        ncell,
+        table,
+        tcount,
+        cell_off,
+        n_c,
+        drift2,
+        n_builds,
+        need,
+    ):
+        """Rebuild the list of every flock in ``flocks`` that the step's rule calls stale.
+
+        What ``BatchSimulation.neighbours(b)`` does for one flock (drift above
+        ``skin / 2``, or a topological table after a step), for many flocks in one
+        call: the env's observation of a batch reads every flock's list after a step.
+        Writes ``need[b]`` (see :func:`rebuild_flock`; 0 when the list fits or was
+        current) for each listed flock; a flock with ``need[b] > 0`` stays stale.
+        """
+        if stamp < 0:  # never: only ties numba's cache to the engine's sources
+            return
+        for q in prange(flocks.shape[0]):
+            b = flocks[q]
+            need[b] = 0
+            if drift2[b] > params[b, HALF_SKIN2]:
+                m = rebuild_flock(
+                    b,
+                    pos,
+                    vel,
+                    off,
+                    rows,
+                    nbrs,
+                    seg,
+                    ref_pos,
+                    ref_vbar,
+                    ref_step,
+                    step,
+                    box,
+                    params,
+                    ncell,
+                    table,
+                    tcount,
+                    cell_off,
+                    n_c,
+                )
+                if m:
+                    need[b] = m
+                else:
+                    drift2[b] = 0.0
+                    n_builds[b] += 1
+
+    return parallel_and_serial(refresh_stale, "refresh_stale_serial")
+
+
+refresh_stale, refresh_stale_serial = _make_refresh_stale(engine_stamp())

@@ -9,7 +9,9 @@ SuperSuit path (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``), and 
 has none of that path's SB3 pitfalls: ``PPO(seed=...)`` works, ``seed`` fixes the
 whole stream of episode seeds, and ``TimeLimit.truncated`` is set. With several
 small flocks their physics runs in one :class:`~flockenv.sim.BatchSimulation` call
-per step (``batched``; same outputs bit for bit, :mod:`flockenv.env.batch`).
+per step (``batched``), and the rest of the step -- observations, rewards, infos,
+episode sums -- for all flocks at once instead of one ``step_array`` per flock
+(``vectorised``); same outputs bit for bit either way (:mod:`flockenv.env.batch`).
 
 Example:
     >>> from flockenv.wrappers import FlockVecEnv
@@ -40,11 +42,11 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from flockenv.env.batch import BATCH_MAX_N, LockstepPhysics
+from flockenv.env.batch import BATCH_MAX_N, LockstepBookkeeping, LockstepPhysics, StepInfos
 from flockenv.env.config import FlockEnvConfig
 from flockenv.env.features import clip_actions
 from flockenv.env.flock import FlockParallelEnv
-from flockenv.rollout import EpisodeMeans
+from flockenv.rollout import STEP_MEAN_KEYS, EpisodeMeans
 
 __all__ = ["MAX_PENDING_EPISODES", "SHARED_FIELDS", "FlockVecEnv", "ScaledActions"]
 
@@ -117,18 +119,36 @@ class FlockVecEnv(VecEnv):
             fresh entropy).
         batched: step the physics of all flocks in one
             :class:`~flockenv.sim.BatchSimulation` call per vector step
-            (:mod:`flockenv.env.batch`; each env then runs its own ``step_array`` on
-            a view of its flock), instead of one ``Simulation.step`` per flock.
+            (:mod:`flockenv.env.batch`; each env's ``sim`` is then a view of its
+            flock), instead of one ``Simulation.step`` per flock.
             Observations, rewards, infos and episode records are bitwise the same
             either way; only the speed differs. ``None`` (default): batched when
             there are several flocks, none above
             :data:`flockenv.env.batch.BATCH_MAX_N` birds.
+        vectorised: with batched physics, do the post-physics part of the step
+            (counters, speeds, observations, team rewards, infos, episode sums) for
+            all flocks at once (:class:`~flockenv.env.batch.LockstepBookkeeping`)
+            instead of one ``step_array`` per flock; bitwise the same outputs.
+            ``None`` (default): vectorise every flock it serves exactly
+            (:func:`~flockenv.env.batch.vectorised_support`); the others --
+            ``credit="difference"``, a ``render_mode``, an unknown feature, a
+            ``step_array`` replaced on the env instance -- run their env's
+            ``step_array`` on their view (so do, for one step, a flock whose env no
+            longer runs on its view or has no episode running), listed in
+            :attr:`per_env_flocks`. ``True``: every flock must be served, else a
+            ``ValueError`` names the first flock and field that is not (and it needs
+            batched physics). ``False``: every flock runs its ``step_array``.
 
     Attributes:
         envs: the flock envs, one per config.
         physics: the :class:`~flockenv.env.batch.LockstepPhysics` stepping all flocks
             in one batch (each env's ``sim`` is then a view of its flock), or
             ``None`` (each env steps its own ``Simulation``).
+        bookkeeping: the :class:`~flockenv.env.batch.LockstepBookkeeping` of the
+            vectorised step, or ``None`` (``vectorised=False`` or no batch).
+        per_env_flocks: the flocks that run their env's ``step_array`` although the
+            step is vectorised (``{flock: (field, reason)}``; empty without
+            bookkeeping).
         flock_sizes: ``N_j`` of each flock.
         slices: ``slices[j]`` are the slots of flock ``j``.
         num_envs: number of slots, ``sum_j N_j``.
@@ -142,7 +162,8 @@ class FlockVecEnv(VecEnv):
     Raises:
         TypeError: ``configs`` is a single config instead of a sequence.
         ValueError: no config, or two flocks differ in a :data:`SHARED_FIELDS`
-            field (the message names it).
+            field (the message names it); ``vectorised=True`` without batched
+            physics or with a flock it cannot serve (naming the flock and field).
         flockenv.sim.ConfigError: an invalid config mapping.
     """
 
@@ -152,6 +173,7 @@ class FlockVecEnv(VecEnv):
         seed: int | None = None,
         *,
         batched: bool | None = None,
+        vectorised: bool | None = None,
     ) -> None:
         if isinstance(configs, FlockEnvConfig | Mapping | str):
             raise TypeError(
@@ -193,7 +215,9 @@ class FlockVecEnv(VecEnv):
         self._rng = np.random.default_rng(seed)
         self._actions: np.ndarray | None = None
         self._running = False
-        self.last_infos: list[dict[str, Any]] = [{} for _ in self.envs]
+        # Per flock: its latest team info, or the StepInfos of a vectorised step that
+        # builds it when read (last_infos).
+        self._last_infos: list[Any] = [{} for _ in self.envs]
         # The project's one definition of an episode's statistics (flockenv.rollout),
         # driven here step by step because the flocks advance in lock step.
         self._episodes: list[EpisodeMeans | None] = [None for _ in self.envs]
@@ -205,6 +229,94 @@ class FlockVecEnv(VecEnv):
         self.physics: LockstepPhysics | None = LockstepPhysics(self.envs) if batched else None
         self._a_max = float(e0.config.a_max)  # a SHARED_FIELD
         self._forces = np.zeros(n)
+        if vectorised and self.physics is None:
+            raise ValueError(
+                "vectorised=True needs batched physics (batched=True, or batched=None "
+                "with several flocks of at most BATCH_MAX_N birds)"
+            )
+        self.bookkeeping: LockstepBookkeeping | None = None
+        if self.physics is not None and vectorised is not False:
+            self.bookkeeping = LockstepBookkeeping(self.physics)
+            if vectorised:
+                for j, why in enumerate(self.bookkeeping.unsupported):
+                    if why is not None:
+                        raise ValueError(
+                            f"configs[{j}].{why[0]}: the vectorised step cannot serve this "
+                            f"flock exactly ({why[1]}); use vectorised=None (it then runs its "
+                            "own step_array) or vectorised=False"
+                        )
+        # The vectorised step keeps the running episode sums of its flocks in arrays
+        # (EpisodeMeans.step, one flock per row); _vec_owned[j]: flock j's EpisodeMeans
+        # is behind the arrays (brought up to date before it is read or stepped).
+        n_flocks = len(self.envs)
+        self._ep_steps = np.zeros(n_flocks, dtype=np.int64)
+        self._ep_reward = np.zeros(n_flocks)
+        self._ep_sums = np.zeros((n_flocks, len(STEP_MEAN_KEYS)))
+        self._ep_s_sq = np.zeros(n_flocks)
+        self._ep_xi_in_force = np.zeros(n_flocks)
+        self._vec_owned = np.zeros(n_flocks, dtype=bool)
+        self._rew64 = np.zeros(n)
+
+    @property
+    def per_env_flocks(self) -> dict[int, tuple[str, str]]:
+        """Flocks the vectorised step does not serve (see the class docstring)."""
+        if self.bookkeeping is None:
+            return {}
+        return {j: w for j, w in enumerate(self.bookkeeping.unsupported) if w is not None}
+
+    @property
+    def last_infos(self) -> list[dict[str, Any]]:
+        """Per flock, the team info of its latest step or reset (class docstring)."""
+        infos = self._last_infos
+        for j, x in enumerate(infos):
+            if isinstance(x, StepInfos):  # a vectorised step's: its dict on first read
+                infos[j] = x.info(j)
+        return infos
+
+    @last_infos.setter
+    def last_infos(self, value: list[dict[str, Any]]) -> None:
+        self._last_infos = list(value)
+
+    # ---------------------------------------------------------- episode sums
+    def _pull_episode(self, j: int) -> None:
+        # EpisodeMeans -> arrays: the vectorised step continues this episode.
+        acc = self._episodes[j]
+        self._ep_steps[j] = acc.steps
+        self._ep_reward[j] = acc.reward_sum
+        self._ep_sums[j] = [acc.sums[k] for k in STEP_MEAN_KEYS]
+        self._ep_s_sq[j] = acc.s_sq
+        self._ep_xi_in_force[j] = acc.xi.in_force
+        self._vec_owned[j] = True
+
+    def _push_episode(self, j: int) -> EpisodeMeans:
+        # Arrays -> EpisodeMeans (the very numbers its step would have summed), so its
+        # result() or own step continues from them.
+        acc = self._episodes[j]
+        if self._vec_owned[j]:
+            acc.steps = int(self._ep_steps[j])
+            acc.reward_sum = float(self._ep_reward[j])
+            acc.sums = dict(zip(STEP_MEAN_KEYS, self._ep_sums[j].tolist(), strict=True))
+            acc.s_sq = float(self._ep_s_sq[j])
+            acc.xi.in_force = float(self._ep_xi_in_force[j])
+            self._vec_owned[j] = False
+        return acc
+
+    def _sum_episodes(self, res: StepInfos) -> None:
+        # EpisodeMeans.step of every served flock, as array operations in its order.
+        fl = res.flocks
+        for j in fl[~self._vec_owned[fl]].tolist():
+            self._pull_episode(j)
+        cols = res.columns
+        self._ep_steps[fl] += 1
+        self._ep_reward[fl] += res.reward_mean[fl]
+        for k, key in enumerate(STEP_MEAN_KEYS):
+            self._ep_sums[fl, k] += cols[key][fl]
+        s = cols["s_over_v0"][fl]
+        self._ep_s_sq[fl] += s * s
+        xi_l = cols["xi_over_L"]
+        for j in fl[cols["xi_age"][fl] == 0].tolist():  # xi refreshed on this step
+            self._episodes[j].xi.values.append(float(xi_l[j]))
+        self._ep_xi_in_force[fl] = xi_l[fl]
 
     # ------------------------------------------------------------------ layout
     def flock_of(self, slot: int) -> int:
@@ -243,9 +355,12 @@ class FlockVecEnv(VecEnv):
             seed = self._seeds[first]
             seed = self._draw_seed() if seed is None else int(seed)
             obs[sl] = self._reset_flock(j, seed, self._options[first] or None)
-            self.last_infos[j] = self.reset_infos[first]
+            self._last_infos[j] = self.reset_infos[first]
         if self.physics is not None:
             self.physics.attach_all()
+        if self.bookkeeping is not None:
+            for j in range(len(self.envs)):
+                self.bookkeeping.sync(j)
         # SB3 semantics: seeds and options apply to one reset only.
         self._reset_seeds()
         self._reset_options()
@@ -257,7 +372,8 @@ class FlockVecEnv(VecEnv):
     def episode_stats(self) -> list[dict[str, Any]]:
         """Per flock, the current episode so far (see the class docstring)."""
         out = []
-        for acc, seed in zip(self._episodes, self._episode_seeds, strict=True):
+        for j, seed in enumerate(self._episode_seeds):
+            acc = self._push_episode(j) if self._episodes[j] is not None else None
             rec = acc.result() if acc is not None else {}
             out.append({**rec, "length": rec.get("steps", 0), "seed": seed})
         return out
@@ -268,6 +384,7 @@ class FlockVecEnv(VecEnv):
         acc = EpisodeMeans()
         acc.reset(env, obs, info)
         self._episodes[j] = acc
+        self._vec_owned[j] = False
         self._episode_seeds[j] = seed
         sl = self.slices[j]
         self.reset_infos[sl] = [dict(info) for _ in range(self.flock_sizes[j])]
@@ -326,19 +443,49 @@ class FlockVecEnv(VecEnv):
         dones = np.zeros(n, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(n)]
         if self.physics is not None:
-            # All flocks' physics in one call; each env's step_array below then takes
-            # its flock's result from its sim (a view of the batch). The env's own clip.
+            # All flocks' physics in one call (the env's own clip of the actions); the
+            # bookkeeping, or an env's step_array below, then takes each flock's result.
             clip_actions(a, self._a_max, self._forces)
             self.physics.advance(self._forces)
-        for j, (env, sl) in enumerate(zip(self.envs, self.slices, strict=True)):
-            try:
-                o, r, terminated, truncated, info = env.step_array(a[sl])
-            except ValueError as exc:  # pragma: no cover - step_async checked the actions
-                raise ValueError(f"flock {j}: {exc}") from exc
-            rewards[sl] = r
-            self.last_infos[j] = info
-            acc = self._episodes[j]
-            acc.step(acc.steps, o, r, info)
+        book = self.bookkeeping
+        res: StepInfos | None = None
+        if book is not None:
+            served = book.served()
+            if served:
+                # The post-physics part of the served flocks' step_array, all at once.
+                res = book.step(served, obs)
+                if len(served) == len(self.envs):
+                    rewards[:] = book.rewards
+                else:
+                    for j in served:
+                        rewards[self.slices[j]] = book.rewards[self.slices[j]]
+                self._sum_episodes(res)
+                for j in served:
+                    self._last_infos[j] = res
+                ended = res.terminated | res.truncated
+                # In flock order (auto-reset seeds are drawn in that order): the
+                # served flocks whose episode ended, and the flocks not served.
+                todo = np.flatnonzero(ended & res.mask | ~res.mask).tolist()
+            else:
+                todo = list(range(len(self.envs)))
+        else:
+            todo = range(len(self.envs))
+        for j in todo:
+            env, sl = self.envs[j], self.slices[j]
+            if res is not None and res.mask[j]:
+                o = obs[sl]
+                terminated, truncated = bool(res.terminated[j]), bool(res.truncated[j])
+            else:
+                acc = self._push_episode(j)
+                try:
+                    o, r, terminated, truncated, info = env.step_array(a[sl])
+                except ValueError as exc:  # pragma: no cover - step_async checked the actions
+                    raise ValueError(f"flock {j}: {exc}") from exc
+                rewards[sl] = r
+                self._last_infos[j] = info
+                acc.step(acc.steps, o, r, info)
+                if book is not None:
+                    book.sync(j)
             if terminated or truncated:
                 dones[sl] = True
                 final = np.array(o, dtype=self._obs_dtype, copy=True)
@@ -350,11 +497,13 @@ class FlockVecEnv(VecEnv):
                 o = self._reset_flock(j, self._draw_seed(), None)
                 if self.physics is not None:
                     self.physics.attach(j)
+                if book is not None:
+                    book.sync(j)
             obs[sl] = o
         return obs, rewards, dones, infos
 
     def _finish_episode(self, j: int, terminated: bool, truncated: bool) -> None:
-        acc = self._episodes[j]
+        acc = self._push_episode(j)
         acc.end(terminated, truncated)
         rec = acc.result()
         self._finished.append(
@@ -432,7 +581,7 @@ class FlockVecEnv(VecEnv):
     def __repr__(self) -> str:
         return (
             f"FlockVecEnv(flock_sizes={self.flock_sizes}, num_envs={self.num_envs}, "
-            f"batched={self.physics is not None})"
+            f"batched={self.physics is not None}, vectorised={self.bookkeeping is not None})"
         )
 
 

@@ -113,7 +113,9 @@ def test_env_forces_other_than_the_batch_clip_raise(monkeypatch):
     # clip, the batch would have stepped the wrong forces: an error, never silence.
     import flockenv.env.flock as flockmod
 
-    venv = FlockVecEnv(CONFIGS[:2], seed=0, batched=True)
+    # The per-env step (vectorised=False): the vectorised step takes the forces from
+    # the vector env's clip only.
+    venv = FlockVecEnv(CONFIGS[:2], seed=0, batched=True, vectorised=False)
     venv.reset()
     real = flockmod.clip_actions
 
@@ -145,3 +147,171 @@ def test_flock_whose_physics_changes_at_a_reset_rebuilds_the_batch():
         assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
     assert fast.physics.batch is not old
     assert fast.physics.batch.configs[2].T == 0.05
+
+
+# ------------------------------------------------------------- vectorised step
+# Reward, feature and episode options across flocks (sizes 27, 64, 27, 64, 36, 27):
+# moving averages, |drift| penalty, xi / xi_ref, individual term, a topological flock,
+# a blow-up, short episodes and frequent xi refreshes (resets on different steps).
+ALL_FEATURES = (
+    "nbr_speed",
+    "speed_diff",
+    "alignment",
+    "nbr_count",
+    "mean_speed",
+    "polarization",
+    "time",
+)
+VEC_CONFIGS = [
+    {"L": 3, "max_cycles": 9, "corr_every": 4, "drift_tau": 0.5, "drift_power": 1},
+    {"L": 4, "max_cycles": 13, "corr_every": 5, "corr_norm": "reference", "T": 0.2},
+    {"L": 3, "max_cycles": 40, "max_speed_factor": 1.3, "dt": 0.02, "w_ind": 0.5},
+    {
+        "L": 4,
+        "max_cycles": 7,
+        "interaction": "topological",
+        "n_c": 5,
+        "T": 0.3,
+        "init": "random",
+        "corr_every": 3,
+        "substeps": 2,
+    },
+    {"box": [4, 3, 3], "max_cycles": 6, "v0_spread": 0.1, "v0": 1.2, "corr_every": 2},
+    {"L": 3, "max_cycles": 11, "init": "random", "T": 0.4, "drift_tau": 2.0},
+]
+
+
+def run_pair(ref, fast, steps, seed, push_flock=None):
+    """Step both vector envs with the same actions; assert every output bitwise equal."""
+    assert np.array_equal(ref.reset(), fast.reset())
+    assert_infos_equal(ref.reset_infos, fast.reset_infos)
+    rng = np.random.default_rng(seed)
+    ends = 0
+    for k in range(steps):
+        act = rng.normal(0.0, 0.5, (ref.num_envs, 1)).astype(np.float32)
+        if push_flock is not None:
+            act[ref.slices[push_flock]] = 5.0
+        o1, r1, d1, i1 = ref.step(act)
+        o2, r2, d2, i2 = fast.step(act)
+        assert o1.dtype == o2.dtype and r1.dtype == r2.dtype
+        assert np.array_equal(o1, o2), f"step {k}: observations differ"
+        assert np.array_equal(r1, r2), f"step {k}: rewards differ"
+        assert np.array_equal(d1, d2), f"step {k}: dones differ"
+        assert_infos_equal(i1, i2)
+        for a, b in zip(ref.last_infos, fast.last_infos, strict=True):
+            assert list(a) == list(b)  # same keys in the same order
+            for key in a:
+                assert type(a[key]) is type(b[key]), key
+                x, y = a[key], b[key]
+                if isinstance(x, np.ndarray):  # difference credit's per-bird terms
+                    assert np.array_equal(x, y), key
+                else:
+                    assert x == y or (x != x and y != y), key  # NaN equals NaN here
+        ends += int(d1.any())
+    assert ref.episode_stats == fast.episode_stats
+    done_ref, done_fast = ref.pop_finished_episodes(), fast.pop_finished_episodes()
+    assert done_ref == done_fast
+    for e1, e2 in zip(ref.envs, fast.envs, strict=True):
+        s1, s2 = e1.sim.get_state(), e2.sim.get_state()
+        assert np.array_equal(s1.pos, s2.pos) and np.array_equal(s1.vel, s2.vel)
+        assert (e1._cycle, e1._xi, e1._xi_age) == (e2._cycle, e2._xi, e2._xi_age)
+        assert np.array_equal(e1._speed_avg, e2._speed_avg)
+    return ends, done_ref
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["N27", "N64", "mixed", "mixed-float64"],
+)
+def test_vectorised_step_is_bitwise_the_per_env_path(case):
+    if case == "N27":
+        cfgs = [{"L": 3, "max_cycles": 8 + j, "corr_every": 3, "T": 0.05} for j in range(6)]
+        for c in cfgs:  # speeds above 1.02 v0 clip: the observation bounds are hit
+            c["speed_obs_max"] = 1.02
+    elif case == "N64":
+        cfgs = [{"L": 4, "max_cycles": 6 + j, "corr_every": 4, "T": 0.2} for j in range(4)]
+    else:
+        cfgs = [dict(c) for c in VEC_CONFIGS]
+    if case in ("N27", "mixed-float64"):
+        for c in cfgs:
+            c["features"] = ALL_FEATURES
+    if case == "mixed-float64":
+        for c in cfgs:
+            c["obs_dtype"] = "float64"
+    ref = FlockVecEnv(cfgs, seed=7, batched=False)
+    fast = FlockVecEnv(cfgs, seed=7, batched=True, vectorised=True)
+    assert fast.bookkeeping is not None and fast.per_env_flocks == {}
+    push = 2 if case.startswith("mixed") else None
+    ends, done = run_pair(ref, fast, 45, seed=3, push_flock=push)
+    if case == "N27":  # the clip was exercised
+        assert (fast.step(np.zeros((fast.num_envs, 1)))[0][:, 0] == np.float32(1.02)).any()
+    assert ends >= 5
+    assert {e["flock"] for e in done} == set(range(len(cfgs)))  # auto-resets everywhere
+    assert sum(e["n_xi"] for e in done) > len(done)  # xi refreshed within episodes
+    if push is not None:
+        assert any(e["terminated"] for e in done)  # an instability ended an episode
+
+
+def test_unserved_flocks_take_their_step_array_in_the_vectorised_step():
+    # A difference-credit flock is not vectorised: it runs its env's own step_array on
+    # its view, the others are vectorised, and every output is still the per-env one.
+    cfgs = [dict(c) for c in VEC_CONFIGS[:3]]
+    cfgs.insert(1, {"L": 3, "max_cycles": 5, "credit": "difference", "corr_every": 2})
+    ref = FlockVecEnv(cfgs, seed=1, batched=False)
+    fast = FlockVecEnv(cfgs, seed=1, batched=True)
+    assert set(fast.per_env_flocks) == {1}
+    assert fast.per_env_flocks[1][0] == "credit"
+    run_pair(ref, fast, 25, seed=5, push_flock=3)
+
+
+def test_vectorised_true_names_the_flock_and_field_it_cannot_serve():
+    cfgs = [{"L": 3}, {"L": 3, "credit": "difference"}]
+    with pytest.raises(ValueError, match=r"configs\[1\]\.credit: the vectorised step"):
+        FlockVecEnv(cfgs, batched=True, vectorised=True)
+    with pytest.raises(ValueError, match="vectorised=True needs batched physics"):
+        FlockVecEnv(cfgs[:1], vectorised=True)
+    assert FlockVecEnv(cfgs, batched=True, vectorised=False).bookkeeping is None
+    assert FlockVecEnv(cfgs, batched=False).bookkeeping is None
+
+
+def test_vectorised_step_follows_config_changes_and_outside_steps():
+    # set_attr replaces a flock's config mid-episode (max_cycles), and an env stepped
+    # through its own step_array between vector steps: the vectorised step re-reads both.
+    cfgs = [dict(c) for c in VEC_CONFIGS[:2]]
+    ref = FlockVecEnv(cfgs, seed=2, batched=False)
+    fast = FlockVecEnv(cfgs, seed=2, batched=True)
+    rng = np.random.default_rng(0)
+    for venv in (ref, fast):
+        venv.reset()
+    for k in range(20):
+        if k == 3:
+            for venv in (ref, fast):
+                venv.set_attr("max_cycles", 4, indices=[0])
+        if k == 6:
+            for venv in (ref, fast):
+                venv.envs[1].step_array(np.full(64, 0.05))
+        act = rng.normal(0.0, 0.3, (ref.num_envs, 1))
+        o1, r1, d1, _ = ref.step(act)
+        o2, r2, d2, _ = fast.step(act)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+    assert ref.pop_finished_episodes() == fast.pop_finished_episodes()
+    assert ref.episode_stats == fast.episode_stats
+
+
+def test_step_array_wrapped_on_the_instance_is_still_called():
+    # A user's wrapper around one env's step_array (to record or alter its outputs)
+    # keeps being called: that flock leaves the vectorised step.
+    venv = FlockVecEnv([dict(c) for c in VEC_CONFIGS[:2]], seed=0)
+    env = venv.envs[1]
+    real, calls = env.step_array, []
+
+    def spy(actions):
+        calls.append(len(actions))
+        return real(actions)
+
+    env.step_array = spy
+    venv.reset()
+    venv.step(np.zeros((venv.num_envs, 1)))
+    assert calls == [64]
+    assert venv.per_env_flocks == {1: venv.per_env_flocks[1]}
+    assert venv.per_env_flocks[1][0] == "step_array"

@@ -278,3 +278,39 @@ def test_parameter_columns_are_the_kernel_params_fields():
     from flockenv.sim.batch_kernels import PARAM_FIELDS
 
     assert PARAM_FIELDS == KernelParams._fields
+
+
+def test_refresh_neighbours_builds_what_neighbours_builds():
+    # One call for many flocks gives each flock the list (and build count) that its
+    # own neighbours(b) gives, and the trajectories continue unchanged.
+    one, many = BatchSimulation(MIXED, SEEDS), BatchSimulation(MIXED, SEEDS)
+    for _ in range(12):
+        one.step(3)
+        many.step(3)
+        for b in range(one.n_flocks):
+            one.neighbours(b)
+        many.refresh_neighbours()
+        for b in range(one.n_flocks):
+            a, c = one.neighbours(b), many.neighbours(b)
+            assert np.array_equal(a.offsets, c.offsets) and np.array_equal(a.indices, c.indices)
+            assert one.n_rebuilds(b) == many.n_rebuilds(b)
+    sub = np.array([1, 6], dtype=np.int64)
+    many.step(1)
+    many.refresh_neighbours(sub)
+    assert many._drift2[sub].max() <= many._params[sub, batchmod.HALF_SKIN2].min()
+    one.step(1)
+    for b in range(one.n_flocks):
+        assert np.array_equal(one.vel(b), many.vel(b))
+
+
+def test_refresh_neighbours_grows_a_full_segment(monkeypatch):
+    monkeypatch.setattr(batchmod, "_CAP_PER_BIRD", 1)  # every metric list overflows
+    cfgs = [MIXED[0], MIXED[1]]
+    batch = BatchSimulation(cfgs, [0, 1])
+    batch.refresh_neighbours()
+    for b, c in enumerate(cfgs):
+        ref = Simulation(c, seed=b).neighbours
+        nl = batch.neighbours(b)
+        ad = filter_csr(batch.pos(b), c.box_array, nl.offsets, nl.indices, c.r_c)
+        ad_ref = filter_csr(batch.pos(b), c.box_array, ref.offsets, ref.indices, c.r_c)
+        assert np.array_equal(ad[0], ad_ref[0]) and np.array_equal(ad[1], ad_ref[1])
