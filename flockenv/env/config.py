@@ -149,7 +149,7 @@ NEIGHBOUR_CHOICES = ("auto", *NEIGHBOUR_METHODS)
 #: estimator above); re-exported by :mod:`flockenv.env.flock`.
 EXACT_XI_MAX_N = 8192
 #: Values of ``credit`` (who gets which reward, :mod:`flockenv.env.rewards`).
-CREDITS = ("team", "difference")
+CREDITS = ("team", "difference", "impulse")
 #: Values of ``corr_norm`` (what ``xi`` is divided by in the correlation term).
 CORR_NORMS = ("L", "reference")
 #: Reward fields added after the first release, omitted from :meth:`FlockEnvConfig.to_dict`
@@ -226,7 +226,12 @@ class FlockEnvConfig(EnvPhysics):
             ``"difference"``: bird ``i`` gets ``N D_i = N [G(z) - G(z_-i)]``, the
             difference reward against the flock without bird ``i``
             (:mod:`flockenv.env.rewards`); needs the exact ``C(r)`` (``corr_method``
-            ``"exact"``, or ``"auto"`` up to ``N = 8192``). Omitted from
+            ``"exact"``, or ``"auto"`` up to ``N = 8192``). ``"impulse"``: the same
+            correlation part, and a drift part against the flock without bird ``i``'s
+            control impulse (group speed ``s - J_i / N``, ``J_i = sum_t f_i h``; first
+            order in ``f``, see :func:`flockenv.env.rewards.impulse_drift_credit`), for
+            the credit of a speed change that alignment spreads over the flock within
+            a fraction of a time unit. Omitted from
             :meth:`to_dict` when ``"team"`` (configs written before it existed are
             unchanged).
         unstable_penalty: subtracted from the reward of the step that terminates
@@ -363,7 +368,7 @@ class FlockEnvConfig(EnvPhysics):
                 "massless reference is defined on a lattice with every side >= 3 (6 "
                 "neighbours); use a larger box or corr_norm='L'"
             )
-        if self.credit == "difference":
+        if self.credit in ("difference", "impulse"):
             self._check_difference_credit()
         if self.warm_start not in ("none",):
             self.warm_sim_config()
@@ -371,12 +376,12 @@ class FlockEnvConfig(EnvPhysics):
     def _check_difference_credit(self) -> None:
         n = self.N
         if n < 3:
-            raise ConfigError(f"credit='difference': needs N >= 3 birds, got N = {n}")
+            raise ConfigError(f"credit={self.credit!r}: needs N >= 3 birds, got N = {n}")
         fast = self.corr_method == "fast" or (self.corr_method == "auto" and n > EXACT_XI_MAX_N)
         if fast:
             raise ConfigError(
-                f"credit='difference' with corr_method={self.corr_method!r} (N = {n}): the "
-                "difference reward needs the exact all-pairs C(r), not the FFT estimator; "
+                f"credit={self.credit!r} with corr_method={self.corr_method!r} (N = {n}): its "
+                "correlation part needs the exact all-pairs C(r), not the FFT estimator; "
                 "set corr_method='exact' (O(N^2) per xi refresh) or credit='team'"
             )
 

@@ -113,7 +113,8 @@ on a numerical instability also subtracts ``unstable_penalty``. ``infos[agent]``
 ``corr_term, drift_term, drift_penalty, individual_term`` (mean over birds),
 ``team_reward, xi, xi_over_L, xi_lower_bound, xi_age, mean_speed, s_over_v0,
 polarization, t, cycle, unstable``, ``drift_speed`` (the speed the penalty is
-charged on: ``s_t`` or ``s_avg``), ``credit`` (``"team"`` or ``"difference"``) and,
+charged on: ``s_t`` or ``s_avg``), ``credit`` (``"team"``, ``"difference"`` or
+``"impulse"``) and,
 with ``corr_norm="reference"``, ``xi_ref`` and ``xi_ratio`` (``xi / xi_ref``).
 
 **Credit** (``credit``). ``"team"`` (default): every bird gets the team reward ``G``
@@ -142,6 +143,18 @@ exact ``C(r)``: ``corr_method="fast"`` (or ``"auto"`` above ``N = 8192``) raises
 ``(N,)`` arrays (bird order) of the two parts of ``N D_i`` (the reward is their sum,
 less the penalties); ``team_reward`` and the terms above are still ``G``'s. See
 :mod:`flockenv.env.rewards` for the formulas and the smoothness of ``D_i``.
+
+``"impulse"``: the same correlation part; the drift part is charged against the
+flock without bird ``i``'s *control impulse* ``J_i = sum_t f_i h`` (``h`` the env
+step, ``f_i`` the applied force): group speed ``s - J_i / N`` (moving averages with
+``drift_tau > 0``), ``N D_i^drift = -N w_drift [d(s) - d(s - J_i / N)]``. Why: the
+alignment term conserves ``sum_j v_j``, so a bird's speed kick leaves its own offset
+``|v_i| - s`` within about half a time unit but stays in the group speed for tens
+of time units (under marginal control on ``flock_v1`` flocks, 93 % of ``N`` times
+the kick after 1 time unit, 35 % after 30); the removal counterfactual sees only
+the first part. First order in the forces (the others' response to the kick is not
+subtracted); a bird whose force has been zero since the reset gets no drift part.
+``J_i`` restarts at 0 on every reset.
 
 Starting State
 --------------
@@ -198,7 +211,7 @@ argument               default        meaning
 ``corr_every``         50             env steps between ``xi`` refreshes
 ``corr_dr``            0.25           ``C(r)`` bin width
 ``corr_method``        "auto"         all pairs up to N = 8192, FFT estimator above
-``credit``             see above      "team" (default) or "difference" (``N [G - G_-i]``)
+``credit``             see above      "team" (default), "difference" or "impulse"
 ``unstable_penalty``   1.0            reward subtracted on an unstable step
 ``warm_start``         "none"         thermalising law of the snapshots
 ``warm_start_time``    100.0          thermalisation time
@@ -224,6 +237,8 @@ Version History
 * v0 (unreleased): ``credit="difference"``: exact difference rewards ``N D_i``
   (bird removal); infos gain ``credit`` (and, under difference credit,
   ``credit_corr``, ``credit_drift``). The default ``credit="team"`` is unchanged.
+* v0 (unreleased): ``credit="impulse"`` (drift part against the bird's control
+  impulse, correlation part as ``"difference"``).
 * v0 (unreleased): reward options ``corr_norm``, ``drift_tau``, ``drift_power``
   (defaults: the v0 reward, unchanged); infos gain ``drift_speed`` (and ``xi_ref``,
   ``xi_ratio``).
@@ -361,6 +376,10 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._xi_lower = False
         self._xi_age = 0
         self._xi_loo = np.zeros(self.n_birds)  # credit="difference": xi without bird i
+        # credit="impulse": the speed each bird's control has put into the flock since the
+        # reset, sum_t f_i h (length/time), and its moving average (drift_tau > 0).
+        self._impulse = np.zeros(self.n_birds)
+        self._impulse_avg = np.zeros(self.n_birds)
         self._force = np.zeros(self.n_birds)
         # drift_tau > 0: per-bird moving averages of |v_i| (their mean is the group's);
         # alpha = 1 - exp(-h / drift_tau) per env step of length h (sample-and-hold).
@@ -456,6 +475,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._v0 = np.array(self.sim.v0)
         self._v0_bar = float(self._v0.mean())
         self._force[:] = 0.0
+        self._impulse[:] = 0.0
+        self._impulse_avg[:] = 0.0
         self._cycle = 0
         self._done = False
         self.agents = list(self.possible_agents)
@@ -542,6 +563,12 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._cycle += 1
         truncated = not terminated and self._cycle >= self.config.max_cycles
         speed = self._speeds()
+        if self.config.credit == "impulse":
+            # The held force f_i changed |v_i| by f_i h over the step (F = f_i v_hat_i); the
+            # alignment term conserves sum_j v_j, so that speed stays in the flock.
+            self._impulse += self._force * (self.config.substeps * self.config.dt)
+            if self.config.drift_tau > 0:
+                self._impulse_avg += self._avg_rate * (self._impulse - self._impulse_avg)
         if self.config.drift_tau > 0:
             self._speed_avg += self._avg_rate * (speed - self._speed_avg)
         self._xi_age += 1
@@ -598,7 +625,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
     # ----------------------------------------------------------------- reward
     def _refresh_xi(self) -> None:
         c = self.config
-        if c.credit == "difference":
+        if c.credit in ("difference", "impulse"):
             # Exact all pairs (the config rules out the FFT estimator): xi and, from the
             # same pair pass, xi of the flock without each bird.
             cc = R.correlation_credit(
@@ -644,8 +671,12 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         if c.corr_norm == "reference":
             extra["xi_ref"] = self.xi_norm
             extra["xi_ratio"] = corr
-        if c.credit == "difference":
-            _, drift_loo = R.drift_credit(drift_speed, drift_s, self._v0, c.drift_power)
+        if c.credit in ("difference", "impulse"):
+            if c.credit == "impulse":
+                imp = self._impulse_avg if c.drift_tau > 0 else self._impulse
+                drift_loo = R.impulse_drift_credit(drift_s, imp, self._v0_bar, c.drift_power)
+            else:
+                _, drift_loo = R.drift_credit(drift_speed, drift_s, self._v0, c.drift_power)
             corr_d, drift_d = R.difference_terms(
                 self.n_birds,
                 corr,
@@ -742,6 +773,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
                 "xi": (self._xi, self._xi_lower, self._xi_age),
                 "xi_loo": self._xi_loo.copy(),
                 "speed_avg": self._speed_avg.copy(),
+                "impulse": (self._impulse.copy(), self._impulse_avg.copy()),
                 "sim_seed": self._sim_seed,
             }
         return d
@@ -759,6 +791,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._sim_seed = ep["sim_seed"]
         if "speed_avg" in ep:
             self._speed_avg[:] = ep["speed_avg"]
+        if "impulse" in ep:
+            self._impulse[:], self._impulse_avg[:] = ep["impulse"]
         self._v0 = np.array(self.sim.v0)
         self._v0_bar = float(self._v0.mean())
         self._force[:] = ep["state"].speed_force

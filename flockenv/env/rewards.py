@@ -49,6 +49,13 @@ velocities (same box, same ``L``):
   piecewise smooth in the velocities: ``D_i^corr`` jumps where a bin crosses the
   pair threshold or the first valid ``C`` sample changes sign (see that module).
 
+Impulse credit (``credit="impulse"``): the correlation part as above; the drift part
+against the flock without bird ``i``'s *control impulse* ``J_i = sum_t f_i h`` (group
+speed ``s - J_i / N``), because alignment conserves ``sum_j v_j`` and hands a bird's
+speed change to the flock within a fraction of a time unit, after which the removal
+counterfactual no longer sees it (:func:`impulse_drift_credit`). First order in the
+forces; a bird that has not acted gets a drift part of exactly zero.
+
 The unstable-step penalty and the individual term are not differences: every bird
 of an unstable step is charged ``unstable_penalty``, and ``w_ind`` acts per bird as
 under team credit.
@@ -216,6 +223,51 @@ def drift_credit(
     v0_loo = (n * v0_bar - v0) / (n - 1)
     d = (s_loo - v0_loo) / v0_loo
     return drift_penalty(s, v0_bar, power), (d * d if power == 2 else np.abs(d))
+
+
+def impulse_drift_credit(
+    s: float, impulse: np.ndarray, v0_bar: float, power: int = 2
+) -> np.ndarray:
+    r"""Drift penalty of the flock without each bird's control impulse (dimensionless).
+
+    ``credit="impulse"``'s counterfactual for the drift term: the same flock, with the
+    speed bird ``i``'s own force has put into it since the reset taken out,
+
+    .. math::
+
+        J_i = \sum_t f_i(t)\,h,\qquad s_{-i} = s - \frac{J_i}{N},\qquad
+        d_{-i} = \left|\frac{s_{-i} - \bar v_0}{\bar v_0}\right|^p
+
+    (``h = substeps * dt`` the env step, ``f_i`` the applied scalar force along
+    ``v_hat_i``, so it changes ``|v_i|`` by ``f_i h`` to first order). Why not removal:
+    the alignment term ``-J sum_j n_ij (v_i - v_j)`` conserves ``sum_j v_j``, so a
+    speed kick leaves the bird that made it within a fraction of a time unit and stays
+    in the group speed (measured on ``flock_v1`` flocks under marginal control: 5 % of
+    ``v0`` given to one bird for one decision is 0.34 of it left in that bird's own
+    offset ``|v_i| - s`` one decision later, 0.02 after 1 time unit, while ``N (s - s')``
+    keeps 0.93 of it after 1 time unit and 0.35 after 30). The removal
+    counterfactual, a function of the current state, sees only the first part. The
+    impulse counterfactual charges bird ``i`` for all of it, as long as the flock
+    keeps it (the other birds' restoring forces enter their own ``J_j``). It is first
+    order in the forces: it neglects the change of the others' forces and of the
+    thermal part of ``s`` that the kick itself causes. With ``drift_tau > 0``, ``s``
+    and ``J_i`` are the moving averages (averaging is linear, so ``s_avg - J_avg/N``
+    is the average of ``s_-i``).
+
+    Args:
+        s: group mean speed, or its moving average (length/time).
+        impulse: ``(N,)`` ``J_i``, or their moving averages (length/time).
+        v0_bar: the flock's mean reference speed (length/time).
+        power: ``p`` of :func:`drift_penalty`.
+
+    Returns:
+        ``(N,)`` ``d_-i``; bird ``i``'s drift part of the reward is
+        ``-N w_drift (d - d_-i)`` (:func:`difference_terms`), zero for a bird that has
+        not acted.
+    """
+    n = impulse.shape[0]
+    d = (s - impulse / n - v0_bar) / v0_bar
+    return d * d if power == 2 else np.abs(d)
 
 
 def difference_terms(
