@@ -30,8 +30,8 @@ them over many steps, episode ends and ``xi`` refreshes. ``xi`` itself is
 refreshed by the env's own ``_refresh_xi`` (every ``corr_every`` steps).
 
 It serves the flocks :func:`vectorised_support` accepts. The others -- difference
-credit (per-bird counterfactual rewards), a ``render_mode`` (the env's render reads
-the info of its own step), an observation feature the kernel lacks, a ``step_array``
+or impulse credit (per-bird counterfactual rewards), a ``render_mode`` (the env's
+render reads the info of its own step), an observation feature the kernel lacks, a ``step_array``
 replaced on the env instance (e.g. to record its calls) -- and any flock
 whose env no longer runs on its view (reset outside the collector) or has no running
 episode, take their env's own ``step_array`` on the view, as without the bookkeeping.

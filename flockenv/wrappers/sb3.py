@@ -131,7 +131,7 @@ class FlockVecEnv(VecEnv):
             instead of one ``step_array`` per flock; bitwise the same outputs.
             ``None`` (default): vectorise every flock it serves exactly
             (:func:`~flockenv.env.batch.vectorised_support`); the others --
-            ``credit="difference"``, a ``render_mode``, an unknown feature, a
+            ``credit`` other than ``"team"``, a ``render_mode``, an unknown feature, a
             ``step_array`` replaced on the env instance -- run their env's
             ``step_array`` on their view (so do, for one step, a flock whose env no
             longer runs on its view or has no episode running), listed in
