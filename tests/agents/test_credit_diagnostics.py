@@ -1,8 +1,8 @@
-"""Kick response (agents.kick_response): the credit horizon of a bird's speed change."""
+"""Credit diagnostics (agents.credit_diagnostics): kick response and credit spread."""
 
 import pytest
 
-from agents.kick_response import kick_response
+from agents.credit_diagnostics import credit_spread, kick_response
 
 
 def test_a_kick_leaves_the_bird_but_stays_in_the_group():
@@ -24,3 +24,20 @@ def test_a_kick_leaves_the_bird_but_stays_in_the_group():
 def test_bad_arguments_raise(kw):
     with pytest.raises(ValueError, match="kick_response"):
         kick_response((3, 3, 3), **kw)
+
+
+def test_credit_spread_difference_vs_impulse():
+    d = credit_spread((3, 3, 3), seeds=[0], credit="difference", steps=5)
+    i = credit_spread((3, 3, 3), seeds=[0], credit="impulse", steps=5)
+    assert d["N"] == i["N"] == 27
+    # The same correlation part (removal) under both credits, to the bit.
+    assert d["corr_sd"] == i["corr_sd"] and d["corr_mean"] == i["corr_mean"]
+    # Removal drift parts sum to ~0 over birds (power 1, s_-i on the side of s): a mean
+    # of zero to rounding; the spread is positive for both.
+    assert abs(d["drift_mean"]) < 1e-9
+    assert d["drift_sd"] > 0 and i["drift_sd"] > 0
+
+
+def test_credit_spread_rejects_team_credit():
+    with pytest.raises(ValueError, match="credit_spread"):
+        credit_spread((3, 3, 3), seeds=[0], credit="team")
