@@ -3,7 +3,8 @@
 * :func:`write_atomic` -- write bytes or text to a temporary file in the same folder,
   flush it to disk, then ``os.replace`` it into place: a reader (or a rerun after
   ``kill -9``) sees the old file or the new one, never a torn one.
-* :func:`savez_atomic` -- the same for ``numpy.savez`` archives.
+* :func:`savez_atomic` -- the same for ``numpy.savez`` archives;
+  :func:`remove_stale_temps` deletes the temporary files a killed writer left.
 * :func:`json_safe` -- a plain-JSON copy of nested results (numpy scalars and arrays to
   Python, NaN/inf to ``None``), for strict ``json.dumps(..., allow_nan=False)``.
 * :func:`check_writable_file`, :func:`check_writable_dir`, :func:`check_readable_file` --
@@ -83,6 +84,25 @@ def savez_atomic(path: str | Path, arrays: Mapping[str, Any]) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def remove_stale_temps(path: str | Path) -> int:
+    """Delete the temporary files that killed writers of ``path`` left beside it.
+
+    :func:`write_atomic` and :func:`savez_atomic` write ``.<name>.<pid>.<hex>.tmp*`` and
+    remove it themselves, unless the process is killed (``kill -9``) between creating it
+    and the rename. Call this once nothing writes ``path`` any more (e.g. when a run has
+    finished and its checkpoint is deleted), so an interrupted run leaves nothing behind.
+
+    Returns:
+        Number of files removed.
+    """
+    path = Path(path)
+    n = 0
+    for tmp in path.parent.glob(f".{path.name}.*.tmp*"):
+        tmp.unlink(missing_ok=True)
+        n += 1
+    return n
 
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:

@@ -50,7 +50,13 @@ from typing import Any
 import numpy as np
 
 from flockenv.config import ConfigError, dataclass_from_dict, field_names, load_yaml_mapping
-from flockenv.io import check_readable_file, check_writable_file, progress_enabled, savez_atomic
+from flockenv.io import (
+    check_readable_file,
+    check_writable_file,
+    progress_enabled,
+    remove_stale_temps,
+    savez_atomic,
+)
 from flockenv.observables.correlation import SpeedCorrelation
 from flockenv.observables.order import neighbour_count_distribution, polarization
 from flockenv.provenance import code_version
@@ -493,6 +499,10 @@ def simulate(
     arrays["meta"] = np.array(json.dumps(meta))
     savez_atomic(out, arrays)
     ckpt.unlink(missing_ok=True)
+    # A kill -9 during a checkpoint (or result) write leaves its temporary file behind;
+    # the run is done, so nothing writes either path any more.
+    remove_stale_temps(ckpt)
+    remove_stale_temps(out)
     return out
 
 

@@ -15,7 +15,9 @@ env:
   features: [nbr_speed, speed_diff, alignment, nbr_count, mean_speed, polarization]
   warm_start: marginal      # episodes start from thermalised flocks
   warm_start_lam: 0.01
-  warm_start_time: 200.0
+  warm_start_time: 200.0     # its 8 snapshots: s/v0 0.75-1.16 at N = 27 (marginal P(s) is wide
+                            # there), 0.950 +- 0.050 at 64x4x4 (stationary: 0.965; not fully
+                            # thermalised)
   n_snapshots: 8
   credit: difference
 ppo:

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from flockenv.io import json_safe, savez_atomic, write_atomic
+from flockenv.io import json_safe, remove_stale_temps, savez_atomic, write_atomic
 from flockenv.provenance import __version__, code_id, code_version
 
 
@@ -44,6 +44,20 @@ def test_savez_atomic_round_trips_and_cleans_up_on_failure(tmp_path, monkeypatch
     with np.load(path) as data:  # the old file is intact
         np.testing.assert_array_equal(data["pos"], np.eye(3))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.npz"]
+
+
+def test_remove_stale_temps_deletes_only_a_killed_writers_temporaries(tmp_path):
+    path = write_atomic(tmp_path / "run.ckpt.npz", b"x")
+    # What _temp_beside names a temporary, as a kill -9 between create and rename leaves it.
+    stale = [tmp_path / ".run.ckpt.npz.4242.deadbeef.tmp.npz", tmp_path / ".run.ckpt.npz.7.ab.tmp"]
+    keep = [tmp_path / ".other.npz.4242.deadbeef.tmp.npz", tmp_path / "run.npz"]
+    for p in stale + keep:
+        p.write_bytes(b"")
+    assert remove_stale_temps(path) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [path.name] + [p.name for p in keep]
+    )
+    assert remove_stale_temps(path) == 0
 
 
 class _Size:

@@ -74,6 +74,18 @@ def test_output_is_self_describing(tmp_path):
     np.testing.assert_array_equal(Simulation(snap, seed=0).pos, res["pos"])
 
 
+def test_finished_run_removes_a_killed_checkpoint_writers_temporary(tmp_path):
+    # A kill -9 inside savez_atomic leaves ".<ckpt>.<pid>.<hex>.tmp.npz"; the run that
+    # later finishes (resumed or not) must not leave it behind.
+    cfg = write_cfg(tmp_path, steps=200)
+    out = tmp_path / "run.npz"
+    ckpt = checkpoint_path(out)
+    stale = tmp_path / f".{ckpt.name}.999999.0badc0de.tmp.npz"
+    stale.write_bytes(b"torn")
+    simulate(*load_run_configs(cfg, [f"run.output={out}"]), progress=False)
+    assert out.exists() and not stale.exists() and not ckpt.exists()
+
+
 def test_resume_after_kill_is_identical(tmp_path):
     cfg = write_cfg(tmp_path, steps=20000)
     ref_cfg = load_run_configs(cfg, [f"run.output={tmp_path / 'ref.npz'}"])
