@@ -271,6 +271,215 @@ def run_episode(
     return out
 
 
+#: Per-env layout attributes the lock-step bookkeeping of
+#: :func:`run_episodes_batched` takes from the first env for every flock (its
+#: observation columns, clip bounds and dtype): they must agree between the envs.
+_SHARED_LAYOUT = ("features", "obs_dtype", "speed_obs_max")
+
+
+def _check_batch(envs: Sequence[Any]) -> None:
+    # The bookkeeping writes every flock's observations with env 0's columns, bounds
+    # and dtype, and each env must own its simulation (one flock per env).
+    seen: dict[int, int] = {}
+    for b, env in enumerate(envs):
+        if id(env) in seen:
+            raise ValueError(
+                f"envs[{b}] is envs[{seen[id(env)]}]: each episode needs its own env object"
+            )
+        seen[id(env)] = b
+    e0 = envs[0]
+    for b, env in enumerate(envs[1:], start=1):
+        for name in _SHARED_LAYOUT:
+            x, y = getattr(e0.config, name), getattr(env.config, name)
+            if x != y:
+                raise ValueError(
+                    f"envs[{b}].config.{name}={y!r} differs from envs[0]'s {x!r}: the "
+                    "batched episodes share one observation layout"
+                )
+
+
+def run_episodes_batched(
+    policies: Sequence[Callable[[np.ndarray], np.ndarray]],
+    envs: Sequence[Any],
+    seeds: Sequence[int | None],
+    options: Sequence[dict | None] | None = None,
+) -> list[dict[str, Any]]:
+    """Episodes of several envs in lock step: batched physics, vectorised bookkeeping.
+
+    Env ``b`` runs ``policies[b]`` from ``reset_array(seed=seeds[b], options=options[b])``
+    until its episode ends, exactly as :func:`run_episode` would run it alone; every
+    record is bitwise that :func:`run_episode` record (:class:`EpisodeMeans` only).
+    Per step the physics of all running flocks is one
+    :class:`~flockenv.sim.BatchSimulation` call (:class:`flockenv.env.batch.LockstepPhysics`)
+    and the post-physics part of the step -- observations, rewards, team infos --
+    and the episode sums are done for all served flocks at once
+    (:class:`flockenv.env.batch.LockstepBookkeeping`), as in
+    :class:`flockenv.wrappers.FlockVecEnv`. An env whose episode has ended is stepped
+    zero times from then on (its state stays that of its last step).
+
+    Flocks the vectorised bookkeeping cannot serve exactly
+    (:func:`flockenv.env.batch.vectorised_support`: ``credit`` other than ``"team"``,
+    a ``render_mode``, an observation feature the kernel lacks, a ``step_array``
+    replaced on the instance) still take the batched physics but run their env's own
+    ``step_array`` on their view of the batch, so their records are exact too.
+
+    After the call each env holds its own :class:`~flockenv.sim.Simulation` again
+    (the final state), as after :func:`run_episode`.
+
+    Args:
+        policies: per env, observations ``(N_b, k)`` -> forces ``(N_b, 1)`` or ``(N_b,)``.
+        envs: distinct :class:`~flockenv.env.flock.FlockParallelEnv` objects (sizes and
+            physics may differ; ``features``, ``obs_dtype`` and ``speed_obs_max`` must
+            agree).
+        seeds: per env, the reset seed.
+        options: per env, the reset options (``None``: none for any env).
+
+    Returns:
+        Per env, in input order, the :class:`EpisodeMeans` record of its episode.
+
+    Raises:
+        ValueError: the sequences differ in length, an env appears twice, the envs
+            differ in a shared layout field (naming the env index and the field), or a
+            policy returns a wrong shape or a non-finite force (naming the env index).
+    """
+    from flockenv.env.batch import LockstepBookkeeping, LockstepPhysics
+    from flockenv.env.features import clip_actions
+    from flockenv.sim import BatchSimulationUnstableError
+
+    n_envs = len(envs)
+    if options is None:
+        options = [None] * n_envs
+    if not len(policies) == len(seeds) == len(options) == n_envs:
+        raise ValueError(
+            f"run_episodes_batched: {len(policies)} policies, {n_envs} envs, {len(seeds)} "
+            f"seeds and {len(options)} options: need one of each per episode"
+        )
+    if n_envs == 0:
+        return []
+    envs = list(envs)
+    _check_batch(envs)
+    means = [EpisodeMeans() for _ in envs]
+    obs_of: list[np.ndarray] = []
+    for env, acc, seed, opt in zip(envs, means, seeds, options, strict=True):
+        obs, info = env.reset_array(seed=seed, options=opt)
+        acc.reset(env, obs, info)
+        obs_of.append(obs)
+    physics = LockstepPhysics(envs)
+    physics.attach_all()
+    book = LockstepBookkeeping(physics)
+    sizes = [int(e.n_birds) for e in envs]
+    off = np.zeros(n_envs + 1, dtype=np.int64)
+    off[1:] = np.cumsum(sizes)
+    slices = [slice(int(off[b]), int(off[b + 1])) for b in range(n_envs)]
+    n_tot = int(off[-1])
+    k_obs = int(envs[0].layout.size)
+    obs_dtype = envs[0].layout.dtype
+    forces = np.zeros(n_tot)
+    running = np.ones(n_envs, dtype=bool)
+    # Running episode sums of the served flocks, one row per flock: EpisodeMeans.step
+    # as array operations in its order (the same IEEE additions, so the same sums).
+    ep_steps = np.zeros(n_envs, dtype=np.int64)
+    ep_reward = np.zeros(n_envs)
+    ep_sums = np.zeros((n_envs, len(STEP_MEAN_KEYS)))
+    ep_s_sq = np.zeros(n_envs)
+    ep_xi_in_force = np.zeros(n_envs)
+    owned = np.zeros(n_envs, dtype=bool)  # flock b's EpisodeMeans is behind the arrays
+
+    def pull(b: int) -> None:
+        acc = means[b]
+        ep_steps[b] = acc.steps
+        ep_reward[b] = acc.reward_sum
+        ep_sums[b] = [acc.sums[key] for key in STEP_MEAN_KEYS]
+        ep_s_sq[b] = acc.s_sq
+        ep_xi_in_force[b] = acc.xi.in_force
+        owned[b] = True
+
+    def push(b: int) -> EpisodeMeans:
+        acc = means[b]
+        if owned[b]:
+            acc.steps = int(ep_steps[b])
+            acc.reward_sum = float(ep_reward[b])
+            acc.sums = dict(zip(STEP_MEAN_KEYS, ep_sums[b].tolist(), strict=True))
+            acc.s_sq = float(ep_s_sq[b])
+            acc.xi.in_force = float(ep_xi_in_force[b])
+            owned[b] = False
+        return acc
+
+    try:
+        while running.any():
+            live = np.flatnonzero(running).tolist()
+            actions: dict[int, np.ndarray] = {}
+            for b in live:
+                a = np.asarray(policies[b](obs_of[b]), dtype=np.float64)
+                n = sizes[b]
+                if a.shape not in ((n,), (n, 1)):
+                    raise ValueError(
+                        f"envs[{b}]: policy returned shape {a.shape}, expected ({n},) or ({n}, 1)"
+                    )
+                a = a.reshape(n)
+                # The env's own clip (its step_array re-checks the forces the batch used).
+                bad = clip_actions(a, float(envs[b].config.a_max), forces[slices[b]])
+                if bad >= 0:
+                    raise ValueError(f"envs[{b}]: action of bird_{bad} is not finite: {a[bad]!r}")
+                actions[b] = a
+            # LockstepPhysics.advance for the running flocks only: an ended flock takes
+            # 0 steps, so it neither costs time nor reports a new instability.
+            batch = physics.batch
+            batch.set_speed_forces(forces)
+            physics.steps[:] = [
+                env.config.substeps if r else 0
+                for env, r in zip(envs, running.tolist(), strict=True)
+            ]
+            physics.errors.clear()
+            try:
+                batch.step(physics.steps)
+            except BatchSimulationUnstableError as exc:
+                physics.errors.update(exc.messages)
+            physics.pending[:] = running
+            served = book.served()
+            ended: list[tuple[int, bool, bool]] = []
+            if served:
+                obs_all = np.empty((n_tot, k_obs), dtype=obs_dtype)  # fresh, as step_array's
+                res = book.step(served, obs_all)
+                fl = res.flocks
+                for b in fl[~owned[fl]].tolist():
+                    pull(b)
+                cols = res.columns
+                ep_steps[fl] += 1
+                ep_reward[fl] += res.reward_mean[fl]
+                for j, key in enumerate(STEP_MEAN_KEYS):
+                    ep_sums[fl, j] += cols[key][fl]
+                s = cols["s_over_v0"][fl]
+                ep_s_sq[fl] += s * s
+                xi_l = cols["xi_over_L"]
+                for b in fl[cols["xi_age"][fl] == 0].tolist():  # xi refreshed on this step
+                    means[b].xi.values.append(float(xi_l[b]))
+                ep_xi_in_force[fl] = xi_l[fl]
+                for b in served:
+                    obs_of[b] = obs_all[slices[b]]
+                    if res.terminated[b] or res.truncated[b]:
+                        ended.append((b, bool(res.terminated[b]), bool(res.truncated[b])))
+            for b in sorted(set(live) - set(served)):
+                # Not served by the bookkeeping: the env's own step on its view.
+                acc = push(b)
+                o, r, term, trunc, info = envs[b].step_array(actions[b])
+                acc.step(acc.steps, o, r, info)
+                book.sync(b)
+                obs_of[b] = o
+                if term or trunc:
+                    ended.append((b, bool(term), bool(trunc)))
+            for b, term, trunc in ended:
+                push(b).end(term, trunc)
+                running[b] = False
+    finally:
+        # Give each env its own Simulation (the final state) and moving averages back,
+        # so it no longer aliases the batch's buffers (as after run_episode).
+        for b, env in enumerate(envs):
+            env.sim = physics._own_sim(b)
+            env._speed_avg = np.array(env._speed_avg)
+    return [push(b).result() for b in range(n_envs)]
+
+
 def summarize_by(
     records: Iterable[Mapping[str, Any]], by: str | Sequence[str], keys: Sequence[str]
 ) -> list[dict[str, Any]]:
@@ -302,5 +511,6 @@ __all__ = [
     "ObservationQuantiles",
     "SpeedHistogram",
     "run_episode",
+    "run_episodes_batched",
     "summarize_by",
 ]

@@ -1,0 +1,181 @@
+"""run_episodes_batched: every record bitwise the record of run_episode on that env alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.laws import make_law
+from flockenv.env.batch import LockstepBookkeeping
+from flockenv.env.config import FlockEnvConfig
+from flockenv.env.flock import FlockParallelEnv
+from flockenv.rollout import run_episode, run_episodes_batched
+from flockenv.sim import Simulation
+
+
+def _push(n_force: float):
+    # Speeds run past max_speed_factor * v0: the episode ends early as unstable.
+    return lambda obs: np.full((obs.shape[0], 1), n_force)
+
+
+@pytest.fixture(scope="module")
+def configs(tmp_path_factory):
+    cache = str(tmp_path_factory.mktemp("snapshots"))
+    warm = {
+        "T": 0.05,
+        "warm_start": "marginal",
+        "warm_start_lam": 0.1,
+        "warm_start_time": 1.0,
+        "n_snapshots": 2,
+        "snapshot_dir": cache,
+    }
+    return [
+        # 27 birds from a snapshot, xi refreshed every 3 steps.
+        {"L": 3, "max_cycles": 12, "corr_every": 3, **warm},
+        # 64 birds from a snapshot, two substeps.
+        {"L": 4, "max_cycles": 9, "corr_every": 4, "substeps": 2, **warm},
+        # 27 birds, lattice start, blows up under a strong push.
+        {"L": 3, "max_cycles": 40, "max_speed_factor": 1.3, "dt": 0.02, "a_max": 1000.0},
+        # 64 birds, a drift moving average and an individual term.
+        {"L": 4, "max_cycles": 10, "T": 0.2, "drift_tau": 2.0, "w_ind": 0.5, "corr_every": 2},
+        # 27 birds, a runaway law (negative coefficient: speeds above v0 accelerate).
+        {"L": 3, "max_cycles": 60, "max_speed_factor": 1.3, "a_max": 1000.0, "T": 0.3},
+    ]
+
+
+def _policies(v0: float):
+    return [
+        make_law("poly", [0.3, -0.1], v0=v0),
+        make_law("poly", [0.8], v0=v0),
+        _push(5.0),
+        make_law("poly", [0.0, 0.5, 0.2], v0=v0),
+        make_law("poly", [-200.0], v0=v0),
+    ]
+
+
+def _options(cfg: dict, b: int):
+    return {"snapshot_index": b % 2} if "warm_start" in cfg else None
+
+
+def _reference(cfgs, policies, seeds):
+    out = []
+    for b, (cfg, pol, seed) in enumerate(zip(cfgs, policies, seeds, strict=True)):
+        env = FlockParallelEnv(FlockEnvConfig.from_dict(cfg))
+        out.append(run_episode(pol, env, seed=seed, options=_options(cfg, b)))
+    return out
+
+
+def _assert_records_equal(got, want):
+    assert len(got) == len(want)
+    for b, (g, w) in enumerate(zip(got, want, strict=True)):
+        assert g.keys() == w.keys(), b
+        for key in w:
+            # Bitwise: equal values and types (NaN only where the reference has NaN).
+            assert type(g[key]) is type(w[key]), (b, key)
+            assert np.array_equal(g[key], w[key], equal_nan=True), (b, key, g[key], w[key])
+
+
+@pytest.mark.parametrize("seeds", [[0, 1, 2, 3, 4], [11, 7, 11, 5, 123456789]])
+def test_batched_records_are_bitwise_run_episode(configs, seeds, monkeypatch):
+    served: set[int] = set()
+    real_step = LockstepBookkeeping.step
+
+    def recording(self, flocks, obs):
+        served.update(flocks)
+        return real_step(self, flocks, obs)
+
+    monkeypatch.setattr(LockstepBookkeeping, "step", recording)
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in configs]
+    policies = _policies(envs[0].config.v0)
+    got = run_episodes_batched(
+        policies, envs, seeds, [_options(c, b) for b, c in enumerate(configs)]
+    )
+    want = _reference(configs, _policies(envs[0].config.v0), seeds)
+    _assert_records_equal(got, want)
+    assert served == {0, 1, 2, 3, 4}  # every flock took the vectorised step
+    # Episodes end at different steps, two of them early on an instability.
+    assert [r["N"] for r in got] == [27, 64, 27, 64, 27]
+    assert got[2]["terminated"] and got[2]["steps"] < 40
+    assert got[4]["terminated"] and got[4]["steps"] < 60
+    assert not got[0]["terminated"] and got[0]["truncated"] and got[0]["steps"] == 12
+    assert got[1]["steps"] == 9 and got[3]["steps"] == 10
+    # Each env holds its own Simulation again and runs alone exactly afterwards.
+    assert all(type(e.sim) is Simulation for e in envs)
+    again = run_episode(policies[1], envs[1], seed=seeds[1], options=_options(configs[1], 1))
+    _assert_records_equal([again], [want[1]])
+
+
+def test_envs_are_reusable_across_batched_calls(configs):
+    cfgs = [configs[0], configs[0], configs[1]]
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in cfgs]
+    v0 = envs[0].config.v0
+    pols = [make_law("poly", [x], v0=v0) for x in (0.1, 0.5, 0.9)]
+    opts = [{"snapshot_index": b % 2} for b in range(3)]
+    first = run_episodes_batched(pols, envs, [3, 4, 5], opts)
+    second = run_episodes_batched(pols, envs, [3, 4, 5], opts)
+    _assert_records_equal(second, first)
+    ref = [
+        run_episode(p, FlockParallelEnv(FlockEnvConfig.from_dict(c)), seed=s, options=o)
+        for p, c, s, o in zip(pols, cfgs, [3, 4, 5], opts, strict=True)
+    ]
+    _assert_records_equal(first, ref)
+
+
+def test_flock_the_vectorised_step_cannot_serve_takes_its_own_step_array(monkeypatch):
+    # Difference credit (per-bird counterfactual rewards): not vectorised, so that env
+    # runs its own step_array on its view of the batch -- still exact.
+    cfgs = [
+        {"L": 3, "max_cycles": 8, "credit": "difference", "T": 0.1},
+        {"L": 3, "max_cycles": 6, "T": 0.1},
+        {"L": 4, "max_cycles": 7, "credit": "difference", "corr_every": 2},
+    ]
+    pols = [make_law("poly", [0.4], v0=1.0), make_law("poly", [0.2], v0=1.0), _push(0.05)]
+    seeds = [1, 2, 3]
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in cfgs]
+    calls = {"n": 0}
+    real = envs[0].step_array
+
+    def counting(actions):
+        calls["n"] += 1
+        return real(actions)
+
+    envs[0].step_array = counting  # replaced on the instance: also not vectorised
+    served: set[int] = set()
+    real_step = LockstepBookkeeping.step
+
+    def recording(self, flocks, obs):
+        served.update(flocks)
+        return real_step(self, flocks, obs)
+
+    monkeypatch.setattr(LockstepBookkeeping, "step", recording)
+    got = run_episodes_batched(pols, envs, seeds)
+    assert calls["n"] == 8
+    assert served == {1}
+    want = [
+        run_episode(p, FlockParallelEnv(FlockEnvConfig.from_dict(c)), seed=s)
+        for p, c, s in zip(pols, cfgs, seeds, strict=True)
+    ]
+    _assert_records_equal(got, want)
+
+
+def test_bad_inputs_name_the_env():
+    cfgs = [{"L": 3, "max_cycles": 3}, {"L": 3, "max_cycles": 3, "features": ["speed"]}]
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in cfgs]
+    zero = _push(0.0)
+    with pytest.raises(ValueError, match=r"envs\[1\]\.config\.features"):
+        run_episodes_batched([zero, zero], envs, [0, 1])
+    env = envs[0]
+    with pytest.raises(ValueError, match=r"envs\[1\] is envs\[0\]"):
+        run_episodes_batched([zero, zero], [env, env], [0, 1])
+    with pytest.raises(ValueError, match="one of each"):
+        run_episodes_batched([zero], [env], [0, 1])
+    other = FlockParallelEnv(FlockEnvConfig.from_dict(cfgs[0]))
+    with pytest.raises(ValueError, match=r"envs\[1\].*not finite"):
+        run_episodes_batched([zero, _push(np.nan)], [env, other], [0, 1])
+    with pytest.raises(ValueError, match=r"envs\[0\].*shape"):
+        run_episodes_batched([lambda o: np.zeros(3), zero], [env, other], [0, 1])
+    assert run_episodes_batched([], [], []) == []
+    # After an error the envs still run alone exactly.
+    rec = run_episode(zero, env, seed=5)
+    ref = run_episode(zero, FlockParallelEnv(FlockEnvConfig.from_dict(cfgs[0])), seed=5)
+    _assert_records_equal([rec], [ref])
