@@ -21,6 +21,12 @@ Two measurements per path and size:
   compilation, torch first calls).
 
 A path that fails outright at some size is reported as failed in the table.
+
+A second table measures the native path under each ``credit`` (``"team"``, the
+reference of its ratios, ``"difference"`` and ``"impulse"``; ``corr_method="exact"``, the
+default ``xi`` cadence of ``corr_every = 50`` env steps): the per-bird credits add the
+leave-one-out pair pass at every ``xi`` refresh and run each flock's own ``step_array``
+(the vectorised step serves team credit only).
 Ratios ``native / SuperSuit`` > 1 mean the native adapter is faster.
 
 Run: ``python benchmarks/bench_ppo.py`` (``--quick`` for a < 1 min smoke run,
@@ -63,6 +69,10 @@ PPO_KW: dict[str, Any] = {"n_steps": 64, "batch_size": 2048, "n_epochs": 2, "ver
 
 def make_native(L: int) -> FlockVecEnv:
     return FlockVecEnv([{"L": L, **ENV_KW}], seed=0)
+
+
+def make_credit(L: int, credit: str) -> FlockVecEnv:
+    return FlockVecEnv([{"L": L, **ENV_KW, "credit": credit, "corr_method": "exact"}], seed=0)
 
 
 def make_supersuit(L: int):
@@ -171,10 +181,37 @@ def main() -> int:
             f"| {_fmt(pn)} | {_fmt(ps)} | {_ratio(pn, ps)} |"
         )
     print("(agent-steps/s; ratios > 1 mean the native adapter is faster)")
+    credit_rows = []
+    for L in SIZES:
+        n = L**3
+        steps = 30 if args.quick else max(200, 256_000 // n)
+        row = {"N": n}
+        for credit in ("team", "difference", "impulse"):
+            make = lambda L=L, c=credit: make_credit(L, c)  # noqa: E731
+            row[f"collect_{credit}"] = measure(make, lambda v, k=steps: collect_rate(v, k, repeats))
+            row[f"ppo_{credit}"] = measure(make, lambda v: ppo_rate(v, rollouts, 0))
+        credit_rows.append(row)
+        print(json.dumps(row), flush=True)
+    print("\n| N | credit | collect | vs team | PPO | vs team |")
+    print("|---:|---|---:|---:|---:|---:|")
+    for r in credit_rows:
+        for credit in ("team", "difference", "impulse"):
+            c, p = r[f"collect_{credit}"], r[f"ppo_{credit}"]
+            print(
+                f"| {r['N']} | {credit} | {_fmt(c)} | {_ratio(c, r['collect_team'])} "
+                f"| {_fmt(p)} | {_ratio(p, r['ppo_team'])} |"
+            )
+    print("(native adapter, agent-steps/s; corr_method='exact', xi every 50 env steps)")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(
-                {"rows": rows, "ppo": PPO_KW, "env": ENV_KW, "threads": numba.get_num_threads()},
+                {
+                    "rows": rows,
+                    "credit_rows": credit_rows,
+                    "ppo": PPO_KW,
+                    "env": ENV_KW,
+                    "threads": numba.get_num_threads(),
+                },
                 fh,
                 indent=1,
             )
