@@ -344,7 +344,6 @@ def run_episodes_batched(
     """
     from flockenv.env.batch import LockstepBookkeeping, LockstepPhysics
     from flockenv.env.features import clip_actions
-    from flockenv.sim import BatchSimulationUnstableError
 
     n_envs = len(envs)
     if options is None:
@@ -422,20 +421,9 @@ def run_episodes_batched(
                 if bad >= 0:
                     raise ValueError(f"envs[{b}]: action of bird_{bad} is not finite: {a[bad]!r}")
                 actions[b] = a
-            # LockstepPhysics.advance for the running flocks only: an ended flock takes
-            # 0 steps, so it neither costs time nor reports a new instability.
-            batch = physics.batch
-            batch.set_speed_forces(forces)
-            physics.steps[:] = [
-                env.config.substeps if r else 0
-                for env, r in zip(envs, running.tolist(), strict=True)
-            ]
-            physics.errors.clear()
-            try:
-                batch.step(physics.steps)
-            except BatchSimulationUnstableError as exc:
-                physics.errors.update(exc.messages)
-            physics.pending[:] = running
+            # The running flocks only: an ended flock takes 0 steps, so it neither costs
+            # time nor reports a new instability.
+            physics.advance(forces, running)
             served = book.served()
             ended: list[tuple[int, bool, bool]] = []
             if served:

@@ -75,8 +75,8 @@ def _assert_records_equal(got, want):
             assert np.array_equal(g[key], w[key], equal_nan=True), (b, key, g[key], w[key])
 
 
-@pytest.mark.parametrize("seeds", [[0, 1, 2, 3, 4], [11, 7, 11, 5, 123456789]])
-def test_batched_records_are_bitwise_run_episode(configs, seeds, monkeypatch):
+def _record_served(monkeypatch) -> set[int]:
+    """The flocks the vectorised bookkeeping serves, collected over the episodes."""
     served: set[int] = set()
     real_step = LockstepBookkeeping.step
 
@@ -85,6 +85,12 @@ def test_batched_records_are_bitwise_run_episode(configs, seeds, monkeypatch):
         return real_step(self, flocks, obs)
 
     monkeypatch.setattr(LockstepBookkeeping, "step", recording)
+    return served
+
+
+@pytest.mark.parametrize("seeds", [[0, 1, 2, 3, 4], [11, 7, 11, 5, 123456789]])
+def test_batched_records_are_bitwise_run_episode(configs, seeds, monkeypatch):
+    served = _record_served(monkeypatch)
     envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in configs]
     policies = _policies(envs[0].config.v0)
     got = run_episodes_batched(
@@ -140,14 +146,7 @@ def test_flock_the_vectorised_step_cannot_serve_takes_its_own_step_array(monkeyp
         return real(actions)
 
     envs[0].step_array = counting  # replaced on the instance: also not vectorised
-    served: set[int] = set()
-    real_step = LockstepBookkeeping.step
-
-    def recording(self, flocks, obs):
-        served.update(flocks)
-        return real_step(self, flocks, obs)
-
-    monkeypatch.setattr(LockstepBookkeeping, "step", recording)
+    served = _record_served(monkeypatch)
     got = run_episodes_batched(pols, envs, seeds)
     assert calls["n"] == 8
     assert served == {1}

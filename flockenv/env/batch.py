@@ -205,23 +205,35 @@ class LockstepPhysics:
             raise RuntimeError(f"flock {j}: reset the env before attaching it to the batch")
         return sim.batch.simulation(sim.index) if isinstance(sim, FlockView) else sim
 
-    def advance(self, forces: np.ndarray) -> None:
+    def advance(self, forces: np.ndarray, running: np.ndarray | None = None) -> None:
         """Set every flock's speed forces (flat, batch order) and step each by its ``substeps``.
 
         The envs then take their parts with ``sim.step(substeps)`` (in ``step_array``).
+
+        Args:
+            forces: ``(sum N,)`` speed forces in batch order.
+            running: ``(B,)`` bool, or ``None`` (all): a flock that is not running takes
+                0 steps, so it costs nothing and reports no new instability (episodes
+                that ended in a lock-step batch, :func:`flockenv.rollout.run_episodes_batched`).
         """
         batch = self.batch
         if batch is None:
             raise RuntimeError("advance: attach_all() first (after the envs' reset)")
         batch.set_speed_forces(forces)
         # One assignment, not one per flock (read every step: set_attr may change it).
-        self.steps[:] = [env.config.substeps for env in self.envs]
+        if running is None:
+            self.steps[:] = [env.config.substeps for env in self.envs]
+        else:
+            self.steps[:] = [
+                env.config.substeps if r else 0
+                for env, r in zip(self.envs, running.tolist(), strict=True)
+            ]
         self.errors.clear()
         try:
             batch.step(self.steps)
         except BatchSimulationUnstableError as exc:
             self.errors.update(exc.messages)
-        self.pending[:] = True
+        self.pending[:] = True if running is None else running
 
 
 # ------------------------------------------------------------------ bookkeeping

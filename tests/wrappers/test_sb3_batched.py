@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from flockenv.env.batch import LockstepFlock
+from flockenv.env.spaces import OPTIONAL_FEATURES
 from flockenv.sim import SimState
 from flockenv.wrappers import FlockVecEnv
 
@@ -153,15 +154,7 @@ def test_flock_whose_physics_changes_at_a_reset_rebuilds_the_batch():
 # Reward, feature and episode options across flocks (sizes 27, 64, 27, 64, 36, 27):
 # moving averages, |drift| penalty, xi / xi_ref, individual term, a topological flock,
 # a blow-up, short episodes and frequent xi refreshes (resets on different steps).
-ALL_FEATURES = (
-    "nbr_speed",
-    "speed_diff",
-    "alignment",
-    "nbr_count",
-    "mean_speed",
-    "polarization",
-    "time",
-)
+ALL_FEATURES = OPTIONAL_FEATURES
 VEC_CONFIGS = [
     {"L": 3, "max_cycles": 9, "corr_every": 4, "drift_tau": 0.5, "drift_power": 1},
     {"L": 4, "max_cycles": 13, "corr_every": 5, "corr_norm": "reference", "T": 0.2},
