@@ -47,7 +47,7 @@ from flockenv.sim.batch_kernels import (
 from flockenv.sim.cells import cell_grid
 from flockenv.sim.config import SimConfig
 from flockenv.sim.neighbors import CellGeometry, filter_csr
-from flockenv.sim.neighbour_list import TOPOLOGICAL_CELL, NeighbourList
+from flockenv.sim.neighbour_list import TOPOLOGICAL_CELL, NeighbourList, _read_only
 from flockenv.sim.simulation import Simulation, SimulationUnstableError
 from flockenv.sim.state import SimState, initial_state
 
@@ -65,12 +65,6 @@ SERIAL_MAX_BIRDS = 64
 #: Initial list capacity per bird (entries): a density-1 flock has ~17 candidates
 #: within ``r_c + skin = 1.6``; a segment that overflows is grown (rare).
 _CAP_PER_BIRD = 48
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    v = a.view()
-    v.flags.writeable = False
-    return v
 
 
 class BatchSimulationUnstableError(SimulationUnstableError):

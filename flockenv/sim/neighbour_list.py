@@ -72,6 +72,7 @@ TOPOLOGICAL_CELL = 1.5
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (also used by the simulation and batch accessors)."""
     v = a.view()
     v.flags.writeable = False
     return v

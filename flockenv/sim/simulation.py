@@ -24,7 +24,7 @@ from flockenv.sim.integrate import (
     step_csr,
 )
 from flockenv.sim.neighbors import filter_csr
-from flockenv.sim.neighbour_list import NeighbourList, allocate_for, update
+from flockenv.sim.neighbour_list import NeighbourList, _read_only, allocate_for, update
 from flockenv.sim.state import SimState, initial_state
 
 #: Metric Verlet flocks up to this size run step batches in one single-threaded numba
@@ -35,12 +35,6 @@ SERIAL_MAX_N = 32
 #: per-step one (it passes in and returns the state and list arrays), which about
 #: four steps repay (N = 27, 2 cores). The driver continues the simulation's list.
 SERIAL_MIN_STEPS = 4
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    v = a.view()
-    v.flags.writeable = False
-    return v
 
 
 class SimulationUnstableError(RuntimeError):
