@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from flockenv.config import (
+    BoxSize,
     ConfigError,
     apply_overrides,
     dataclass_from_dict,
@@ -102,7 +103,7 @@ def _box(value: Any, where: str) -> tuple[int, int, int]:
 
 
 @dataclass(frozen=True)
-class SizeRun:
+class SizeRun(BoxSize):
     """One flock size and its run lengths.
 
     Attributes:
@@ -112,16 +113,6 @@ class SizeRun:
 
     box: tuple[int, int, int]
     run: dict = field(default_factory=dict)
-
-    @property
-    def N(self) -> int:  # noqa: N802 - the paper's symbol
-        """Number of birds."""
-        return self.box[0] * self.box[1] * self.box[2]
-
-    @property
-    def L(self) -> int:  # noqa: N802 - the paper's symbol
-        """Longest side (the ``L`` of ``xi / L``)."""
-        return max(self.box)
 
     @property
     def label(self) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 
 from baselines.controllers import builtin_law, make_controller
 from flockenv.config import (
+    BoxSize,
     ConfigError,
     apply_overrides,
     dataclass_from_dict,
@@ -65,7 +66,7 @@ class ThermalizeSpec:
 
 
 @dataclass(frozen=True)
-class SizeSpec:
+class SizeSpec(BoxSize):
     """One flock size: a box (density 1, ``N = L1 L2 L3``) and optionally its own seeds.
 
     YAML forms: ``8`` (cube), ``[48, 6, 6]`` (box; the paper's flocks are elongated,
@@ -105,16 +106,6 @@ class SizeSpec:
         if any(isinstance(v, bool) or not isinstance(v, int) or v < 3 for v in box):
             raise ConfigError(f"sizes: {item!r}: sides must be integers >= 3")
         return cls(tuple(int(v) for v in box), seeds)
-
-    @property
-    def N(self) -> int:  # noqa: N802 - the paper's symbol
-        """Number of birds."""
-        return self.box[0] * self.box[1] * self.box[2]
-
-    @property
-    def L(self) -> int:  # noqa: N802 - the paper's symbol
-        """Longest side (the flock's linear size)."""
-        return max(self.box)
 
     @property
     def label(self) -> str:

@@ -16,6 +16,7 @@ way:
   reads as strings. They become floats wherever they appear (top level, sections, lists);
   quoted values (``"1e-3"``) stay strings. Malformed YAML raises :class:`ConfigError`
   with a one-line message naming the file (or the override) and the line.
+* :class:`BoxSize` -- ``N`` and ``L`` of a config entry that holds a flock ``box``.
 """
 
 from __future__ import annotations
@@ -45,6 +46,28 @@ _FLOAT_RE = re.compile(
 
 class ConfigError(ValueError):
     """An invalid simulation or environment parameter (the message names the field)."""
+
+
+class BoxSize:
+    """Mixin: ``N`` and ``L`` of a (dataclass) size entry with ``box = (L1, L2, L3)``.
+
+    Density 1 (lattice spacing 1), so ``N = L1 L2 L3``; ``L`` is the longest side (the
+    flock's linear size, the ``L`` of ``xi / L``). Used by the size entries of the
+    evaluation and frontier configs, which parse and label their sizes differently.
+    """
+
+    __slots__ = ()
+    box: tuple[int, int, int]
+
+    @property
+    def N(self) -> int:  # noqa: N802 - the paper's symbol
+        """Number of birds."""
+        return self.box[0] * self.box[1] * self.box[2]
+
+    @property
+    def L(self) -> int:  # noqa: N802 - the paper's symbol
+        """Longest side (the flock's linear size)."""
+        return max(self.box)
 
 
 def field_names(cls: type) -> set[str]:
