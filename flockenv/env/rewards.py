@@ -73,6 +73,12 @@ if TYPE_CHECKING:
     from flockenv.env.config import FlockEnvConfig
 
 
+def _power(d, power: int):
+    # |d|^p for the two allowed powers (the config checks p in (1, 2)); d * d, not
+    # d ** 2, keeps the rounding the rewards have always had.
+    return d * d if power == 2 else abs(d)
+
+
 def drift_penalty(s: float, v0: float, power: int = 2) -> float:
     r"""Group-speed penalty :math:`|(s - v_0)/v_0|^p` (dimensionless), ``p = power``.
 
@@ -88,7 +94,7 @@ def drift_penalty(s: float, v0: float, power: int = 2) -> float:
         0.0999...
     """
     d = (s - v0) / v0
-    return float(d * d) if power == 2 else float(abs(d))
+    return float(_power(d, power))
 
 
 def correlation_term(xi: float, length: float) -> float:
@@ -222,7 +228,7 @@ def drift_credit(
     s_loo = (n * s - speed) / (n - 1)
     v0_loo = (n * v0_bar - v0) / (n - 1)
     d = (s_loo - v0_loo) / v0_loo
-    return drift_penalty(s, v0_bar, power), (d * d if power == 2 else np.abs(d))
+    return drift_penalty(s, v0_bar, power), _power(d, power)
 
 
 def impulse_drift_credit(
@@ -266,8 +272,7 @@ def impulse_drift_credit(
         not acted.
     """
     n = impulse.shape[0]
-    d = (s - impulse / n - v0_bar) / v0_bar
-    return d * d if power == 2 else np.abs(d)
+    return _power((s - impulse / n - v0_bar) / v0_bar, power)
 
 
 def difference_terms(
