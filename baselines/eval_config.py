@@ -135,6 +135,15 @@ class EvalConfig:
         thermalize: warm-start lengths.
         workers: parallel processes (the machine has 2 cores: keep <= 2).
         threads_per_worker: numba threads per process.
+        batch: episodes of one size stepped in lock step by one worker
+            (:func:`flockenv.rollout.run_episodes_batched`: one batched kernel call per
+            step for all of them). The records are bitwise those of ``batch: 1`` (one
+            episode at a time) except the wall times; it pays at small ``N``, where the
+            per-step Python cost dominates (measured: at ``N = 27`` a batch of 32 costs
+            0.41x the wall time per episode of one at a time; at ``N = 1024`` a batch of
+            4 costs 1.09x).
+        batch_max_n: sizes with more birds than this run one episode at a time
+            whatever ``batch`` says.
         output: output folder (``--out`` on the command line overrides it).
         cache_dir: snapshot cache (default: the env's default cache).
         reference: label of the controller checked against every linear one.
@@ -149,6 +158,8 @@ class EvalConfig:
     thermalize: ThermalizeSpec = ThermalizeSpec()
     workers: int = 2
     threads_per_worker: int = 1
+    batch: int = 1
+    batch_max_n: int = 256
     output: str = "runs/eval/baselines"
     cache_dir: str | None = None
     reference: str = "marginal"
@@ -175,6 +186,14 @@ class EvalConfig:
             raise ConfigError(f"workers={self.workers!r}: must be an integer >= 1")
         if int(self.threads_per_worker) < 1:
             raise ConfigError(f"threads_per_worker={self.threads_per_worker!r}: must be >= 1")
+        if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
+            raise ConfigError(
+                f"batch={self.batch!r}: must be an integer >= 1 (episodes per lock-step batch; "
+                "1 runs them one at a time)"
+            )
+        n_max = self.batch_max_n
+        if isinstance(n_max, bool) or not isinstance(n_max, int) or n_max < 1:
+            raise ConfigError(f"batch_max_n={n_max!r}: must be an integer >= 1 (birds)")
         for size in self.sizes:
             self.env_config(size, self.controllers[0], 0, 1)  # raises ConfigError early
 

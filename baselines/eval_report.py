@@ -7,7 +7,9 @@ From the run records of :func:`baselines.eval_run.run_all`:
 * :func:`summarize` -- per controller, the means over sizes, ranked by reward, with the
   seed noise of the reward (``reward_se``; NaN when a size has fewer than 2 seeds);
 * :func:`reference_checks` -- the reference controller (marginal) against every linear
-  one; :func:`weight_window` -- the ``w_drift`` range over which it wins;
+  one, with the seed noise of the difference both unpaired and paired by seed (every
+  controller runs the same seeds, i.e. the same noise streams); :func:`weight_window` --
+  the ``w_drift`` range over which it wins;
 * :func:`markdown_report`, :func:`plot` and :func:`write_reports`, which writes to the
   config's ``output`` folder:
 
@@ -142,11 +144,46 @@ def _find(summary: Sequence[Mapping[str, Any]], reference: str) -> Mapping[str, 
     )
 
 
-def reference_checks(summary: Sequence[Mapping[str, Any]], reference: str) -> list[dict[str, Any]]:
+def _paired_se(records: Sequence[Mapping[str, Any]], ref: str, other: str) -> tuple[float, int]:
+    """Seed noise of the size-averaged reward difference ``ref - other``, paired by seed.
+
+    Each seed fixes the noise stream and the warm start's seed for every controller
+    (common random numbers), so the two rewards of one seed are correlated and the
+    per-seed difference ``d = r_ref - r_other`` is less noisy than either. With ``n_z``
+    seeds at size ``z``: ``se = sqrt(sum_z Var(d_z) / n_z) / n_sizes``. NaN (and 0
+    pairs) unless both controllers ran the same seeds, at least 2 per size, at the
+    same sizes.
+    """
+    by: dict[tuple[str, str], dict[int, float]] = {}
+    for r in records:
+        if r["label"] in (ref, other):
+            by.setdefault((r["label"], r["size"]), {})[int(r["seed"])] = float(r["reward"])
+    sizes = sorted({z for _, z in by})
+    terms, pairs = [], 0
+    for z in sizes:
+        a, b = by.get((ref, z), {}), by.get((other, z), {})
+        if set(a) != set(b) or len(a) < 2:
+            return math.nan, 0
+        d = np.array([a[k] - b[k] for k in sorted(a)])
+        terms.append(float(np.var(d, ddof=1)) / len(d))
+        pairs += len(d)
+    if not terms:
+        return math.nan, 0
+    return float(math.sqrt(sum(terms)) / len(terms)), pairs
+
+
+def reference_checks(
+    summary: Sequence[Mapping[str, Any]],
+    reference: str,
+    records: Sequence[Mapping[str, Any]] = (),
+) -> list[dict[str, Any]]:
     """``reference`` (a controller name or label) vs every linear controller.
 
     Each check: ``diff`` (reference minus other, size-averaged reward), ``se`` (its seed
-    noise; NaN without an estimate), ``noise_estimate`` and ``wins`` (``diff > 0``).
+    noise with the two controllers' seed noises independent; NaN without an estimate),
+    ``se_paired`` and ``pairs`` (the seed noise paired by seed from the run
+    ``records``, :func:`_paired_se`; NaN and 0 without records or matched seeds),
+    ``noise_estimate`` and ``wins`` (``diff > 0``).
     """
     ref = _find(summary, reference)
     if ref is None:
@@ -157,12 +194,15 @@ def reference_checks(summary: Sequence[Mapping[str, Any]], reference: str) -> li
             continue
         diff = ref["reward"] - s["reward"]
         se = math.hypot(ref["reward_se"], s["reward_se"])
+        se_paired, pairs = _paired_se(records, ref["label"], s["label"])
         checks.append(
             {
                 "reference": ref["label"],
                 "other": s["label"],
                 "diff": diff,
                 "se": se,
+                "se_paired": se_paired,
+                "pairs": pairs,
                 "noise_estimate": math.isfinite(se),
                 "wins": diff > 0,
             }
@@ -279,9 +319,13 @@ def _conclusion(
     for c in checks:
         if c["noise_estimate"]:
             z = c["diff"] / c["se"] if c["se"] > 0 else math.inf
+            paired = ""
+            if math.isfinite(c.get("se_paired", math.nan)):
+                zp = c["diff"] / c["se_paired"] if c["se_paired"] > 0 else math.inf
+                paired = f"; paired by seed ± {c['se_paired']:.4f}, {zp:.1f} sigma"
             lines.append(
-                f"- vs {c['other']}: {c['diff']:+.4f} (seed noise ± {c['se']:.4f}, {z:.1f} sigma) "
-                f"{'win' if c['wins'] else 'LOSS'}"
+                f"- vs {c['other']}: {c['diff']:+.4f} (seed noise ± {c['se']:.4f}, {z:.1f} sigma"
+                f"{paired}) {'win' if c['wins'] else 'LOSS'}"
             )
         else:
             lines.append(
@@ -432,7 +476,7 @@ def write_reports(
     labels = [controller_label(s) for s in cfg.controllers]
     rows = aggregate(records, [z.label for z in cfg.sizes], labels)
     summary = summarize(rows, labels)
-    checks = reference_checks(summary, cfg.reference)
+    checks = reference_checks(summary, cfg.reference, records)
     paths = {
         "csv": out / "baselines.csv",
         "runs": out / "runs.csv",

@@ -4,7 +4,11 @@ r"""How an evaluation runs: its jobs, one run, and all runs in parallel.
   :class:`~baselines.eval_config.EvalConfig`, longest first;
 * :func:`run_one` -- one job: warm start, then one episode through the project's episode
   loop (:func:`flockenv.rollout.run_episode` with :class:`~flockenv.rollout.HalfMeans`);
-* :func:`run_all` -- every job through the project's job runner
+* :func:`run_batch` -- several jobs of one size: their warm starts, then their episodes
+  in lock step (:func:`flockenv.rollout.run_episodes_batched`), records bitwise those of
+  :func:`run_one` except the wall times;
+* :func:`batches` -- the jobs grouped into such batches (``batch`` of the config);
+* :func:`run_all` -- every job (or batch) through the project's job runner
   (:func:`flockenv.parallel.run_jobs`), logging each record to ``runs.jsonl`` as it
   finishes.
 
@@ -38,7 +42,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +51,7 @@ from baselines.eval_config import EvalConfig
 from flockenv.env.config import FlockEnvConfig
 from flockenv.io import json_safe
 from flockenv.parallel import run_jobs
-from flockenv.rollout import HalfMeans, run_episode
+from flockenv.rollout import HalfMeans, run_episode, run_episodes_batched
 
 
 def make_jobs(cfg: EvalConfig) -> list[dict[str, Any]]:
@@ -84,28 +88,10 @@ def make_jobs(cfg: EvalConfig) -> list[dict[str, Any]]:
     return sorted(jobs, key=lambda j: -j["cost"])
 
 
-def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
-    """One (controller, size, seed) run (module docstring); returns its record.
-
-    The record: the job's identity (``label, controller, param, L, N, size, seed``), the
-    episode's length (``steps``, ``episode_time``) and warm start (``therm_time``,
-    ``therm_target``, ``therm_capped``), the episode means ``reward, corr_term,
-    drift_term, drift_penalty, s_over_v0, s_std, phi, xi_over_L`` (and ``n_xi``, the
-    refreshes), the half means ``s_first_half, s_second_half, xi_first_half,
-    xi_second_half``, ``nn_mean_end`` (mean neighbour count at the end), ``terminated``
-    (unstable integration) and the wall times ``wall_thermalize``, ``wall_episode``.
-    """
-    from flockenv.env.flock import FlockParallelEnv
-
-    cfg = FlockEnvConfig.from_dict(job["env"])
-    env = FlockParallelEnv(cfg)
-    ctrl = make_controller(job["controller"], v0=cfg.v0)
-    steps = int(job["steps"])
-    t0 = time.perf_counter()
-    env.snapshot(0)  # the warm start (cached on disk)
-    t1 = time.perf_counter()
-    ep = run_episode(ctrl, env, seed=job["seed"], accumulators=(HalfMeans(steps),))
-    t2 = time.perf_counter()
+def _record(
+    job: Mapping[str, Any], env: Any, ep: Mapping[str, Any], wall_therm: float, wall_ep: float
+) -> dict[str, Any]:
+    cfg = env.config
     done = ep["steps"]
     return {
         "label": job["label"],
@@ -135,37 +121,124 @@ def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
         "xi_second_half": ep["xi_second_half"],
         "nn_mean_end": float(env.sim.neighbour_counts.mean()),
         "terminated": ep["terminated"],
-        "wall_thermalize": t1 - t0,
-        "wall_episode": t2 - t1,
+        "wall_thermalize": wall_therm,
+        "wall_episode": wall_ep,
     }
+
+
+def _warm_env(job: Mapping[str, Any]) -> tuple[Any, Any, float]:
+    # The job's env with its warm start (cached on disk), its controller, the wall time.
+    from flockenv.env.flock import FlockParallelEnv
+
+    cfg = FlockEnvConfig.from_dict(job["env"])
+    env = FlockParallelEnv(cfg)
+    ctrl = make_controller(job["controller"], v0=cfg.v0)
+    t0 = time.perf_counter()
+    env.snapshot(0)
+    return env, ctrl, time.perf_counter() - t0
+
+
+def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
+    """One (controller, size, seed) run (module docstring); returns its record.
+
+    The record: the job's identity (``label, controller, param, L, N, size, seed``), the
+    episode's length (``steps``, ``episode_time``) and warm start (``therm_time``,
+    ``therm_target``, ``therm_capped``), the episode means ``reward, corr_term,
+    drift_term, drift_penalty, s_over_v0, s_std, phi, xi_over_L`` (and ``n_xi``, the
+    refreshes), the half means ``s_first_half, s_second_half, xi_first_half,
+    xi_second_half``, ``nn_mean_end`` (mean neighbour count at the end), ``terminated``
+    (unstable integration) and the wall times ``wall_thermalize``, ``wall_episode``.
+    """
+    env, ctrl, wall_therm = _warm_env(job)
+    steps = int(job["steps"])
+    t1 = time.perf_counter()
+    ep = run_episode(ctrl, env, seed=job["seed"], accumulators=(HalfMeans(steps),))
+    return _record(job, env, ep, wall_therm, time.perf_counter() - t1)
+
+
+def run_batch(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Several runs at once: warm starts one by one, then the episodes in lock step.
+
+    Each record is :func:`run_one`'s for its job, bitwise, except ``wall_episode``: the
+    batch's episode wall time divided by the number of its episodes (the cost per
+    episode). The jobs may differ in controller and seed; one size per batch keeps the
+    episodes the same length (:func:`batches`).
+    """
+    warm = [_warm_env(job) for job in jobs]
+    envs = [env for env, _, _ in warm]
+    t1 = time.perf_counter()
+    eps = run_episodes_batched(
+        [ctrl for _, ctrl, _ in warm],
+        envs,
+        [job["seed"] for job in jobs],
+        half_steps=[int(job["steps"]) for job in jobs],
+    )
+    wall = (time.perf_counter() - t1) / max(1, len(jobs))
+    return [
+        _record(job, env, ep, wall_therm, wall)
+        for job, (env, _, wall_therm), ep in zip(jobs, warm, eps, strict=True)
+    ]
+
+
+def batches(
+    jobs: Sequence[Mapping[str, Any]], batch: int, max_n: int | None = None
+) -> list[list[int]]:
+    """Indices of ``jobs`` in batches of at most ``batch`` with one size (``N``, steps) each.
+
+    Jobs with more than ``max_n`` birds get a batch of their own. The order of the jobs
+    is kept within a size, and the batches come in the order of their first job
+    (longest first, as :func:`make_jobs` sorts).
+    """
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    for i, job in enumerate(jobs):
+        groups.setdefault((job["size"], job["N"], job["steps"]), []).append(i)
+    out = []
+    for idx in groups.values():
+        per = 1 if max_n is not None and jobs[idx[0]]["N"] > max_n else int(batch)
+        out += [idx[k : k + per] for k in range(0, len(idx), per)]
+    return sorted(out, key=lambda b: b[0])
 
 
 def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     """Run every job of ``cfg`` in ``cfg.workers`` processes (in this one when 1).
 
-    Each record is appended to ``<output>/runs.jsonl`` (strict JSON, NaN as ``null``)
-    when its run finishes, in completion order; the returned records are in the order
-    of :func:`make_jobs`, whatever the number of workers.
+    With ``cfg.batch > 1`` the jobs of one size of at most ``cfg.batch_max_n`` birds run
+    ``batch`` at a time in lock step (:func:`run_batch`); the records are the same. Each
+    record is appended to ``<output>/runs.jsonl`` (strict JSON, NaN as ``null``) when
+    its run (or batch) finishes, in completion order; the returned records are in the order of
+    :func:`make_jobs`, whatever the number of workers and the batch size.
     """
     jobs = make_jobs(cfg)
+    groups = batches(jobs, cfg.batch, cfg.batch_max_n)
     out_dir = Path(cfg.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "runs.jsonl", "w") as log:
 
-        def record(_index: int, rec: Mapping[str, Any]) -> str:
-            log.write(json.dumps(json_safe(rec), allow_nan=False) + "\n")
+        def record(_index: int, recs: Sequence[Mapping[str, Any]]) -> str:
+            for rec in recs:
+                log.write(json.dumps(json_safe(rec), allow_nan=False) + "\n")
             log.flush()
-            return f"{rec['label']} L={rec['L']}"
+            return f"{recs[-1]['label']} L={recs[-1]['L']}"
 
-        return run_jobs(
-            run_one,
-            jobs,
+        done = run_jobs(
+            _run_group,
+            [[jobs[i] for i in idx] for idx in groups],
             workers=cfg.workers,
             threads=cfg.threads_per_worker,
             progress=progress,
             desc="evaluate",
             on_result=record,
         )
+    records: list[Any] = [None] * len(jobs)
+    for idx, recs in zip(groups, done, strict=True):
+        for i, rec in zip(idx, recs, strict=True):
+            records[i] = rec
+    return records
 
 
-__all__ = ["make_jobs", "run_all", "run_one"]
+def _run_group(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    # One job through run_one (the reference path), several through run_batch.
+    return [run_one(group[0])] if len(group) == 1 else run_batch(group)
+
+
+__all__ = ["batches", "make_jobs", "run_all", "run_batch", "run_one"]

@@ -14,8 +14,10 @@ The evaluation is split by reason to change:
                                 :class:`SizeSpec`, :func:`load_config`
 :mod:`baselines.eval_run`       how it runs: :func:`make_jobs`, :func:`run_one` (warm start
                                 + one :func:`flockenv.rollout.run_episode`),
-                                :func:`run_all` (:func:`flockenv.parallel.run_jobs`); the
-                                protocol of one run is in its docstring
+                                :func:`run_batch` / :func:`batches` (episodes of one size
+                                in lock step, ``batch:``), :func:`run_all`
+                                (:func:`flockenv.parallel.run_jobs`); the protocol of one
+                                run is in its docstring
 :mod:`baselines.eval_report`    what it reports: :func:`aggregate`, :func:`summarize`,
                                 :func:`reference_checks`, :func:`weight_window`,
                                 :func:`markdown_report`, :func:`plot`,
@@ -56,7 +58,7 @@ from baselines.eval_report import (
     weight_window,
     write_reports,
 )
-from baselines.eval_run import make_jobs, run_all, run_one
+from baselines.eval_run import batches, make_jobs, run_all, run_batch, run_one
 from flockenv.config import ConfigError
 from flockenv.io import check_writable_dir
 
@@ -149,6 +151,7 @@ __all__ = [
     "SizeSpec",
     "ThermalizeSpec",
     "aggregate",
+    "batches",
     "load_config",
     "main",
     "make_jobs",
@@ -156,6 +159,7 @@ __all__ = [
     "plot",
     "reference_checks",
     "run_all",
+    "run_batch",
     "run_one",
     "summarize",
     "weight_window",

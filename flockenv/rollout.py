@@ -303,12 +303,14 @@ def run_episodes_batched(
     envs: Sequence[Any],
     seeds: Sequence[int | None],
     options: Sequence[dict | None] | None = None,
+    half_steps: Sequence[int] | None = None,
 ) -> list[dict[str, Any]]:
     """Episodes of several envs in lock step: batched physics, vectorised bookkeeping.
 
     Env ``b`` runs ``policies[b]`` from ``reset_array(seed=seeds[b], options=options[b])``
     until its episode ends, exactly as :func:`run_episode` would run it alone; every
-    record is bitwise that :func:`run_episode` record (:class:`EpisodeMeans` only).
+    record is bitwise that :func:`run_episode` record (:class:`EpisodeMeans`, plus
+    :class:`HalfMeans` when ``half_steps`` is given).
     Per step the physics of all running flocks is one
     :class:`~flockenv.sim.BatchSimulation` call (:class:`flockenv.env.batch.LockstepPhysics`)
     and the post-physics part of the step -- observations, rewards, team infos --
@@ -333,9 +335,12 @@ def run_episodes_batched(
             agree).
         seeds: per env, the reset seed.
         options: per env, the reset options (``None``: none for any env).
+        half_steps: per env, the ``steps`` of a :class:`HalfMeans` accumulator whose
+            fields join the record (``None``: no half means).
 
     Returns:
-        Per env, in input order, the :class:`EpisodeMeans` record of its episode.
+        Per env, in input order, the :class:`EpisodeMeans` record of its episode
+        (merged with its :class:`HalfMeans` record when ``half_steps`` is given).
 
     Raises:
         ValueError: the sequences differ in length, an env appears twice, the envs
@@ -348,20 +353,26 @@ def run_episodes_batched(
     n_envs = len(envs)
     if options is None:
         options = [None] * n_envs
-    if not len(policies) == len(seeds) == len(options) == n_envs:
+    halves = half_steps is not None
+    if half_steps is None:
+        half_steps = [0] * n_envs
+    if not len(policies) == len(seeds) == len(options) == len(half_steps) == n_envs:
         raise ValueError(
             f"run_episodes_batched: {len(policies)} policies, {n_envs} envs, {len(seeds)} "
-            f"seeds and {len(options)} options: need one of each per episode"
+            f"seeds, {len(options)} options and {len(half_steps)} half_steps: need one of "
+            "each per episode"
         )
     if n_envs == 0:
         return []
     envs = list(envs)
     _check_batch(envs)
     means = [EpisodeMeans() for _ in envs]
+    half_of = [HalfMeans(h) for h in half_steps]
     obs_of: list[np.ndarray] = []
-    for env, acc, seed, opt in zip(envs, means, seeds, options, strict=True):
+    for env, acc, half, seed, opt in zip(envs, means, half_of, seeds, options, strict=True):
         obs, info = env.reset_array(seed=seed, options=opt)
         acc.reset(env, obs, info)
+        half.reset(env, obs, info)
         obs_of.append(obs)
     physics = LockstepPhysics(envs)
     physics.attach_all()
@@ -383,6 +394,22 @@ def run_episodes_batched(
     ep_s_sq = np.zeros(n_envs)
     ep_xi_in_force = np.zeros(n_envs)
     owned = np.zeros(n_envs, dtype=bool)  # flock b's EpisodeMeans is behind the arrays
+    # HalfMeans of every flock (served or not): its two s sums live in these arrays
+    # (the same additions as HalfMeans.step); its xi trackers stay objects, touched
+    # only on refreshes and at the half-way step.
+    half_at = np.array([h.half for h in half_of], dtype=np.int64)
+    half_s = np.zeros((n_envs, 2))
+    half_n = np.zeros((n_envs, 2), dtype=np.int64)
+
+    def half_step(b: int, k: int, xi_over_l: float, refreshed: bool) -> None:
+        # HalfMeans.step's xi part for flock b at step k (its s part is in the arrays).
+        hm = half_of[b]
+        h = int(k >= hm.half)
+        if h and hm.xi[1] is None:
+            hm.xi[1] = _XiTracker(hm.xi[0].in_force)
+        if refreshed:
+            hm.xi[h].values.append(float(xi_over_l))
+        hm.xi[h].in_force = float(xi_over_l)
 
     def pull(b: int) -> None:
         acc = means[b]
@@ -433,6 +460,20 @@ def run_episodes_batched(
                 for b in fl[~owned[fl]].tolist():
                     pull(b)
                 cols = res.columns
+                if halves:
+                    k_fl = ep_steps[fl]  # this step's index k, as run_episode counts it
+                    h_fl = (k_fl >= half_at[fl]).astype(np.int64)
+                    half_s[fl, h_fl] += cols["s_over_v0"][fl]
+                    half_n[fl, h_fl] += 1
+                    # The xi trackers are touched only where this step refreshed xi or
+                    # opens the second half; the value in force between those steps is
+                    # ep_xi_in_force's (EpisodeMeans's tracker sees the same values).
+                    fresh = cols["xi_age"][fl] == 0
+                    for b in fl[fresh | (k_fl == half_at[fl])].tolist():
+                        k_b = int(ep_steps[b])
+                        if k_b == half_at[b]:  # the first half's last value in force
+                            half_of[b].xi[0].in_force = float(ep_xi_in_force[b])
+                        half_step(b, k_b, cols["xi_over_L"][b], bool(cols["xi_age"][b] == 0))
                 ep_steps[fl] += 1
                 ep_reward[fl] += res.reward_mean[fl]
                 for j, key in enumerate(STEP_MEAN_KEYS):
@@ -447,10 +488,17 @@ def run_episodes_batched(
                     obs_of[b] = obs_all[slices[b]]
                     if res.terminated[b] or res.truncated[b]:
                         ended.append((b, bool(res.terminated[b]), bool(res.truncated[b])))
+                        if halves:  # the open half's value in force at the end
+                            half_step(b, int(ep_steps[b]) - 1, ep_xi_in_force[b], False)
             for b in sorted(set(live) - set(served)):
                 # Not served by the bookkeeping: the env's own step on its view.
                 acc = push(b)
                 o, r, term, trunc, info = envs[b].step_array(actions[b])
+                if halves:
+                    h = int(acc.steps >= half_at[b])
+                    half_s[b, h] += info["s_over_v0"]
+                    half_n[b, h] += 1
+                    half_step(b, acc.steps, info["xi_over_L"], info["xi_age"] == 0)
                 acc.step(acc.steps, o, r, info)
                 book.sync(b)
                 obs_of[b] = o
@@ -465,7 +513,14 @@ def run_episodes_batched(
         for b, env in enumerate(envs):
             env.sim = physics._own_sim(b)
             env._speed_avg = np.array(env._speed_avg)
-    return [push(b).result() for b in range(n_envs)]
+    records = [push(b).result() for b in range(n_envs)]
+    if halves:
+        for b, rec in enumerate(records):
+            hm = half_of[b]
+            hm.s = [float(half_s[b, 0]), float(half_s[b, 1])]
+            hm.n = [int(half_n[b, 0]), int(half_n[b, 1])]
+            rec.update(hm.result())
+    return records
 
 
 def summarize_by(

@@ -9,7 +9,7 @@ from agents.laws import make_law
 from flockenv.env.batch import LockstepBookkeeping
 from flockenv.env.config import FlockEnvConfig
 from flockenv.env.flock import FlockParallelEnv
-from flockenv.rollout import run_episode, run_episodes_batched
+from flockenv.rollout import HalfMeans, run_episode, run_episodes_batched
 from flockenv.sim import Simulation
 
 
@@ -178,3 +178,41 @@ def test_bad_inputs_name_the_env():
     rec = run_episode(zero, env, seed=5)
     ref = run_episode(zero, FlockParallelEnv(FlockEnvConfig.from_dict(cfgs[0])), seed=5)
     _assert_records_equal([rec], [ref])
+
+
+@pytest.mark.parametrize("half_of", [[12, 9, 40, 10, 60], [5, 2, 13, 1, 0], [30, 30, 30, 30, 30]])
+def test_half_means_are_bitwise_those_of_run_episode(configs, half_of):
+    # HalfMeans(steps) split at steps // 2: mid-episode, at a refresh, before the first
+    # step, past the end (second half never opens), and in episodes that end early.
+    seeds = [6, 5, 4, 3, 2]
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in configs]
+    v0 = envs[0].config.v0
+    opts = [_options(c, b) for b, c in enumerate(configs)]
+    got = run_episodes_batched(_policies(v0), envs, seeds, opts, half_steps=half_of)
+    want = []
+    for b, (cfg, pol) in enumerate(zip(configs, _policies(v0), strict=True)):
+        env = FlockParallelEnv(FlockEnvConfig.from_dict(cfg))
+        acc = (HalfMeans(half_of[b]),)
+        want.append(run_episode(pol, env, seed=seeds[b], options=opts[b], accumulators=acc))
+    _assert_records_equal(got, want)
+    assert "xi_second_half" in got[0]
+
+
+def test_half_means_of_a_flock_on_its_own_step_array():
+    cfgs = [
+        {"L": 3, "max_cycles": 9, "credit": "difference", "T": 0.1, "corr_every": 4},
+        {"L": 3, "max_cycles": 9, "T": 0.1, "corr_every": 4},
+    ]
+    pols = [make_law("poly", [0.4], v0=1.0), make_law("poly", [0.2], v0=1.0)]
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in cfgs]
+    got = run_episodes_batched(pols, envs, [1, 2], half_steps=[9, 9])
+    want = [
+        run_episode(
+            p, FlockParallelEnv(FlockEnvConfig.from_dict(c)), seed=s, accumulators=(HalfMeans(9),)
+        )
+        for p, c, s in zip(pols, cfgs, [1, 2], strict=True)
+    ]
+    _assert_records_equal(got, want)
+    env = FlockParallelEnv(FlockEnvConfig.from_dict(cfgs[1]))
+    with pytest.raises(ValueError, match="half_steps"):
+        run_episodes_batched([pols[0]], [env], [0], half_steps=[1, 2])

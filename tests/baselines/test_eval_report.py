@@ -112,3 +112,57 @@ def test_write_reports_follows_the_config_order_and_leaves_no_temp_files(tmp_pat
     assert len(runs) == len(recs) and runs[0]["label"] == "linear g=0.01"
     assert "YES" in paths["md"].read_text(encoding="utf-8")
     assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _paired_records(shared, own_ref, own_lin, seeds=(0, 1, 2, 3)):
+    # reward = offset + shared[seed] + own[seed]: the shared part cancels in the pairs.
+    out = []
+    for label, name, param, off, own in (
+        ("linear g=0.1", "linear", 0.1, 0.0, own_lin),
+        ("marginal lam=0.1", "marginal", 0.1, 0.05, own_ref),
+    ):
+        for size, L, N in SIZES:
+            for k in seeds:
+                r = off + shared[k] + own[k]
+                out.append(record(label, name, param, size, L, N, k, r))
+    return out
+
+
+def test_paired_seed_noise_is_the_noise_of_the_per_seed_differences():
+    shared = [0.3, -0.2, 0.1, -0.4]  # a common-random-number part, large
+    own_ref = [0.01, -0.02, 0.0, 0.03]
+    own_lin = [0.0, 0.01, -0.01, 0.02]
+    recs = _paired_records(shared, own_ref, own_lin)
+    labels = ["linear g=0.1", "marginal lam=0.1"]
+    rows = eval_report.aggregate(recs, [s[0] for s in SIZES], labels)
+    summary = eval_report.summarize(rows, labels)
+    (check,) = eval_report.reference_checks(summary, "marginal", recs)
+    d = [a - b for a, b in zip(own_ref, own_lin, strict=True)]
+    mean = sum(d) / 4
+    var = sum((x - mean) ** 2 for x in d) / 3
+    # Two sizes with the same differences: sqrt(2 var / 4) / 2.
+    assert math.isclose(check["se_paired"], math.sqrt(2 * var / 4) / 2, rel_tol=1e-12)
+    assert check["pairs"] == 8
+    assert check["se_paired"] < check["se"] / 5  # the shared part is gone
+    assert math.isclose(check["diff"], 0.05 + mean, rel_tol=1e-12)
+    text = eval_report.markdown_report(
+        load_config(ROOT / "configs/eval/quick.yaml"), rows, summary, [check], 1.0
+    )
+    assert f"paired by seed ± {check['se_paired']:.4f}" in text
+
+
+def test_no_paired_noise_without_matched_seeds():
+    recs = _paired_records([0.0] * 4, [0.01, 0.0, 0.02, 0.0], [0.0] * 4)
+    labels = ["linear g=0.1", "marginal lam=0.1"]
+    # Drop one linear seed at one size: the seeds no longer match.
+    recs = [r for r in recs if not (r["label"] == labels[0] and r["seed"] == 3 and r["L"] == 3)]
+    rows = eval_report.aggregate(recs, [s[0] for s in SIZES], labels)
+    summary = eval_report.summarize(rows, labels)
+    (check,) = eval_report.reference_checks(summary, "marginal", recs)
+    assert math.isnan(check["se_paired"]) and check["pairs"] == 0
+    (bare,) = eval_report.reference_checks(summary, "marginal")
+    assert math.isnan(bare["se_paired"])
+    text = eval_report.markdown_report(
+        load_config(ROOT / "configs/eval/quick.yaml"), rows, summary, [check], 1.0
+    )
+    assert "paired" not in text

@@ -121,3 +121,45 @@ def test_two_workers_give_the_same_records_in_the_same_order(tmp_path):
     two = strip(eval_run.run_all(two_cfg, progress=False))
     assert repr(two) == repr(one)  # repr: the zero controller's NaN param compares equal
     assert len((tmp_path / "out2" / "runs.jsonl").read_text().splitlines()) == len(two)
+
+
+def _strip_wall(records):
+    return [{k: v for k, v in r.items() if not k.startswith("wall_")} for r in records]
+
+
+@pytest.mark.parametrize("extra", [(), ("env.corr_every=30",)])
+def test_batched_evaluation_gives_the_records_of_one_at_a_time(tmp_path, extra):
+    # Two sizes, three seeds, two controllers: batches of 4 mix controllers and seeds,
+    # never sizes, and the last batch of each size is short.
+    over = ["sizes=[3, 4]", "seeds=[2, 0, 5]", *extra]
+    one = eval_run.run_all(tiny(tmp_path, *over), progress=False)
+    cfg = tiny(tmp_path, *over, "batch=4", f"output={tmp_path / 'batched'}")
+    got = eval_run.run_all(cfg, progress=False)
+    assert repr(_strip_wall(got)) == repr(_strip_wall(one))
+    assert all(list(r) == RECORD_KEYS for r in got)
+    logged = (tmp_path / "batched" / "runs.jsonl").read_text().splitlines()
+    assert len(logged) == len(got) == 12
+
+
+def test_batches_group_one_size_and_keep_job_order(tmp_path):
+    jobs = eval_run.make_jobs(tiny(tmp_path, "sizes=[3, 4]", "seeds=[2, 0, 5]"))
+    groups = eval_run.batches(jobs, 4)
+    assert sorted(i for g in groups for i in g) == list(range(len(jobs)))
+    assert [len(g) for g in groups] == [4, 2, 4, 2]
+    for g in groups:
+        assert len({(jobs[i]["N"], jobs[i]["steps"]) for i in g}) == 1
+        assert g == sorted(g)
+    assert [g[0] for g in groups] == sorted(g[0] for g in groups)
+    # Bigger flocks than max_n: one job per batch.
+    split = eval_run.batches(jobs, 4, max_n=27)
+    assert sorted(len(g) for g in split) == [1] * 6 + [2, 4]
+    assert all(jobs[g[0]]["N"] == 27 for g in split if len(g) > 1)
+    assert eval_run.batches(jobs, 1) == [[i] for i in range(len(jobs))]
+
+
+@pytest.mark.parametrize("bad", ["batch=0", "batch=true", "batch=2.5", "batch_max_n=0"])
+def test_a_bad_batch_size_names_the_field(tmp_path, bad):
+    from flockenv.config import ConfigError
+
+    with pytest.raises(ConfigError, match=bad.split("=")[0] + "="):
+        tiny(tmp_path, bad)
