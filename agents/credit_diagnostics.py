@@ -1,7 +1,7 @@
 r"""Credit diagnostics: what a per-bird reward can and cannot tell a bird about its action.
 
-Two measurements on the ``flock_v1`` task under marginal control
-(``python -m agents.credit_diagnostics``, ``docs/figures/learning_v1/``):
+Three measurements on the ``flock_v1`` task (``python -m agents.credit_diagnostics``,
+``docs/figures/learning_v1/``):
 
 **Kick response** (:func:`kick_response`, ``kick_response.csv``): how long a bird's own speed
 change stays its own. The removal counterfactual of difference credit sees the bird's
@@ -24,6 +24,35 @@ relaxes at the alignment rate ``~ J n_c``.
 over birds of each part of the per-bird reward (``credit_corr``, ``credit_drift`` of the
 env's infos) on thermalised flocks, i.e. how much of a bird's reward differs from its
 flockmates' at one step; averaged over steps and seeds.
+
+**Gradient check** (:func:`gradient_check`, ``gradient_check.csv``): does a credit's
+policy gradient point where the team objective's gradient points, in the PPO training
+env (warm-start snapshots, 50-unit episodes)? Every bird's force is a base controller plus
+Gaussian exploration ``eps ~ N(0, sigma^2)`` (PPO's untrained policy: ``sigma = 1e-3``,
+0.5 action units at ``action_scale = 0.002``). For a policy mean ``mu_i = b + c (u_i - 1)``
+(``u_i = |v_i| / v0_i``), the score-function (REINFORCE) estimates of the credit return's
+gradient are
+
+.. math::
+
+    \hat g_b = \langle \epsilon_{i,t}\, G_{i,t} \rangle / \sigma^2, \qquad
+    \hat g_c = \langle \epsilon_{i,t} (u_{i,t} - 1)\, G_{i,t} \rangle / \sigma^2,
+    \qquad G_{i,t} = \sum_{k \ge 0} \gamma^k r_{i,t+k}
+
+(to the episode's end; ``gamma = 1`` and PPO's 0.99), averaged over birds and
+decisions, with standard errors over episodes. ``G`` is taken relative to the same
+episode run without exploration (same seed, so the same snapshot and env noise): a
+baseline independent of ``eps``, so the estimates stay unbiased, that removes everything
+the two runs share -- the best a critic could do, so the noise left is a lower bound on
+what PPO's advantages carry. The truth they should estimate is the
+derivative of the episode-mean team reward when *every* bird's mean moves, measured by
+central finite differences with the same exploration draws and env noise (common random
+numbers): ``fd_b``, ``fd_c``. A bird's own score estimates the derivative for its own
+mean only, so with ``gamma = 1`` a factored credit scaled by ``N`` (``"difference"``,
+``"impulse"``: ``N D_i``) estimates ``fd`` itself, and ``"team"`` estimates ``fd / N``;
+the sign is what matters for learning. ``start_drift`` is ``s_avg / v0 - 1`` at the
+reset (the snapshot's group speed: the moving average the drift term charges starts
+there).
 """
 
 from __future__ import annotations
@@ -184,10 +213,170 @@ def credit_spread(
     }
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m agents.credit_diagnostics [--out DIR]``: both measurements, both sizes."""
-    from flockenv.paper.reproduce import write_csv
+#: :func:`gradient_check`'s env: the PPO training env of ``flock_v1`` (xi every 10
+#: decisions, 8 warm-start snapshots, 500-decision episodes).
+GRADIENT_ENV: dict[str, Any] = {**ENV_DEFAULTS, "corr_every": 10, "n_snapshots": 8}
 
+
+def _discounted(r: np.ndarray, gamma: float) -> np.ndarray:
+    # G_t = r_t + gamma G_{t+1} along axis 0 (decisions), to the end of the episode.
+    g = np.empty_like(r)
+    acc = np.zeros(r.shape[1:])
+    for t in range(r.shape[0] - 1, -1, -1):
+        acc = r[t] + gamma * acc
+        g[t] = acc
+    return g
+
+
+def _episode(
+    kw: dict[str, Any],
+    seed: int,
+    eps: np.ndarray,
+    base_lam: float | None,
+    shift: tuple[float, float],
+) -> dict[str, np.ndarray]:
+    # One episode: forces base(obs) + eps[t] + b + c (u - 1); per-decision rewards (T, N),
+    # own speeds u (T, N) at decision time, team rewards (T,), s_avg / v0 - 1 at the reset.
+    from baselines import MarginalController, ZeroController
+    from flockenv import flock_v1
+
+    env = flock_v1.parallel_env(**kw)
+    v0 = env.config.v0
+    base = ZeroController() if base_lam is None else MarginalController(base_lam, v0=v0)
+    obs, _ = env.reset_array(seed=int(seed))
+    start = float(env._speed_avg.mean() / env._v0_bar - 1.0)
+    b, c = shift
+    t_n, n = eps.shape
+    rew, speed, team = np.empty((t_n, n)), np.empty((t_n, n)), np.empty(t_n)
+    for t in range(t_n):
+        u = obs[:, 0].astype(np.float64)
+        f = np.asarray(base(obs), dtype=np.float64).reshape(n) + eps[t] + b + c * (u - 1.0)
+        obs, r, term, _, info = env.step_array(f.reshape(n, 1))
+        if term:
+            raise RuntimeError(f"gradient_check: seed {seed}: the flock became unstable")
+        rew[t], speed[t], team[t] = r, u, info["team_reward"]
+    return {"rew": rew, "u": speed, "team": team, "start": np.array(start)}
+
+
+def gradient_check(
+    box: Sequence[int],
+    seeds: Sequence[int],
+    credits: Sequence[str] = ("team", "difference", "impulse"),
+    sigma: float = 1.0e-3,
+    decisions: int = 500,
+    gamma: float = 0.99,
+    fd_bias: float = 2.0e-4,
+    fd_slope: float = 2.0e-3,
+    base_lam: float | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """Score-function gradients of each credit against the team objective's (module docstring).
+
+    Args:
+        box: flock box.
+        seeds: episode seeds (each: two episodes per credit -- with exploration and its
+            baseline without -- and four finite-difference episodes; the exploration
+            draws come from ``default_rng([seed, 7])``).
+        credits: the env's ``credit`` values to check.
+        sigma: exploration standard deviation (force units, length/time^2).
+        decisions: env steps per episode (the training env's ``max_cycles``).
+        gamma: PPO's discount (the estimates are given for ``gamma`` and for 1).
+        fd_bias: finite-difference step of the shared bias ``b`` (force units).
+        fd_slope: finite-difference step of the shared slope ``c`` (force per unit of
+            ``u - 1``).
+        base_lam: the base controller: marginal ``lam`` (``None``: zero force, the
+            untrained policy's mean).
+        env_kwargs: overrides of :data:`GRADIENT_ENV` (e.g. ``{"w_corr": 0.0}``).
+
+    Returns:
+        One row per credit: ``credit, N, episodes``, ``g_bias, g_bias_se, g_slope,
+        g_slope_se`` (``gamma``), ``g_bias_1, g_bias_1_se, g_slope_1, g_slope_1_se``
+        (undiscounted), ``fd_bias, fd_bias_se, fd_slope, fd_slope_se`` (shared by all
+        rows), ``start_drift`` and ``start_drift_se``.
+
+    Raises:
+        ValueError: fewer than 2 seeds, no credits, ``decisions < 2``, or a
+            non-positive ``sigma`` / finite-difference step.
+    """
+    if len(seeds) < 2 or not credits or decisions < 2 or min(sigma, fd_bias, fd_slope) <= 0:
+        raise ValueError(
+            "gradient_check: needs >= 2 seeds, a credit, decisions >= 2 and positive sigma, "
+            f"fd_bias, fd_slope; got {len(seeds)} seeds, credits={list(credits)!r}, "
+            f"decisions={decisions}, sigma={sigma}, fd_bias={fd_bias}, fd_slope={fd_slope}"
+        )
+    kw = {**GRADIENT_ENV, **(env_kwargs or {}), "box": tuple(int(b) for b in box)}
+    kw["max_cycles"] = int(decisions)
+    n_birds = int(np.prod(kw["box"]))
+    est: dict[str, list[list[float]]] = {c: [] for c in credits}
+    fd, start = [], []
+    for seed in seeds:
+        eps = np.random.default_rng([int(seed), 7]).normal(0.0, sigma, (decisions, n_birds))
+        for credit in credits:
+            ep = _episode({**kw, "credit": credit}, seed, eps, base_lam, (0.0, 0.0))
+            # The baseline: the same episode without exploration (same env noise). It
+            # does not depend on eps, so subtracting it leaves the estimates unbiased
+            # and removes what is common to both runs (the snapshot, the env noise).
+            shadow = _episode({**kw, "credit": credit}, seed, 0.0 * eps, base_lam, (0.0, 0.0))
+            row = []
+            for g in (gamma, 1.0):
+                ret = _discounted(ep["rew"], g) - _discounted(shadow["rew"], g)
+                row += [
+                    float(np.mean(eps * ret) / sigma**2),
+                    float(np.mean(eps * (ep["u"] - 1.0) * ret) / sigma**2),
+                ]
+            est[credit].append(row)
+        start.append(float(ep["start"]))
+        team = {"credit": "team"}
+        j = {
+            key: _episode({**kw, **team}, seed, eps, base_lam, shift)["team"].mean()
+            for key, shift in (
+                ("b+", (fd_bias, 0.0)),
+                ("b-", (-fd_bias, 0.0)),
+                ("c+", (0.0, fd_slope)),
+                ("c-", (0.0, -fd_slope)),
+            )
+        }
+        fd.append([(j["b+"] - j["b-"]) / (2 * fd_bias), (j["c+"] - j["c-"]) / (2 * fd_slope)])
+
+    def mse(x: Any) -> tuple[np.ndarray, np.ndarray]:
+        a = np.asarray(x, dtype=np.float64)
+        return a.mean(axis=0), a.std(axis=0, ddof=1) / np.sqrt(a.shape[0])
+
+    fd_m, fd_se = mse(fd)
+    st_m, st_se = mse(start)
+    rows = []
+    for credit in credits:
+        m, se = mse(est[credit])
+        rows.append(
+            {
+                "credit": credit,
+                "N": n_birds,
+                "episodes": len(seeds),
+                "g_bias": float(m[0]),
+                "g_bias_se": float(se[0]),
+                "g_slope": float(m[1]),
+                "g_slope_se": float(se[1]),
+                "g_bias_1": float(m[2]),
+                "g_bias_1_se": float(se[2]),
+                "g_slope_1": float(m[3]),
+                "g_slope_1_se": float(se[3]),
+                "fd_bias": float(fd_m[0]),
+                "fd_bias_se": float(fd_se[0]),
+                "fd_slope": float(fd_m[1]),
+                "fd_slope_se": float(fd_se[1]),
+                "start_drift": float(st_m),
+                "start_drift_se": float(st_se),
+            }
+        )
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.credit_diagnostics [--out DIR] [--only ...]``: the three measurements.
+
+    Each writes its CSV (``kick_response.csv``, ``credit_spread.csv``,
+    ``gradient_check.csv``) for both ``flock_v1`` sizes.
+    """
     p = argparse.ArgumentParser(
         prog="python -m agents.credit_diagnostics", description=__doc__.split("\n")[0]
     )
@@ -195,7 +384,62 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=6, help="paired runs per size")
     p.add_argument("--decisions", type=int, default=300, help="env steps after the kick")
     p.add_argument("--spread-steps", type=int, default=100, help="env steps per spread seed")
+    p.add_argument(
+        "--gradient-seeds",
+        type=int,
+        nargs=2,
+        default=(16, 4),
+        metavar=("N27", "N1024"),
+        help="gradient-check episodes per credit at 3^3 and at 64x4x4",
+    )
+    p.add_argument(
+        "--only",
+        choices=("kick", "spread", "gradient"),
+        nargs="+",
+        default=("kick", "spread", "gradient"),
+        help="the measurements to run",
+    )
     args = p.parse_args(argv)
+    if "kick" in args.only:
+        _kick_csv(args)
+    if "spread" in args.only:
+        _spread_csv(args)
+    if "gradient" in args.only:
+        _gradient_csv(args)
+    return 0
+
+
+def _gradient_csv(args: argparse.Namespace) -> None:
+    from flockenv.paper.reproduce import write_csv
+
+    rows = []
+    for box, seeds in (((3, 3, 3), args.gradient_seeds[0]), ((64, 4, 4), args.gradient_seeds[1])):
+        label = "x".join(str(b) for b in box)
+        for w_corr in (1.0, 0.0):
+            res = gradient_check(box, range(seeds), env_kwargs={"w_corr": w_corr})
+            for r in res:
+                rows.append({"box": label, "w_corr": w_corr, **r})
+                print(
+                    f"{label} w_corr={w_corr:g} {r['credit']}: bias {r['g_bias_1']:+.3g} +- "
+                    f"{r['g_bias_1_se']:.2g} (gamma 1), {r['g_bias']:+.3g} +- "
+                    f"{r['g_bias_se']:.2g} (gamma); slope {r['g_slope_1']:+.3g} +- "
+                    f"{r['g_slope_1_se']:.2g}; team fd: bias {r['fd_bias']:+.3g} +- "
+                    f"{r['fd_bias_se']:.2g}, slope {r['fd_slope']:+.3g} +- {r['fd_slope_se']:.2g}"
+                )
+    header = (
+        "# Score-function (REINFORCE) gradients of each credit's per-bird return w.r.t. a shared "
+        "force bias b and slope c (force = b + c (|v_i|/v0 - 1) + exploration, sigma = 1e-3) "
+        "against the team objective's finite differences fd_*, in flock_v1's PPO training env "
+        "(zero base force, 500-decision episodes from the warm-start snapshots); g_*_1: gamma = "
+        "1, g_*: gamma = 0.99; standard errors over episodes"
+    )
+    path = write_csv(Path(args.out) / "gradient_check.csv", rows, header)
+    print(f"wrote {path}")
+
+
+def _kick_csv(args: argparse.Namespace) -> None:
+    from flockenv.paper.reproduce import write_csv
+
     rows = []
     for box in ((3, 3, 3), (64, 4, 4)):
         res = kick_response(box, range(args.seeds), args.decisions)
@@ -214,6 +458,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     path = write_csv(Path(args.out) / "kick_response.csv", rows, header)
     print(f"wrote {path}")
+
+
+def _spread_csv(args: argparse.Namespace) -> None:
+    from flockenv.paper.reproduce import write_csv
+
     spread = []
     for box in ((3, 3, 3), (64, 4, 4)):
         label = "x".join(str(b) for b in box)
@@ -231,7 +480,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     path = write_csv(Path(args.out) / "credit_spread.csv", spread, header)
     print(f"wrote {path}")
-    return 0
 
 
 if __name__ == "__main__":

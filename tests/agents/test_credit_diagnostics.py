@@ -1,8 +1,10 @@
 """Credit diagnostics (agents.credit_diagnostics): kick response and credit spread."""
 
+import math
+
 import pytest
 
-from agents.credit_diagnostics import credit_spread, kick_response
+from agents.credit_diagnostics import credit_spread, gradient_check, kick_response
 
 
 def test_a_kick_leaves_the_bird_but_stays_in_the_group():
@@ -41,3 +43,77 @@ def test_credit_spread_difference_vs_impulse():
 def test_credit_spread_rejects_team_credit():
     with pytest.raises(ValueError, match="credit_spread"):
         credit_spread((3, 3, 3), seeds=[0], credit="team")
+
+
+def test_discounted_returns_match_the_definition():
+    import numpy as np
+
+    from agents.credit_diagnostics import _discounted
+
+    r = np.random.default_rng(0).normal(size=(7, 3))
+    for gamma in (1.0, 0.9):
+        want = np.array(
+            [
+                [sum(gamma**k * r[t + k, i] for k in range(7 - t)) for i in range(3)]
+                for t in range(7)
+            ]
+        )
+        assert np.allclose(_discounted(r, gamma), want, rtol=1e-13, atol=1e-13)
+
+
+def test_finite_difference_of_the_drift_term_is_the_uniform_mode_response():
+    # Drift term only (w_corr = 0), power 1, snapshots faster than v0 that stay faster for
+    # 2 time units: J(b) = -w mean_t (s_avg,t - v0)/v0, and a shared force b along every
+    # v_hat raises every speed by b per unit time (exactly so for a polarised flock:
+    # alignment conserves sum_j v_j), so dJ/db = -(w/v0) mean_t EMA_t(t_elapsed).
+    from agents.credit_diagnostics import GRADIENT_ENV, gradient_check
+    from flockenv import flock_v1
+
+    rows = gradient_check(
+        (3, 3, 3), [0, 1], credits=("team",), decisions=20, env_kwargs={"w_corr": 0.0}
+    )
+    (row,) = rows
+    assert row["start_drift"] > 0.1  # both snapshots start >= 12 % fast
+    env = flock_v1.parallel_env(**{**GRADIENT_ENV, "box": (3, 3, 3), "w_corr": 0.0})
+    c = env.config
+    h, ema, total = c.substeps * c.dt, 0.0, 0.0
+    for t in range(20):
+        ema += env._avg_rate * ((t + 1) * h - ema)
+        total += ema
+    want = -c.w_drift / c.v0 * total / 20
+    # Misalignment (1 - Phi ~ 1-2 % here) makes the response slightly sub-linear.
+    assert row["fd_bias"] == pytest.approx(want, rel=0.03)
+    # Stiffer (c < 0: restoring) is better for a flock that is too fast.
+    assert row["fd_slope"] < 0
+
+
+def test_impulse_credit_gradient_points_where_the_team_gradient_points():
+    # Impulse credit is factored to first order: its score-function estimate of the
+    # shared-bias gradient (gamma = 1) estimates the team finite difference itself.
+    rows = gradient_check(
+        (3, 3, 3),
+        [0, 1, 2, 3],
+        credits=("impulse",),
+        decisions=60,
+        env_kwargs={"w_corr": 0.0},
+    )
+    (row,) = rows
+    assert row["fd_bias"] < 0  # these snapshots are fast: slowing down is better
+    err = math.hypot(row["g_bias_1_se"], row["fd_bias_se"])
+    assert abs(row["g_bias_1"] - row["fd_bias"]) < 4 * err
+    assert row["g_bias_1"] < 0 and abs(row["g_bias_1"]) > 2 * row["g_bias_1_se"]
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(seeds=[0]),
+        dict(seeds=[0, 1], credits=()),
+        dict(seeds=[0, 1], decisions=1),
+        dict(seeds=[0, 1], sigma=0.0),
+        dict(seeds=[0, 1], fd_bias=-1.0),
+    ],
+)
+def test_gradient_check_rejects_bad_arguments(kw):
+    with pytest.raises(ValueError, match="gradient_check"):
+        gradient_check((3, 3, 3), **kw)
