@@ -23,10 +23,18 @@ action -- exactly, since their inputs are zero whatever their values (tested); t
 same holds for the critic's value. The
 layer sizes are unchanged (a column of zeros just carries no information), so the
 policy is saved and loaded by SB3 like any other (``PPO.load`` imports this class).
+
+Optionally both extractors standardise the observation with fixed per-column constants
+(``obs_center``, ``obs_scale``; the trainer's ``obs_norm: snapshots`` takes them from the
+training flocks' warm-start states, :func:`snapshot_standardisation`). The speed column
+varies by ~0.1 around 1 and the neighbour count by ~1 around 7: raw, a restoring force of
+the paper's size needs a slope of ~10 action units per unit of ``|v|/v0`` from weights
+initialised for O(1) inputs, while the constant columns dominate the first layer.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -37,18 +45,60 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 
 class MaskedFlatten(BaseFeaturesExtractor):
-    """Flatten, then multiply by a fixed 0/1 mask (a buffer, not a parameter)."""
+    """Flatten, optionally standardise, then multiply by a fixed 0/1 mask (buffers).
 
-    def __init__(self, observation_space: spaces.Box, mask: Sequence[float]) -> None:
+    With ``center`` and ``scale`` (one per column) the output is
+    ``(flatten(obs) - center) / scale * mask``: fixed constants, not running statistics,
+    so the saved policy maps raw observations to forces by itself. Without them it is
+    ``flatten(obs) * mask`` (and the module has no such buffers: older saved policies
+    load unchanged).
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        mask: Sequence[float],
+        center: Sequence[float] | None = None,
+        scale: Sequence[float] | None = None,
+    ) -> None:
         k = int(spaces.utils.flatdim(observation_space))
         if len(mask) != k:
             raise ValueError(f"actor_mask: expected {k} entries (one per column), got {len(mask)}")
         super().__init__(observation_space, k)
         self.register_buffer("mask", torch.as_tensor([float(m) for m in mask]))
+        self.standardise = center is not None or scale is not None
+        if self.standardise:
+            center, scale = check_standardisation(center, scale, k)
+            self.register_buffer("center", torch.as_tensor(center, dtype=torch.float32))
+            self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """``flatten(obs) * mask``."""
-        return torch.flatten(observations, start_dim=1) * self.mask
+        """``(flatten(obs) - center) / scale * mask`` (without standardisation: ``* mask``)."""
+        x = torch.flatten(observations, start_dim=1)
+        if self.standardise:
+            x = (x - self.center) / self.scale
+        return x * self.mask
+
+
+def check_standardisation(
+    center: Sequence[float] | None, scale: Sequence[float] | None, k: int
+) -> tuple[list[float], list[float]]:
+    """``center`` and ``scale`` as lists of ``k`` finite numbers (``scale > 0``).
+
+    Raises:
+        ValueError: one is missing, has the wrong length, or a bad value (naming it).
+    """
+    if center is None or scale is None:
+        raise ValueError("obs_center and obs_scale: give both or neither")
+    c, s = [float(v) for v in center], [float(v) for v in scale]
+    for name, vals in (("obs_center", c), ("obs_scale", s)):
+        if len(vals) != k:
+            raise ValueError(f"{name}: expected {k} entries (one per column), got {len(vals)}")
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"{name}: {vals}: every entry must be finite")
+    if not all(v > 0 for v in s):
+        raise ValueError(f"obs_scale: {s}: every entry must be > 0")
+    return c, s
 
 
 class MaskedActorPolicy(ActorCriticPolicy):
@@ -57,6 +107,8 @@ class MaskedActorPolicy(ActorCriticPolicy):
     Args:
         actor_mask: one 0/1 per observation column (1: the actor sees it); default all.
         critic_mask: the same for the critic; default all.
+        obs_center, obs_scale: optional per-column constants; both networks then see
+            ``(obs - obs_center) / obs_scale`` (before the masks; :class:`MaskedFlatten`).
         *args, **kwargs: as ``ActorCriticPolicy`` (``share_features_extractor`` is
             forced to ``False``).
     """
@@ -66,6 +118,8 @@ class MaskedActorPolicy(ActorCriticPolicy):
         *args: Any,
         actor_mask: Sequence[float] | None = None,
         critic_mask: Sequence[float] | None = None,
+        obs_center: Sequence[float] | None = None,
+        obs_scale: Sequence[float] | None = None,
         **kwargs: Any,
     ):
         kwargs["share_features_extractor"] = False
@@ -73,18 +127,50 @@ class MaskedActorPolicy(ActorCriticPolicy):
         k = int(spaces.utils.flatdim(self.observation_space))
         self.actor_mask = [1.0] * k if actor_mask is None else [float(m) for m in actor_mask]
         self.critic_mask = [1.0] * k if critic_mask is None else [float(m) for m in critic_mask]
+        self.obs_center = None if obs_center is None else [float(v) for v in obs_center]
+        self.obs_scale = None if obs_scale is None else [float(v) for v in obs_scale]
         # The flatten extractors have no parameters: swapping them after the
         # optimizer was built leaves the optimizer's parameter list intact.
-        self.pi_features_extractor = MaskedFlatten(self.observation_space, self.actor_mask)
-        self.vf_features_extractor = MaskedFlatten(self.observation_space, self.critic_mask)
+        norm = (self.obs_center, self.obs_scale)
+        self.pi_features_extractor = MaskedFlatten(self.observation_space, self.actor_mask, *norm)
+        self.vf_features_extractor = MaskedFlatten(self.observation_space, self.critic_mask, *norm)
         self.features_extractor = self.pi_features_extractor
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["actor_mask"] = self.actor_mask
         data["critic_mask"] = self.critic_mask
+        if self.obs_center is not None:
+            data["obs_center"] = self.obs_center
+            data["obs_scale"] = self.obs_scale
         data.pop("share_features_extractor", None)
         return data
+
+
+def snapshot_standardisation(
+    observations: Sequence[Any], floor: float = 1e-6
+) -> tuple[list[float], list[float]]:
+    """Per-column ``center`` (median) and ``scale`` of pooled observation rows.
+
+    ``scale`` is half the 16--84 % quantile range (the standard deviation of a Gaussian,
+    robust to the clipped tails), or the standard deviation where that range is 0 (an
+    integer column with one dominant value); a column that does not vary at all
+    (``ref_speed`` = 1) gets scale 1, so it passes shifted to 0.
+
+    Args:
+        observations: arrays ``(n_b, k)`` (e.g. the reset observations of each training
+            flock over several seeds).
+        floor: scales below this count as "does not vary".
+    """
+    import numpy as np
+
+    rows = np.concatenate([np.asarray(o, dtype=np.float64) for o in observations])
+    center = np.median(rows, axis=0)
+    q16, q84 = np.quantile(rows, [0.16, 0.84], axis=0)
+    scale = 0.5 * (q84 - q16)
+    scale = np.where(scale > floor, scale, rows.std(axis=0))
+    scale = np.where(scale > floor, scale, 1.0)
+    return center.tolist(), scale.tolist()
 
 
 def actor_mask(features: Sequence[str], actor_features: Sequence[str] | None) -> list[float]:

@@ -83,6 +83,10 @@ POLICY_KWARGS_SPECS: dict[str, tuple[str, str]] = {
     "optimizer_kwargs": ("mapping?", ""),
 }
 #: PPO arguments the trainer sets itself.
+#: ``obs_norm`` values: ``"none"`` (raw observations) or ``"snapshots"`` (fixed per-column
+#: standardisation from the training flocks' warm-start states, :mod:`agents.ctde`).
+OBS_NORM = ("none", "snapshots")
+
 PPO_RESERVED = {
     "policy",
     "env",
@@ -268,6 +272,7 @@ class TrainConfig:
     actor_features: tuple | None = None
     critic_features: tuple | None = None
     action_scale: float = 1.0
+    obs_norm: str = "none"
     torch_threads: int = 1
     numba_threads: int = 1
     checkpoint_every: float = 2.0e6
@@ -280,6 +285,12 @@ class TrainConfig:
             raise ConfigError(f"checkpoint_every={self.checkpoint_every}: must be >= 1")
         if not (math.isfinite(float(self.action_scale)) and float(self.action_scale) > 0):
             raise ConfigError(f"action_scale={self.action_scale}: must be a finite number > 0")
+        if self.obs_norm not in OBS_NORM:
+            raise ConfigError(
+                f"obs_norm={self.obs_norm!r}: must be one of {list(OBS_NORM)} ('snapshots': "
+                "standardise the policy's inputs with constants from the training flocks' "
+                "warm-start states)"
+            )
         if int(self.numba_threads) < 1:
             raise ConfigError(f"numba_threads={self.numba_threads}: must be >= 1")
         if int(self.torch_threads) < 1:
@@ -362,6 +373,8 @@ class TrainConfig:
         d["sizes"] = [list(s) if isinstance(s, tuple) else s for s in self.sizes]
         if d["task"] == "flock_v0":
             del d["task"]  # the default: older runs' run.json stay equal
+        if d["obs_norm"] == "none":
+            del d["obs_norm"]  # likewise
         for key in ("actor_features", "critic_features"):
             if getattr(self, key) is not None:
                 d[key] = list(getattr(self, key))

@@ -25,6 +25,9 @@ Config (YAML, rl-zoo style; every key below, unknown keys raise
                              # agents.ctde.MaskedActorPolicy), e.g. all but the global ones
     critic_features: null    # optional: the columns the critic sees (default all), e.g.
                              # only the global [mean_speed, polarization]
+    obs_norm: none           # "snapshots": both networks see (obs - center) / scale, fixed
+                             # per-column constants from the training flocks' warm-start
+                             # states (saved in the policy and in run.json)
     torch_threads: 1         # 2 threads collapse PPO throughput on this 2-core machine
     numba_threads: 1         # physics threads: flocks of N <= 512 gain nothing from 2, and
                              # 2 threads on a core shared with another job stall (measured:
@@ -90,6 +93,16 @@ constant force bias of ``0.01`` moves the group speed by ``0.5 v0`` in one
 ``exp(log_std_init) = 0.5`` (force std 0.01: velocity kicks of ``1e-3`` per env
 step, far below the thermal ``sqrt(2 T 0.1) = 0.045``). :func:`agents.policies.load_ppo`
 applies the scale saved in ``run.json``.
+
+**Observation standardisation** (``obs_norm: snapshots``). The policy's inputs are
+raw by default: the speed column sits at ~1 with a spread of ~0.1, the neighbour
+count at ~7. ``snapshots`` makes both networks see ``(obs - center) / scale`` with
+constants fixed before training (:func:`observation_standardisation`: median and
+robust spread of the reset observations of every training flock for 8 seeds), stored
+as buffers of :class:`agents.ctde.MaskedActorPolicy`, so the saved model maps raw
+observations to actions by itself and every loader (analysis, frontier) works
+unchanged. Fixed constants rather than SB3's running ``VecNormalize``: the policy
+stays one file and one function of the observation.
 """
 
 from __future__ import annotations
@@ -231,6 +244,29 @@ def _clear_run(out: Path) -> None:
     shutil.rmtree(out / "tb", ignore_errors=True)
 
 
+#: Reset seeds whose observations set ``obs_norm: snapshots``'s constants.
+STANDARDISATION_SEEDS = tuple(range(8))
+
+
+def observation_standardisation(cfg: TrainConfig) -> tuple[list[float], list[float]]:
+    """``obs_norm: snapshots``: per-column center and scale of the training observations.
+
+    The observation rows of every training flock after ``reset_array`` with each of
+    :data:`STANDARDISATION_SEEDS` (the warm-start snapshots the episodes start from),
+    pooled as PPO's batch pools them (one row per bird), through
+    :func:`agents.ctde.snapshot_standardisation`. Deterministic for a config.
+    """
+    from agents.ctde import snapshot_standardisation
+    from flockenv.env.flock import FlockParallelEnv
+
+    rows = []
+    for env_cfg in cfg.env_configs():
+        env = FlockParallelEnv(env_cfg)
+        for seed in STANDARDISATION_SEEDS:
+            rows.append(env.reset_array(seed=seed)[0])
+    return snapshot_standardisation(rows)
+
+
 def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     """The env arguments shared by the training flocks (all but the geometry)."""
     env = cfg.env_configs()[0].to_dict()
@@ -302,14 +338,17 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     else:
         kwargs = cfg.ppo_kwargs
         policy: Any = "MlpPolicy"
-        if cfg.actor_features is not None or cfg.critic_features is not None:
+        masked = cfg.actor_features is not None or cfg.critic_features is not None
+        if masked or cfg.obs_norm != "none":
             from agents.ctde import MaskedActorPolicy, actor_mask, column_mask
 
             policy = MaskedActorPolicy
             feats = cfg.env_configs()[0].features
-            masks = {"actor_mask": actor_mask(feats, cfg.actor_features)}
+            masks: dict[str, Any] = {"actor_mask": actor_mask(feats, cfg.actor_features)}
             if cfg.critic_features is not None:
                 masks["critic_mask"] = column_mask(feats, cfg.critic_features, "critic_features")
+            if cfg.obs_norm == "snapshots":
+                masks["obs_center"], masks["obs_scale"] = observation_standardisation(cfg)
             kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], **masks}
         model = PPO(
             policy,
@@ -338,6 +377,10 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
             "critic_features": meta_cfg.get("critic_features"),
             "action_scale": float(cfg.action_scale),
         }
+        pk = getattr(model.policy, "obs_center", None)
+        if pk is not None:
+            meta["obs_center"] = pk
+            meta["obs_scale"] = model.policy.obs_scale
         write_atomic(run_json, json.dumps(meta, indent=2) + "\n")
 
     write_meta(model.num_timesteps)

@@ -95,3 +95,79 @@ def test_mask_length_is_checked():
 
     with pytest.raises(ValueError, match="4 entries"):
         MaskedFlatten(box, [1, 1])
+
+
+def test_standardised_inputs_are_the_raw_policy_on_shifted_scaled_observations(tmp_path):
+    # (obs - c) / s through the policy equals the unstandardised policy (same weights)
+    # on the transformed observations; the constants survive save/load, masks still mask.
+    from agents.ctde import MaskedFlatten
+
+    center = [1.0, 1.0, 1.0, 0.0, 0.9, 0.5]
+    scale = [0.1, 1.0, 0.2, 0.05, 0.1, 0.3]
+    venv = FlockVecEnv([{"L": 3, "max_cycles": 5, "features": FEATURES, "a_max": 0.5}], seed=0)
+    mask = actor_mask(FEATURES, ["nbr_speed", "alignment"])
+    kw = {"actor_mask": mask, "net_arch": [16], "obs_center": center, "obs_scale": scale}
+    model = PPO(
+        MaskedActorPolicy,
+        venv,
+        n_steps=8,
+        batch_size=54,
+        n_epochs=1,
+        seed=0,
+        device="cpu",
+        policy_kwargs=kw,
+    )
+    model.learn(216)
+    obs = np.random.default_rng(2).uniform(0.5, 1.5, size=(8, 6)).astype(np.float32)
+    x = torch.as_tensor(obs)
+    ext = model.policy.pi_features_extractor
+    assert isinstance(ext, MaskedFlatten) and ext.standardise
+    want = (x - torch.tensor(center)) / torch.tensor(scale) * torch.tensor(mask)
+    torch.testing.assert_close(ext(x), want, rtol=0, atol=0)
+    other = obs.copy()
+    other[:, 4:] = 0.3  # masked for the actor
+    a1 = model.predict(obs, deterministic=True)[0]
+    np.testing.assert_array_equal(model.predict(other, deterministic=True)[0], a1)
+    model.save(tmp_path / "m.zip")
+    loaded = PPO.load(tmp_path / "m.zip", device="cpu")
+    assert loaded.policy.obs_center == center and loaded.policy.obs_scale == scale
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], a1)
+
+
+def test_unstandardised_extractor_has_no_constants_so_old_models_load():
+    from agents.ctde import MaskedFlatten
+
+    box = spaces.Box(0, 2, (3,), np.float32)
+    ext = MaskedFlatten(box, [1, 0, 1])
+    assert set(dict(ext.named_buffers())) == {"mask"}
+    x = torch.tensor([[0.5, 1.5, 1.25]])
+    torch.testing.assert_close(ext(x), torch.tensor([[0.5, 0.0, 1.25]]), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize(
+    "center, scale, match",
+    [
+        ([0, 0, 0], None, "both or neither"),
+        ([0, 0], [1, 1, 1], "obs_center: expected 3"),
+        ([0, 0, 0], [1, 0, 1], "obs_scale.*> 0"),
+        ([0, float("nan"), 0], [1, 1, 1], "obs_center.*finite"),
+    ],
+)
+def test_bad_standardisation_names_the_field(center, scale, match):
+    from agents.ctde import MaskedFlatten
+
+    with pytest.raises(ValueError, match=match):
+        MaskedFlatten(spaces.Box(0, 1, (3,), np.float32), [1, 1, 1], center, scale)
+
+
+def test_snapshot_standardisation_uses_median_and_robust_spread():
+    from agents.ctde import snapshot_standardisation
+
+    rng = np.random.default_rng(0)
+    a = np.column_stack([rng.normal(1.0, 0.1, 20000), np.ones(20000), rng.integers(7, 8, 20000)])
+    a[:10, 2] = 9.0  # an integer column with one dominant value: std fallback
+    center, scale = snapshot_standardisation([a[:5000], a[5000:]])
+    assert center[0] == pytest.approx(1.0, abs=3e-3)
+    assert scale[0] == pytest.approx(0.1, rel=0.03)  # Gaussian: half the 16-84 % range = sd
+    assert center[1] == 1.0 and scale[1] == 1.0  # constant column: passes shifted to 0
+    assert scale[2] == pytest.approx(a[:, 2].std())

@@ -266,3 +266,35 @@ def test_resumed_run_appends_to_the_same_tensorboard_folder(tmp_path):
     assert _scalars(tb)["train/loss"] == [630, 1260]
     train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False, resume=False)
     assert len(list(tb.iterdir())) == 1 and _scalars(tb)["train/loss"] == [630]
+
+
+def test_obs_norm_snapshots_standardises_with_constants_from_the_reset_states(tmp_path):
+    warm = [
+        "env.warm_start=marginal",
+        "env.warm_start_lam=0.1",
+        "env.warm_start_time=2.0",
+        "env.n_snapshots=2",
+        f"env.snapshot_dir={tmp_path / 'snaps'}",
+    ]
+    cfg = _cfg(tmp_path, "norm", ["obs_norm=snapshots", *warm])
+    center, scale = train_ppo.observation_standardisation(cfg)
+    assert center == train_ppo.observation_standardisation(cfg)[0]  # deterministic
+    path = train_ppo.train(cfg, progress=False)
+    meta = json.loads((path.parent / "run.json").read_text())
+    assert meta["config"]["obs_norm"] == "snapshots"
+    assert meta["obs_center"] == center and meta["obs_scale"] == scale
+    from stable_baselines3 import PPO
+
+    model = PPO.load(path, device="cpu")
+    assert model.policy.obs_center == center and model.policy.pi_features_extractor.standardise
+    # speed / v0 of thermalised birds: centred near 1 with a spread well below 1.
+    assert center[0] == pytest.approx(1.0, abs=0.2) and 0 < scale[0] < 0.5
+    assert center[1] == 1.0 and scale[1] == 1.0  # ref_speed: constant
+    pol = load_policy(path.parent)  # the analysis loader needs nothing new
+    obs = np.tile(np.array([[1.0, 1.0, 1.0, 0.0, 1.0, 7.0]], dtype=np.float32), (2, 1))
+    assert pol(obs).shape == (2, 1)
+    # The default stays out of run.json, so older runs resume.
+    plain = _cfg(tmp_path, "plain")
+    assert "obs_norm" not in plain.to_dict()
+    with pytest.raises(ConfigError, match="obs_norm"):
+        _cfg(tmp_path, "bad", ["obs_norm=running"])
