@@ -388,9 +388,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--gradient-seeds",
         type=int,
         nargs=2,
-        default=(16, 4),
+        default=(16, 6),
         metavar=("N27", "N1024"),
         help="gradient-check episodes per credit at 3^3 and at 64x4x4",
+    )
+    p.add_argument(
+        "--gradient-credits",
+        nargs="+",
+        default=("team", "difference", "impulse"),
+        help="credits of the gradient check",
+    )
+    p.add_argument(
+        "--gradient-w-corr",
+        type=float,
+        nargs="+",
+        default=(1.0, 0.0),
+        help="w_corr values of the gradient check (1: the task, 0: its drift term alone)",
     )
     p.add_argument(
         "--only",
@@ -415,8 +428,10 @@ def _gradient_csv(args: argparse.Namespace) -> None:
     rows = []
     for box, seeds in (((3, 3, 3), args.gradient_seeds[0]), ((64, 4, 4), args.gradient_seeds[1])):
         label = "x".join(str(b) for b in box)
-        for w_corr in (1.0, 0.0):
-            res = gradient_check(box, range(seeds), env_kwargs={"w_corr": w_corr})
+        for w_corr in args.gradient_w_corr:
+            res = gradient_check(
+                box, range(seeds), credits=args.gradient_credits, env_kwargs={"w_corr": w_corr}
+            )
             for r in res:
                 rows.append({"box": label, "w_corr": w_corr, **r})
                 print(
