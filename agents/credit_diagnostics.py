@@ -347,27 +347,15 @@ def gradient_check(
     rows = []
     for credit in credits:
         m, se = mse(est[credit])
-        rows.append(
-            {
-                "credit": credit,
-                "N": n_birds,
-                "episodes": len(seeds),
-                "g_bias": float(m[0]),
-                "g_bias_se": float(se[0]),
-                "g_slope": float(m[1]),
-                "g_slope_se": float(se[1]),
-                "g_bias_1": float(m[2]),
-                "g_bias_1_se": float(se[2]),
-                "g_slope_1": float(m[3]),
-                "g_slope_1_se": float(se[3]),
-                "fd_bias": float(fd_m[0]),
-                "fd_bias_se": float(fd_se[0]),
-                "fd_slope": float(fd_m[1]),
-                "fd_slope_se": float(fd_se[1]),
-                "start_drift": float(st_m),
-                "start_drift_se": float(st_se),
-            }
-        )
+        row: dict[str, Any] = {"credit": credit, "N": n_birds, "episodes": len(seeds)}
+        pairs = [
+            (k, m, se, j) for j, k in enumerate(("g_bias", "g_slope", "g_bias_1", "g_slope_1"))
+        ]
+        pairs += [(k, fd_m, fd_se, j) for j, k in enumerate(("fd_bias", "fd_slope"))]
+        for key, mean, err, j in pairs:
+            row[key], row[f"{key}_se"] = float(mean[j]), float(err[j])
+        row["start_drift"], row["start_drift_se"] = float(st_m), float(st_se)
+        rows.append(row)
     return rows
 
 

@@ -49,7 +49,7 @@ def test_global_critic_ignores_local_columns():
     )
 
 
-def _model(tmp_path=None):
+def _model(**policy_kwargs):
     venv = FlockVecEnv([{"L": 3, "max_cycles": 5, "features": FEATURES, "a_max": 0.5}], seed=0)
     mask = actor_mask(FEATURES, ["nbr_speed", "alignment"])
     return PPO(
@@ -60,7 +60,7 @@ def _model(tmp_path=None):
         n_epochs=1,
         seed=0,
         device="cpu",
-        policy_kwargs={"actor_mask": mask, "net_arch": [16]},
+        policy_kwargs={"actor_mask": mask, "net_arch": [16], **policy_kwargs},
     )
 
 
@@ -104,19 +104,8 @@ def test_standardised_inputs_are_the_raw_policy_on_shifted_scaled_observations(t
 
     center = [1.0, 1.0, 1.0, 0.0, 0.9, 0.5]
     scale = [0.1, 1.0, 0.2, 0.05, 0.1, 0.3]
-    venv = FlockVecEnv([{"L": 3, "max_cycles": 5, "features": FEATURES, "a_max": 0.5}], seed=0)
     mask = actor_mask(FEATURES, ["nbr_speed", "alignment"])
-    kw = {"actor_mask": mask, "net_arch": [16], "obs_center": center, "obs_scale": scale}
-    model = PPO(
-        MaskedActorPolicy,
-        venv,
-        n_steps=8,
-        batch_size=54,
-        n_epochs=1,
-        seed=0,
-        device="cpu",
-        policy_kwargs=kw,
-    )
+    model = _model(obs_center=center, obs_scale=scale)
     model.learn(216)
     obs = np.random.default_rng(2).uniform(0.5, 1.5, size=(8, 6)).astype(np.float32)
     x = torch.as_tensor(obs)
