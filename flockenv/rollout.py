@@ -88,9 +88,13 @@ class _XiTracker:
         self.in_force = float(in_force)
 
     def add(self, info: Mapping[str, Any]) -> None:
-        if info["xi_age"] == 0:  # xi was refreshed on this step
-            self.values.append(info["xi_over_L"])
-        self.in_force = float(info["xi_over_L"])
+        self.record(info["xi_over_L"], info["xi_age"] == 0)
+
+    def record(self, xi_over_l: float, refreshed: bool) -> None:
+        """One step's ``xi / L`` (``refreshed``: xi was recomputed on this step)."""
+        if refreshed:
+            self.values.append(xi_over_l)
+        self.in_force = float(xi_over_l)
 
     def mean(self, fallback: float) -> float:
         return float(np.mean(self.values)) if self.values else float(fallback)
@@ -159,12 +163,21 @@ class HalfMeans(Accumulator):
         self.xi = [_XiTracker(info["xi_over_L"]), None]
 
     def step(self, k: int, obs: np.ndarray, reward: np.ndarray, info: Mapping[str, Any]) -> None:  # noqa: D102
+        h = self.step_xi(k, info["xi_over_L"], info["xi_age"] == 0)
+        self.s[h] += info["s_over_v0"]
+        self.n[h] += 1
+
+    def step_xi(self, k: int, xi_over_l: float, refreshed: bool) -> int:
+        """The ``xi`` part of step ``k`` (the second half opens with the value in force).
+
+        Returns:
+            The half (0 or 1) that step ``k`` belongs to.
+        """
         h = int(k >= self.half)
         if h and self.xi[1] is None:
             self.xi[1] = _XiTracker(self.xi[0].in_force)
-        self.s[h] += info["s_over_v0"]
-        self.n[h] += 1
-        self.xi[h].add(info)
+        self.xi[h].record(xi_over_l, refreshed)
+        return h
 
     def result(self) -> dict[str, Any]:  # noqa: D102
         first = self.xi[0]
@@ -395,21 +408,11 @@ def run_episodes_batched(
     ep_xi_in_force = np.zeros(n_envs)
     owned = np.zeros(n_envs, dtype=bool)  # flock b's EpisodeMeans is behind the arrays
     # HalfMeans of every flock (served or not): its two s sums live in these arrays
-    # (the same additions as HalfMeans.step); its xi trackers stay objects, touched
-    # only on refreshes and at the half-way step.
+    # (the same additions as HalfMeans.step); its xi part is HalfMeans.step_xi, called
+    # only on refreshes, at the half-way step and at the end.
     half_at = np.array([h.half for h in half_of], dtype=np.int64)
     half_s = np.zeros((n_envs, 2))
     half_n = np.zeros((n_envs, 2), dtype=np.int64)
-
-    def half_step(b: int, k: int, xi_over_l: float, refreshed: bool) -> None:
-        # HalfMeans.step's xi part for flock b at step k (its s part is in the arrays).
-        hm = half_of[b]
-        h = int(k >= hm.half)
-        if h and hm.xi[1] is None:
-            hm.xi[1] = _XiTracker(hm.xi[0].in_force)
-        if refreshed:
-            hm.xi[h].values.append(float(xi_over_l))
-        hm.xi[h].in_force = float(xi_over_l)
 
     def pull(b: int) -> None:
         acc = means[b]
@@ -473,7 +476,8 @@ def run_episodes_batched(
                         k_b = int(ep_steps[b])
                         if k_b == half_at[b]:  # the first half's last value in force
                             half_of[b].xi[0].in_force = float(ep_xi_in_force[b])
-                        half_step(b, k_b, cols["xi_over_L"][b], bool(cols["xi_age"][b] == 0))
+                        xi_b = float(cols["xi_over_L"][b])
+                        half_of[b].step_xi(k_b, xi_b, bool(cols["xi_age"][b] == 0))
                 ep_steps[fl] += 1
                 ep_reward[fl] += res.reward_mean[fl]
                 for j, key in enumerate(STEP_MEAN_KEYS):
@@ -489,16 +493,17 @@ def run_episodes_batched(
                     if res.terminated[b] or res.truncated[b]:
                         ended.append((b, bool(res.terminated[b]), bool(res.truncated[b])))
                         if halves:  # the open half's value in force at the end
-                            half_step(b, int(ep_steps[b]) - 1, ep_xi_in_force[b], False)
+                            k_end = int(ep_steps[b]) - 1
+                            half_of[b].step_xi(k_end, float(ep_xi_in_force[b]), False)
             for b in sorted(set(live) - set(served)):
                 # Not served by the bookkeeping: the env's own step on its view.
                 acc = push(b)
                 o, r, term, trunc, info = envs[b].step_array(actions[b])
                 if halves:
-                    h = int(acc.steps >= half_at[b])
+                    xi_b = float(info["xi_over_L"])
+                    h = half_of[b].step_xi(acc.steps, xi_b, info["xi_age"] == 0)
                     half_s[b, h] += info["s_over_v0"]
                     half_n[b, h] += 1
-                    half_step(b, acc.steps, info["xi_over_L"], info["xi_age"] == 0)
                 acc.step(acc.steps, o, r, info)
                 book.sync(b)
                 obs_of[b] = o
