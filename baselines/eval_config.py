@@ -27,6 +27,7 @@ from flockenv.config import (
     dataclass_from_dict,
     load_yaml_mapping,
 )
+from flockenv.env.batch import BATCH_MAX_N
 from flockenv.env.config import FlockEnvConfig, with_task
 
 #: The default evaluation (``flockenv evaluate`` without a config).
@@ -143,7 +144,8 @@ class EvalConfig:
             0.41x the wall time per episode of one at a time; at ``N = 1024`` a batch of
             4 costs 1.09x).
         batch_max_n: sizes with more birds than this run one episode at a time
-            whatever ``batch`` says.
+            whatever ``batch`` says (default :data:`flockenv.env.batch.BATCH_MAX_N`, the
+            bound the other batched paths use).
         output: output folder (``--out`` on the command line overrides it).
         cache_dir: snapshot cache (default: the env's default cache).
         reference: label of the controller checked against every linear one.
@@ -159,7 +161,7 @@ class EvalConfig:
     workers: int = 2
     threads_per_worker: int = 1
     batch: int = 1
-    batch_max_n: int = 256
+    batch_max_n: int = BATCH_MAX_N
     output: str = "runs/eval/baselines"
     cache_dir: str | None = None
     reference: str = "marginal"
