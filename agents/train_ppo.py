@@ -259,11 +259,16 @@ def observation_standardisation(cfg: TrainConfig) -> tuple[list[float], list[flo
     from agents.ctde import snapshot_standardisation
     from flockenv.env.flock import FlockParallelEnv
 
+    # Identical flocks (e.g. 38 of 27 birds) reset to identical observations: compute
+    # each distinct config's rows once and pool them once per flock.
+    by_config: dict[str, list[Any]] = {}
     rows = []
     for env_cfg in cfg.env_configs():
-        env = FlockParallelEnv(env_cfg)
-        for seed in STANDARDISATION_SEEDS:
-            rows.append(env.reset_array(seed=seed)[0])
+        key = json.dumps(env_cfg.to_dict(), sort_keys=True, default=str)
+        if key not in by_config:
+            env = FlockParallelEnv(env_cfg)
+            by_config[key] = [env.reset_array(seed=seed)[0] for seed in STANDARDISATION_SEEDS]
+        rows += by_config[key]
     return snapshot_standardisation(rows)
 
 
