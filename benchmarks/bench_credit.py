@@ -10,6 +10,9 @@ wall times, milliseconds):
 * ``step``: one env step without a refresh (physics + observation + rewards; the
   difference step adds the per-step drift credit).
 * the same refresh on one numba thread (the ``prange`` of the pair pass vs serial).
+* a second table for RL-sized flocks (N = 27, 64, 125): one refresh with the exact pair
+  kernels' single-threaded compilations (``correlation.SERIAL_MAX_N``, the default)
+  against the threaded ones, interleaved medians, for both credits.
 
 Usage::
 
@@ -86,6 +89,58 @@ def main() -> None:
             f"{s_team * ms:>10.3f} {s_diff * ms:>10.3f}"
         )
     print("(ms, best of repeats; xi: one refresh; step: one env step without a refresh)")
+    small_flocks(reps=5 if args.quick else 15)
+
+
+def _median_interleaved(variants: dict, reps: int, calls: int) -> dict:
+    times: dict = {k: [] for k in variants}
+    for _ in range(reps):
+        for name, fn in variants.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            times[name].append((time.perf_counter() - t0) / calls)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def small_flocks(reps: int) -> None:
+    """The xi refresh of RL-sized flocks: the serial pair kernels against the threaded ones.
+
+    Flocks up to ``correlation.SERIAL_MAX_N`` birds run the single-threaded
+    compilations of the exact pair kernels (same bits); the baseline is the same
+    refresh with the threshold set to 0 (every flock threaded), interleaved in one run.
+    """
+    import flockenv.observables.correlation as corr_mod
+    import flockenv.observables.leave_one_out as loo_mod
+
+    limit = corr_mod.SERIAL_MAX_N
+
+    def with_limit(fn, value):
+        def go():
+            corr_mod.SERIAL_MAX_N = loo_mod.SERIAL_MAX_N = value
+            try:
+                fn()
+            finally:
+                corr_mod.SERIAL_MAX_N = loo_mod.SERIAL_MAX_N = limit
+
+        return go
+
+    print(f"\nsmall flocks: one xi refresh (us, median of {reps} interleaved), serial kernels")
+    print(f"up to N = {limit} against the threaded ones, {numba.get_num_threads()} numba threads")
+    head = f"{'N':>6} {'credit':>10} {'threaded':>10} {'serial':>10} {'ratio':>6}"
+    print(head + "\n" + "-" * len(head))
+    for L in (3, 4, 5):
+        team, diff, _ = _envs(L)
+        for name, env in (("team", team), ("difference", diff)):
+            variants = {
+                "threaded": with_limit(env._refresh_xi, 0),
+                "serial": with_limit(env._refresh_xi, limit),
+            }
+            for fn in variants.values():
+                fn()  # compile both
+            med = _median_interleaved(variants, reps, calls=50)
+            t, s = med["threaded"] * 1e6, med["serial"] * 1e6
+            print(f"{team.n_birds:>6} {name:>10} {t:>10.1f} {s:>10.1f} {t / s:>5.2f}x")
 
 
 if __name__ == "__main__":

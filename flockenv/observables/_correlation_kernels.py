@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from flockenv.sim.jit import parallel_and_serial
+
 
 @njit(cache=True, inline="always")
 def fold(d: float, length: float, half: float) -> float:
@@ -69,7 +71,6 @@ def reduce_rows(num: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return out_num, out_cnt
 
 
-@njit(cache=True, parallel=True)
 def all_pairs_histogram(
     pos: np.ndarray,
     w: np.ndarray,
@@ -115,6 +116,14 @@ def all_pairs_histogram(
     out_num, out_cnt = reduce_rows(num, cnt)
     # Ordered pairs: each unordered pair stands for (i, j) and (j, i).
     return 2.0 * out_num, 2 * out_cnt
+
+
+# Small flocks (N <= correlation.SERIAL_MAX_N) take the single-threaded compilation:
+# same chunks, same reduction, so the same bits, without the thread pool's start-up
+# (~20 us on idle cores, far more on busy ones) that dwarfs their few thousand pairs.
+all_pairs_histogram, all_pairs_histogram_serial = parallel_and_serial(
+    all_pairs_histogram, "all_pairs_histogram_serial"
+)
 
 
 @njit(cache=True)

@@ -35,9 +35,9 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.observables._correlation_kernels import bin_index, fold
+from flockenv.sim.jit import parallel_and_serial
 
 
-@njit(cache=True, parallel=True)
 def partner_sums(
     pos: np.ndarray, w: np.ndarray, box: np.ndarray, inv_dr: float, nbins: int, r_hi2: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -72,6 +72,11 @@ def partner_sums(
                 p[i, b] += 1
                 q[i, b] += w[j]
     return p, q
+
+
+# Small flocks take the single-threaded compilations (same rows, same bits; see
+# correlation.SERIAL_MAX_N).
+partner_sums, partner_sums_serial = parallel_and_serial(partner_sums, "partner_sums_serial")
 
 
 @njit(cache=True)
@@ -138,7 +143,6 @@ def xi_of_samples(rr: np.ndarray, cc: np.ndarray, m: int) -> tuple[float, float]
     return (num / 6.0) / (den / 2.0), r0
 
 
-@njit(cache=True, parallel=True)
 def loo_xi(
     r: np.ndarray,
     a: np.ndarray,
@@ -196,3 +200,6 @@ def loo_xi(
         xi[i] = x
         r0[i] = z
     return xi, r0
+
+
+loo_xi, loo_xi_serial = parallel_and_serial(loo_xi, "loo_xi_serial")

@@ -92,6 +92,7 @@ Estimators (``method``):
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -139,6 +140,12 @@ MIN_PAIRS = 100
 _MAX_GRID_POINTS = 2**28
 #: Number of work chunks of the parallel kernels (fixed, so results do not depend on threads).
 _N_CHUNKS = 64
+#: The exact pair kernels (this module's all-pairs histogram and the leave-one-out
+#: partner sums) run single-threaded up to this many particles: the same chunks and
+#: reduction order, so the same bits, without the thread pool's start-up, which costs
+#: more than the few thousand pairs of an RL-sized flock (N = 64: 13 us serial against
+#: 33 us threaded with one core busy; the env refreshes xi of every small flock).
+SERIAL_MAX_N = 128
 
 _METHODS = ("auto", "exact", "fast")
 
@@ -230,15 +237,25 @@ def _exact_counts(
     pos: np.ndarray, w: np.ndarray, box: np.ndarray, edges: np.ndarray, r_hi2: float
 ) -> tuple[np.ndarray, np.ndarray]:
     n = pos.shape[0]
-    # Rows i < j of the triangle cut into chunks with about equal pair numbers:
-    # row i holds n - 1 - i pairs, so the cumulative count is quadratic in i.
+    dr = edges[1] - edges[0]
+    kernel = _k.all_pairs_histogram_serial if n <= SERIAL_MAX_N else _k.all_pairs_histogram
+    return kernel(pos, w, box, 1.0 / dr, edges.size - 1, r_hi2, _triangle_chunks(n))
+
+
+@functools.lru_cache(maxsize=64)
+def _triangle_chunks(n: int) -> np.ndarray:
+    """Row ranges of the ``i < j`` triangle in ``_N_CHUNKS`` chunks of similar pair numbers.
+
+    Row ``i`` holds ``n - 1 - i`` pairs, so the cumulative count is quadratic in ``i``.
+    Read-only and cached per ``n`` (an env refreshes one size often).
+    """
     pairs_before = np.concatenate(([0], np.cumsum(n - 1 - np.arange(n, dtype=np.int64))))
     targets = np.linspace(0, pairs_before[-1], _N_CHUNKS + 1)
     row_bounds = np.searchsorted(pairs_before, targets).astype(np.int64)
     row_bounds[0], row_bounds[-1] = 0, n
     row_bounds = np.maximum.accumulate(row_bounds)
-    dr = edges[1] - edges[0]
-    return _k.all_pairs_histogram(pos, w, box, 1.0 / dr, edges.size - 1, r_hi2, row_bounds)
+    row_bounds.setflags(write=False)
+    return row_bounds
 
 
 def _grid_tables(box: np.ndarray, ngrid: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -41,6 +41,7 @@ import numpy as np
 from flockenv.observables import _loo_kernels as _k
 from flockenv.observables.correlation import (
     MIN_PAIRS,
+    SERIAL_MAX_N,
     _as_box,
     _as_positions,
     _bins,
@@ -119,12 +120,15 @@ def leave_one_out_xi(
     _check_bins(dr, None)
     edges, r_hi2 = _bins(b, float(dr), None)
     nbins = edges.size - 1
-    pp, qq = _k.partner_sums(p, w, b, 1.0 / float(dr), nbins, r_hi2)
+    serial = p.shape[0] <= SERIAL_MAX_N  # same bits either way
+    pp, qq = (_k.partner_sums_serial if serial else _k.partner_sums)(
+        p, w, b, 1.0 / float(dr), nbins, r_hi2
+    )
     a, pc, t = _k.bin_totals(pp, qq, w)
     r = 0.5 * (edges[:-1] + edges[1:])
     xi, r0 = _xi(r, a, pc, int(min_pairs))
     mp = int(min_pairs if min_pairs_loo is None else min_pairs_loo)
-    xi_loo, r0_loo = _k.loo_xi(r, a, pc, t, pp, qq, w, mp)
+    xi_loo, r0_loo = (_k.loo_xi_serial if serial else _k.loo_xi)(r, a, pc, t, pp, qq, w, mp)
     return LeaveOneOutXi(r, a, pc, float(xi), float(r0), xi_loo, r0_loo)
 
 

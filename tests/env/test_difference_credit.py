@@ -14,7 +14,11 @@ from flockenv.config import ConfigError
 from flockenv.env import FlockEnvConfig, parallel_env
 from flockenv.env import rewards as R
 from flockenv.observables import _loo_kernels as K
-from flockenv.observables.correlation import correlation_length, speed_correlation_counts
+from flockenv.observables.correlation import (
+    correlation_length,
+    speed_correlation_counts,
+    speed_fluctuations,
+)
 from flockenv.observables.leave_one_out import leave_one_out_xi, leave_one_out_xi_bruteforce
 from flockenv.sim import SimConfig, Simulation
 
@@ -98,6 +102,24 @@ def test_kernel_is_thread_independent():
     finally:
         set_num_threads(old)
     assert np.array_equal(one.xi_loo, many.xi_loo) and np.array_equal(one.numerator, many.numerator)
+
+
+@pytest.mark.parametrize("kw", [dict(L=3), dict(L=6), dict(L=4, interaction="topological")])
+def test_serial_and_threaded_loo_kernels_give_the_same_bits(kw):
+    # Flocks up to correlation.SERIAL_MAX_N run the single-threaded compilations.
+    pos, vel, _ = _state(kw, steps=50)
+    box = SimConfig(**{k: v for k, v in kw.items() if k == "L"}).box_array
+    w = speed_fluctuations(vel)
+    nbins = 14
+    args = (pos, w, box, 4.0, nbins, np.inf)
+    (p1, q1), (p2, q2) = K.partner_sums(*args), K.partner_sums_serial(*args)
+    assert np.array_equal(p1, p2) and np.array_equal(q1, q2)
+    a, pc, t = K.bin_totals(p1, q1, w)
+    r = 0.25 * (np.arange(nbins) + 0.5)
+    x1, r1 = K.loo_xi(r, a, pc, t, p1, q1, w, 3)
+    x2, r2 = K.loo_xi_serial(r, a, pc, t, p1, q1, w, 3)
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_array_equal(r1, r2)
 
 
 # ------------------------------------------------------------ the reward function

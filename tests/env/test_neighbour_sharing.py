@@ -7,6 +7,7 @@ import flockenv.sim.neighbour_list as nlmod
 from flockenv.env import parallel_env
 from flockenv.env.features import (
     NeighbourFeatures,
+    local_features_brute,
     local_features_csr,
     local_features_csr_serial,
 )
@@ -116,3 +117,7 @@ def test_local_features_parallel_and_serial_compilations_agree(rng):
         kernel(pos, vel, speed, np.ones(343), box, 1.44, nl.offsets, nl.indices, 64.0, out)
         outs.append(out)
     np.testing.assert_array_equal(*outs)
+    # Sums in increasing j order: the all-pairs twin's bits, whatever the list.
+    brute = np.empty((343, 4))
+    local_features_brute(pos, vel, speed, np.ones(343), box, 1.44, 64.0, brute)
+    np.testing.assert_array_equal(outs[0], brute)

@@ -11,6 +11,7 @@ from scipy.integrate import quad
 
 from flockenv.observables.correlation import (
     FAST_R_EXACT,
+    SERIAL_MAX_N,
     SpeedCorrelation,
     correlation_length,
     scalar_correlation_counts,
@@ -261,6 +262,27 @@ def test_deterministic_across_threads():
         numba.set_num_threads(prev)
     np.testing.assert_array_equal(out[0], out[2])
     np.testing.assert_array_equal(out[1], out[3])
+
+
+@pytest.mark.parametrize("n", [27, SERIAL_MAX_N, SERIAL_MAX_N + 1, 300])
+def test_serial_and_threaded_pair_kernels_give_the_same_bits(n):
+    # Flocks up to SERIAL_MAX_N take the single-threaded compilation; the threaded one
+    # must give the same bits, so the dispatch threshold never shows in a result.
+    from flockenv.observables import _correlation_kernels as K
+    from flockenv.observables.correlation import _bins, _triangle_chunks
+
+    rng = np.random.default_rng(n)
+    box = np.array([4.0, 5.0, 6.5])
+    pos = rng.random((n, 3)) * box
+    w = rng.normal(size=n)
+    edges, r_hi2 = _bins(box, 0.25, None)
+    args = (pos, w, box, 4.0, edges.size - 1, r_hi2, _triangle_chunks(n))
+    threaded, serial = K.all_pairs_histogram(*args), K.all_pairs_histogram_serial(*args)
+    np.testing.assert_array_equal(threaded[0], serial[0])
+    np.testing.assert_array_equal(threaded[1], serial[1])
+    ref_num, ref_cnt = _numpy_pairs(pos, w, box, 0.25)
+    np.testing.assert_array_equal(serial[1], ref_cnt)
+    np.testing.assert_allclose(serial[0], ref_num, rtol=1e-12, atol=1e-12 * n * n)
 
 
 def test_auto_uses_exact_for_small_n_and_scalar_box_equals_cube():
