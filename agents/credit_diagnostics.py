@@ -1,6 +1,6 @@
 r"""Credit diagnostics: what a per-bird reward can and cannot tell a bird about its action.
 
-Three measurements on the ``flock_v1`` task (``python -m agents.credit_diagnostics``,
+Four measurements on the ``flock_v1`` task (``python -m agents.credit_diagnostics``,
 ``docs/figures/learning_v1/``):
 
 **Kick response** (:func:`kick_response`, ``kick_response.csv``): how long a bird's own speed
@@ -24,6 +24,13 @@ relaxes at the alignment rate ``~ J n_c``.
 over birds of each part of the per-bird reward (``credit_corr``, ``credit_drift`` of the
 env's infos) on thermalised flocks, i.e. how much of a bird's reward differs from its
 flockmates' at one step; averaged over steps and seeds.
+
+**Credit memory** (:func:`credit_autocorrelation`, ``credit_autocorr.csv``): how long a
+bird's credit stays the same, i.e. how much of a bird's future reward its present state
+predicts (all a critic can remove). Per part (``credit_corr``, ``credit_drift``), the
+autocorrelation over birds of the per-refresh values at lags of whole ``xi`` refreshes
+(each bird's own mean removed), under marginal control ``lam = 0.01``:
+:func:`lag_autocorrelation`.
 
 **Gradient check** (:func:`gradient_check`, ``gradient_check.csv``): does a credit's
 policy gradient point where the team objective's gradient points, in the PPO training
@@ -58,6 +65,7 @@ there).
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -215,6 +223,108 @@ def credit_spread(
 
 #: :func:`gradient_check`'s env: the PPO training env of ``flock_v1`` (xi every 10
 #: decisions, 8 warm-start snapshots, 500-decision episodes).
+def lag_autocorrelation(x: np.ndarray, lag: int) -> float:
+    """Autocorrelation at ``lag`` of ``x`` ``(T, N)``: N series, each about its own mean.
+
+    ``sum_{t,i} y_{t,i} y_{t+lag,i} / sqrt(sum y_{t,i}^2 sum y_{t+lag,i}^2)`` over the
+    ``T - lag`` overlapping samples of every series, with ``y`` = ``x`` minus the mean of
+    its column (pooled Pearson correlation of the lagged pairs).
+
+    Raises:
+        ValueError: ``x`` not 2-D, or ``lag`` not in ``[0, T - 2]``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or not 0 <= lag <= x.shape[0] - 2:
+        raise ValueError(
+            f"lag_autocorrelation: needs a (T, N) array and 0 <= lag <= T - 2; got shape "
+            f"{x.shape}, lag={lag}"
+        )
+    y = x - x.mean(axis=0)
+    a, b = y[: y.shape[0] - lag], y[lag:]
+    return float(np.sum(a * b) / math.sqrt(np.sum(a * a) * np.sum(b * b)))
+
+
+def credit_autocorrelation(
+    box: Sequence[int],
+    seeds: Sequence[int],
+    credit: str = "impulse",
+    refreshes: int = 200,
+    lags: Sequence[int] = (1, 2, 5, 10, 20),
+    lam: float = 0.01,
+    env_kwargs: dict[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """How long each part of a bird's credit keeps its value (module docstring).
+
+    Every bird runs marginal control ``lam`` from the warm start, with the training env's
+    ``xi`` cadence (``corr_every = 10`` decisions, one time unit at ``substeps = 10``); the
+    per-bird parts ``credit_corr`` and ``credit_drift`` are recorded once per refresh.
+
+    Args:
+        box: flock box.
+        seeds: episode seeds (one episode each; the autocorrelation pools them).
+        credit: ``"difference"`` or ``"impulse"``.
+        refreshes: ``xi`` refreshes per episode.
+        lags: lags in refreshes (each < ``refreshes - 1``).
+        lam: the marginal controller's amplitude (1/time).
+        env_kwargs: overrides of :data:`GRADIENT_ENV`.
+
+    Returns:
+        One row per part and lag: ``part, lag, lag_t`` (time units), ``acf`` (pooled over
+        seeds: the mean of the per-seed :func:`lag_autocorrelation`), ``acf_se`` (over
+        seeds; 0 for one seed), ``sd`` (mean standard deviation over birds at a refresh),
+        ``N``, ``seeds``.
+
+    Raises:
+        ValueError: ``credit`` is ``"team"``, no seeds, or a lag out of range.
+    """
+    from baselines import MarginalController
+    from flockenv import flock_v1
+
+    if credit == "team" or not seeds or not lags or max(lags) > refreshes - 2 or min(lags) < 1:
+        raise ValueError(
+            f"credit_autocorrelation: needs a per-bird credit ('difference', 'impulse'), seeds "
+            f"and lags in [1, refreshes - 2]; got credit={credit!r}, {len(seeds)} seeds, "
+            f"lags={list(lags)}, refreshes={refreshes}"
+        )
+    kw = {**GRADIENT_ENV, **(env_kwargs or {}), "box": tuple(int(b) for b in box)}
+    every = int(kw["corr_every"])
+    kw.update(credit=credit, max_cycles=refreshes * every + 1)
+    series: dict[str, list[np.ndarray]] = {"corr": [], "drift": []}
+    n, h = 0, 0.0
+    for seed in seeds:
+        env = flock_v1.parallel_env(**kw)
+        n, h = env.n_birds, env.config.substeps * env.config.dt  # time units per decision
+        obs, _ = env.reset_array(seed=int(seed))
+        pol = MarginalController(lam, v0=env.config.v0)
+        rows: dict[str, list[np.ndarray]] = {"corr": [], "drift": []}
+        for t in range(refreshes * every):
+            obs, _, _, _, info = env.step_array(pol(obs))
+            if (t + 1) % every == 0:  # the step that refreshed xi
+                rows["corr"].append(np.array(info["credit_corr"], dtype=np.float64))
+                rows["drift"].append(np.array(info["credit_drift"], dtype=np.float64))
+        for part in series:
+            series[part].append(np.array(rows[part]))
+    out = []
+    for part, xs in series.items():
+        sd = float(np.mean([x.std(axis=1).mean() for x in xs]))
+        for lag in lags:
+            acfs = np.array([lag_autocorrelation(x, int(lag)) for x in xs])
+            se = float(acfs.std(ddof=1) / math.sqrt(len(acfs))) if len(acfs) > 1 else 0.0
+            out.append(
+                {
+                    "part": part,
+                    "lag": int(lag),
+                    "lag_t": float(lag * every * h),
+                    "acf": float(acfs.mean()),
+                    "acf_se": se,
+                    "sd": sd,
+                    "N": n,
+                    "seeds": len(seeds),
+                }
+            )
+    return out
+
+
 GRADIENT_ENV: dict[str, Any] = {**ENV_DEFAULTS, "corr_every": 10, "n_snapshots": 8}
 
 
@@ -360,10 +470,10 @@ def gradient_check(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m agents.credit_diagnostics [--out DIR] [--only ...]``: the three measurements.
+    """``python -m agents.credit_diagnostics [--out DIR] [--only ...]``: the four measurements.
 
     Each writes its CSV (``kick_response.csv``, ``credit_spread.csv``,
-    ``gradient_check.csv``) for both ``flock_v1`` sizes.
+    ``credit_autocorr.csv``, ``gradient_check.csv``) for both ``flock_v1`` sizes.
     """
     p = argparse.ArgumentParser(
         prog="python -m agents.credit_diagnostics", description=__doc__.split("\n")[0]
@@ -394,10 +504,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="w_corr values of the gradient check (1: the task, 0: its drift term alone)",
     )
     p.add_argument(
+        "--autocorr-seeds", type=int, default=3, help="episodes per size of the credit memory"
+    )
+    p.add_argument(
         "--only",
-        choices=("kick", "spread", "gradient"),
+        choices=("kick", "spread", "autocorr", "gradient"),
         nargs="+",
-        default=("kick", "spread", "gradient"),
+        default=("kick", "spread", "autocorr", "gradient"),
         help="the measurements to run",
     )
     args = p.parse_args(argv)
@@ -405,9 +518,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         _kick_csv(args)
     if "spread" in args.only:
         _spread_csv(args)
+    if "autocorr" in args.only:
+        _autocorr_csv(args)
     if "gradient" in args.only:
         _gradient_csv(args)
     return 0
+
+
+def _autocorr_csv(args: argparse.Namespace) -> None:
+    from flockenv.paper.reproduce import write_csv
+
+    rows = []
+    for box in ((3, 3, 3), (64, 4, 4)):
+        label = "x".join(str(b) for b in box)
+        res = credit_autocorrelation(box, range(args.autocorr_seeds))
+        for r in res:
+            rows.append({"box": label, "credit": "impulse", **r})
+            print(
+                f"{label} {r['part']}: acf {r['acf']:+.3f} +- {r['acf_se']:.3f} after "
+                f"{r['lag_t']:g} time units (sd over birds {r['sd']:.3g})"
+            )
+    header = (
+        "# Autocorrelation of each part of the per-bird impulse credit (credit_corr, "
+        "credit_drift) between xi refreshes (one per time unit), per bird about its own mean, "
+        "pooled over birds; flock_v1's PPO training env under marginal lam = 0.01; acf_se over "
+        "episodes; sd: standard deviation over birds at one refresh"
+    )
+    path = write_csv(Path(args.out) / "credit_autocorr.csv", rows, header)
+    print(f"wrote {path}")
 
 
 def _gradient_csv(args: argparse.Namespace) -> None:

@@ -9,7 +9,9 @@ against their baselines:
 1. **Engine**, ``B = 64`` flocks of ``N = 27`` and ``N = 64`` (L = 3, 4; marginal
    control, T = 0.05, lattice start), aggregate particle-steps/s:
    ``loop step(1)`` (the baseline: one ``Simulation`` per flock, ``sim.step(1)`` for
-   each in turn), ``batch step(1)`` (one ``BatchSimulation.step(1)`` call for all
+   each in turn), ``frozen loop step(1)`` (the same loop over the frozen engine of
+   ``benchmarks/frozen``, the per-flock loop before the batch and engine work),
+   ``batch step(1)`` (one ``BatchSimulation.step(1)`` call for all
    flocks), and, for reference, ``batch step(10)`` and ``loop step(10)``
    (sample-and-hold substeps).
 2. **Collection**, ``FlockVecEnv`` over 64 default flock envs of ``N = 27``
@@ -35,8 +37,10 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -44,6 +48,9 @@ import numpy as np
 from flockenv.env.flock import FlockParallelEnv
 from flockenv.sim import BatchSimulation, SimConfig, Simulation
 from flockenv.wrappers import FlockVecEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from frozen.simulation import Simulation as FrozenSimulation  # noqa: E402
 
 B = 64
 SIZES = (3, 4)
@@ -64,14 +71,20 @@ def measure_engine(L: int, steps: int, reps: int) -> dict:
     """Aggregate particle-steps/s of ``B`` flocks: per-flock loop vs one batch call."""
     cfgs = [SimConfig(L=L, control="marginal", T=0.05) for _ in range(B)]
     sims = [Simulation(c, seed=b) for b, c in enumerate(cfgs)]
+    frozen = [FrozenSimulation(c, seed=b) for b, c in enumerate(cfgs)]
     batch = BatchSimulation(cfgs, seeds=range(B))
-    for s in sims:  # JIT / cache load and the first list builds outside the timing
+    for s in sims + frozen:  # JIT / cache load and the first list builds outside the timing
         s.step(10).step(1)
     batch.step(10).step(1)
 
     def loop1() -> None:
         for _ in range(steps):
             for s in sims:
+                s.step(1)
+
+    def frozen1() -> None:
+        for _ in range(steps):
+            for s in frozen:
                 s.step(1)
 
     def loop10() -> None:
@@ -88,6 +101,7 @@ def measure_engine(L: int, steps: int, reps: int) -> dict:
             batch.step(10)
 
     variants = {
+        "frozen loop step(1)": frozen1,
         "loop step(1)": loop1,
         "batch step(1)": batch1,
         "batch step(10)": batch10,
@@ -211,10 +225,10 @@ def main(argv=None) -> int:
 
     print("## 1. Engine: aggregate particle-steps/s (marginal, T = 0.05)\n")
     print(
-        "| N | threads | loop step(1) | batch step(1) | batch step(10) | loop step(10) "
-        "| batch step(1) / loop step(1) |"
+        "| N | threads | frozen loop step(1) | loop step(1) | batch step(1) | batch step(10) "
+        "| loop step(10) | batch step(1) / loop step(1) | batch step(1) / frozen loop |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for threads in thread_counts:
         numba.set_num_threads(threads)
         for L in SIZES:
@@ -223,10 +237,12 @@ def main(argv=None) -> int:
             out["engine"].append(r)
             q = r["rates"]
             base = q["loop step(1)"]
+            fz = q["frozen loop step(1)"]
             print(
-                f"| {r['N']} | {threads} | {base / 1e6:.2f} M | {q['batch step(1)'] / 1e6:.2f} M | "
-                f"{q['batch step(10)'] / 1e6:.2f} M | {q['loop step(10)'] / 1e6:.2f} M | "
-                f"**{q['batch step(1)'] / base:.2f}x** |",
+                f"| {r['N']} | {threads} | {fz / 1e6:.2f} M | {base / 1e6:.2f} M | "
+                f"{q['batch step(1)'] / 1e6:.2f} M | {q['batch step(10)'] / 1e6:.2f} M | "
+                f"{q['loop step(10)'] / 1e6:.2f} M | **{q['batch step(1)'] / base:.2f}x** | "
+                f"**{q['batch step(1)'] / fz:.2f}x** |",
                 flush=True,
             )
 

@@ -1,10 +1,17 @@
-"""Credit diagnostics (agents.credit_diagnostics): kick response and credit spread."""
+"""Credit diagnostics (agents.credit_diagnostics): kick response, spread, memory, gradients."""
 
 import math
 
+import numpy as np
 import pytest
 
-from agents.credit_diagnostics import credit_spread, gradient_check, kick_response
+from agents.credit_diagnostics import (
+    credit_autocorrelation,
+    credit_spread,
+    gradient_check,
+    kick_response,
+    lag_autocorrelation,
+)
 
 
 def test_a_kick_leaves_the_bird_but_stays_in_the_group():
@@ -117,3 +124,48 @@ def test_impulse_credit_gradient_points_where_the_team_gradient_points():
 def test_gradient_check_rejects_bad_arguments(kw):
     with pytest.raises(ValueError, match="gradient_check"):
         gradient_check((3, 3, 3), **kw)
+
+
+def test_lag_autocorrelation_of_ar1_series_is_rho_to_the_lag():
+    # 50 AR(1) series x_t = rho x_{t-1} + noise: acf(k) = rho^k. The pooled estimate over
+    # 50 x 2000 samples has a standard error ~ sqrt((1 - rho^2) / 1e5) ~ 0.002 and a
+    # mean-removal bias ~ -(1 + 4 rho) / T ~ -0.002; 0.012 is five of each.
+    rng = np.random.default_rng(0)
+    rho, T, N = 0.8, 2000, 50
+    x = np.empty((T, N))
+    x[0] = rng.normal(size=N) / math.sqrt(1 - rho * rho)
+    for t in range(1, T):
+        x[t] = rho * x[t - 1] + rng.normal(size=N)
+    x += rng.normal(size=N) * 10  # per-series offsets: removed by the per-series mean
+    assert lag_autocorrelation(x, 0) == pytest.approx(1.0, abs=1e-12)
+    for k in (1, 2, 5):
+        assert lag_autocorrelation(x, k) == pytest.approx(rho**k, abs=0.012)
+    white = rng.normal(size=(T, N))
+    assert abs(lag_autocorrelation(white, 1)) < 5 / math.sqrt(T * N)
+
+
+@pytest.mark.parametrize("lag", [-1, 9])
+def test_lag_autocorrelation_rejects_bad_lags(lag):
+    with pytest.raises(ValueError, match="lag_autocorrelation"):
+        lag_autocorrelation(np.zeros((10, 3)), lag)
+
+
+def test_credit_autocorrelation_rows():
+    rows = credit_autocorrelation((3, 3, 3), seeds=[0], refreshes=6, lags=(1, 2))
+    assert [(r["part"], r["lag"]) for r in rows] == [
+        ("corr", 1), ("corr", 2), ("drift", 1), ("drift", 2),
+    ]  # fmt: skip
+    # One refresh per 10 decisions of 0.1 time units.
+    assert [r["lag_t"] for r in rows] == pytest.approx([1.0, 2.0, 1.0, 2.0])
+    for r in rows:
+        assert r["N"] == 27 and r["seeds"] == 1 and r["acf_se"] == 0.0
+        assert -1.0 <= r["acf"] <= 1.0 and r["sd"] > 0
+
+
+@pytest.mark.parametrize(
+    "kw", [dict(credit="team"), dict(seeds=[]), dict(lags=(5,)), dict(lags=(0, 1))]
+)
+def test_credit_autocorrelation_rejects_bad_arguments(kw):
+    args = {"seeds": [0], "refreshes": 6, **kw}
+    with pytest.raises(ValueError, match="credit_autocorrelation"):
+        credit_autocorrelation((3, 3, 3), **args)
