@@ -277,6 +277,9 @@ class TrainConfig:
     numba_threads: int = 1
     checkpoint_every: float = 2.0e6
     output: str = "runs/train/default"
+    #: Start from this trained run's policy (a run folder or its ``model.zip``) instead of
+    #: a fresh initialisation (fine-tuning); ``None``: fresh.
+    init_policy: str | None = None
 
     def __post_init__(self) -> None:
         if int(self.total_timesteps) < 1:
@@ -375,6 +378,8 @@ class TrainConfig:
             del d["task"]  # the default: older runs' run.json stay equal
         if d["obs_norm"] == "none":
             del d["obs_norm"]  # likewise
+        if d["init_policy"] is None:
+            del d["init_policy"]  # likewise
         for key in ("actor_features", "critic_features"):
             if getattr(self, key) is not None:
                 d[key] = list(getattr(self, key))

@@ -34,6 +34,9 @@ Config (YAML, rl-zoo style; every key below, unknown keys raise
                              # 1.5 k instead of 20 k agent-steps/s)
     checkpoint_every: 2.0e6  # agent-steps between checkpoints
     output: runs/train/default
+    init_policy: null        # a trained run (folder or model.zip) to start from: its policy
+                             # weights (and obs_norm constants) replace the fresh ones; the
+                             # networks and observation columns must match
 
 Outputs in ``output/``:
 
@@ -280,6 +283,44 @@ def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     return json.loads(json.dumps(env))
 
 
+def load_policy_weights(model: Any, source: str | Path) -> None:
+    """Copy a trained run's policy parameters (and buffers) into ``model``'s policy.
+
+    Args:
+        model: a freshly built PPO model.
+        source: a training run folder (its ``model.zip``) or a ``model.zip``.
+
+    Raises:
+        ConfigError: no such model, or its policy does not fit ``model``'s (other
+            network sizes, observation columns or policy class), naming ``init_policy``.
+    """
+    from stable_baselines3 import PPO
+
+    path = Path(source)
+    if path.is_dir():
+        path = path / "model.zip"
+    if not path.is_file():
+        raise ConfigError(
+            f"init_policy={str(source)!r}: no model.zip there; give a finished training run "
+            "folder or its model.zip"
+        )
+    src = PPO.load(path, device="cpu").policy
+    dst = model.policy
+    if type(src) is not type(dst) or src.observation_space != dst.observation_space:
+        raise ConfigError(
+            f"init_policy={str(source)!r}: its policy ({type(src).__name__}, observations "
+            f"{src.observation_space}) does not fit this run's ({type(dst).__name__}, "
+            f"{dst.observation_space}); use the same features, actor/critic columns and obs_norm"
+        )
+    theirs, ours = src.state_dict(), dst.state_dict()
+    if theirs.keys() != ours.keys() or any(theirs[k].shape != ours[k].shape for k in ours):
+        raise ConfigError(
+            f"init_policy={str(source)!r}: its networks differ from this run's "
+            "(ppo.policy_kwargs net_arch, masks or obs_norm); use the same policy settings"
+        )
+    dst.load_state_dict(theirs)
+
+
 def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
     """Train (or resume) and return the path of ``model.zip`` (``flockenv train`` minus the CLI).
 
@@ -363,6 +404,8 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
             verbose=0,
             **kwargs,
         )
+        if cfg.init_policy is not None:
+            load_policy_weights(model, cfg.init_policy)
     # One logger for the whole run: every learn() chunk writes to the same events file
     # (SB3 would otherwise configure a new logger, hence a new file, per learn call).
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))

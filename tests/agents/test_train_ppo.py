@@ -298,3 +298,40 @@ def test_obs_norm_snapshots_standardises_with_constants_from_the_reset_states(tm
     assert "obs_norm" not in plain.to_dict()
     with pytest.raises(ConfigError, match="obs_norm"):
         _cfg(tmp_path, "bad", ["obs_norm=running"])
+
+
+def test_init_policy_starts_from_a_trained_runs_weights(tmp_path):
+    from stable_baselines3 import PPO
+
+    a = train_ppo.train(_cfg(tmp_path, "a", ["total_timesteps=600"]), progress=False)
+    fresh = train_ppo.train(_cfg(tmp_path, "fresh", ["total_timesteps=600", "seed=5"]), False)
+    model = PPO.load(fresh, device="cpu")
+    train_ppo.load_policy_weights(model, tmp_path / "a")  # a run folder
+    pa = _params(a)
+    for k, v in model.policy.state_dict().items():
+        np.testing.assert_array_equal(v.detach().numpy(), pa[k])
+    # Through the trainer: one rollout and one epoch of 5 minibatch steps (smoke.yaml) at
+    # learning rate 1e-5 move each weight by at most ~5 Adam steps of ~lr from the source,
+    # while a fresh initialisation differs from it by O(0.1).
+    lr = ["total_timesteps=600", "ppo.learning_rate=1e-5"]
+    b = train_ppo.train(_cfg(tmp_path, "b", [*lr, f"init_policy={a}"]), progress=False)
+    pb, pf = _params(b), _params(fresh)
+    assert max(np.abs(pb[k] - pa[k]).max() for k in pa) < 5 * 1e-5 * 3
+    assert max(np.abs(pf[k] - pa[k]).max() for k in pa) > 0.05
+    meta = json.loads((b.parent / "run.json").read_text())
+    assert meta["config"]["init_policy"] == str(a)
+    assert "init_policy" not in _cfg(tmp_path, "plain").to_dict()  # older runs resume
+
+
+def test_init_policy_mismatch_or_missing_names_the_option(tmp_path):
+    train_ppo.train(_cfg(tmp_path, "a", ["total_timesteps=600"]), progress=False)
+    other_net = ["total_timesteps=600", "ppo.policy_kwargs.net_arch=[4]"]
+    with pytest.raises(ConfigError, match="init_policy.*networks differ"):
+        train_ppo.train(
+            _cfg(tmp_path, "b", [*other_net, f"init_policy={tmp_path / 'a'}"]), progress=False
+        )
+    with pytest.raises(ConfigError, match="init_policy.*no model.zip"):
+        train_ppo.train(
+            _cfg(tmp_path, "c", ["total_timesteps=600", f"init_policy={tmp_path / 'nope'}"]),
+            progress=False,
+        )
