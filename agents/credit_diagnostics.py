@@ -221,8 +221,6 @@ def credit_spread(
     }
 
 
-#: :func:`gradient_check`'s env: the PPO training env of ``flock_v1`` (xi every 10
-#: decisions, 8 warm-start snapshots, 500-decision episodes).
 def lag_autocorrelation(x: np.ndarray, lag: int) -> float:
     """Autocorrelation at ``lag`` of ``x`` ``(T, N)``: N series, each about its own mean.
 
@@ -325,6 +323,8 @@ def credit_autocorrelation(
     return out
 
 
+#: :func:`gradient_check`'s env: the PPO training env of ``flock_v1`` (xi every 10
+#: decisions, 8 warm-start snapshots, 500-decision episodes).
 GRADIENT_ENV: dict[str, Any] = {**ENV_DEFAULTS, "corr_every": 10, "n_snapshots": 8}
 
 
