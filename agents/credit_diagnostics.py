@@ -488,7 +488,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         nargs=2,
         default=(16, 6),
         metavar=("N27", "N1024"),
-        help="gradient-check episodes per credit at 3^3 and at 64x4x4",
+        help="gradient-check episodes per credit at 3^3 and at 64x4x4 (0: skip that size)",
     )
     p.add_argument(
         "--gradient-credits",
@@ -502,6 +502,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         nargs="+",
         default=(1.0, 0.0),
         help="w_corr values of the gradient check (1: the task, 0: its drift term alone)",
+    )
+    p.add_argument(
+        "--gradient-decisions",
+        type=int,
+        default=500,
+        help="decisions per gradient-check episode (500: the training env's 50 time units)",
     )
     p.add_argument(
         "--autocorr-seeds", type=int, default=3, help="episodes per size of the credit memory"
@@ -553,10 +559,16 @@ def _gradient_csv(args: argparse.Namespace) -> None:
 
     rows = []
     for box, seeds in (((3, 3, 3), args.gradient_seeds[0]), ((64, 4, 4), args.gradient_seeds[1])):
+        if seeds == 0:  # this size is not measured
+            continue
         label = "x".join(str(b) for b in box)
         for w_corr in args.gradient_w_corr:
             res = gradient_check(
-                box, range(seeds), credits=args.gradient_credits, env_kwargs={"w_corr": w_corr}
+                box,
+                range(seeds),
+                credits=args.gradient_credits,
+                decisions=args.gradient_decisions,
+                env_kwargs={"w_corr": w_corr},
             )
             for r in res:
                 rows.append({"box": label, "w_corr": w_corr, **r})
@@ -571,7 +583,8 @@ def _gradient_csv(args: argparse.Namespace) -> None:
         "# Score-function (REINFORCE) gradients of each credit's per-bird return w.r.t. a shared "
         "force bias b and slope c (force = b + c (|v_i|/v0 - 1) + exploration, sigma = 1e-3) "
         "against the team objective's finite differences fd_*, in flock_v1's PPO training env "
-        "(zero base force, 500-decision episodes from the warm-start snapshots); g_*_1: gamma = "
+        f"(zero base force, {args.gradient_decisions}-decision episodes from the warm-start "
+        "snapshots); g_*_1: gamma = "
         "1, g_*: gamma = 0.99; standard errors over episodes"
     )
     path = write_csv(Path(args.out) / "gradient_check.csv", rows, header)

@@ -169,3 +169,15 @@ def test_credit_autocorrelation_rejects_bad_arguments(kw):
     args = {"seeds": [0], "refreshes": 6, **kw}
     with pytest.raises(ValueError, match="credit_autocorrelation"):
         credit_autocorrelation((3, 3, 3), **args)
+
+
+def test_gradient_cli_skips_a_size_with_no_episodes_and_takes_the_episode_length(tmp_path):
+    from agents.credit_diagnostics import main
+
+    args = ["--only", "gradient", "--gradient-seeds", "2", "0", "--gradient-decisions", "4"]
+    args += ["--gradient-credits", "team", "--gradient-w-corr", "1", "--out", str(tmp_path)]
+    assert main(args) == 0
+    lines = (tmp_path / "gradient_check.csv").read_text().splitlines()
+    assert "4-decision episodes" in lines[0]
+    rows = lines[2:]  # the header comment, the column names, then one row per size
+    assert len(rows) == 1 and rows[0].startswith("3x3x3,1,team,27,2,")
