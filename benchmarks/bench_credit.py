@@ -111,17 +111,16 @@ def small_flocks(reps: int) -> None:
     refresh with the threshold set to 0 (every flock threaded), interleaved in one run.
     """
     import flockenv.observables.correlation as corr_mod
-    import flockenv.observables.leave_one_out as loo_mod
 
     limit = corr_mod.SERIAL_MAX_N
 
     def with_limit(fn, value):
         def go():
-            corr_mod.SERIAL_MAX_N = loo_mod.SERIAL_MAX_N = value
+            corr_mod.SERIAL_MAX_N = value  # read by correlation._serial_pairs
             try:
                 fn()
             finally:
-                corr_mod.SERIAL_MAX_N = loo_mod.SERIAL_MAX_N = limit
+                corr_mod.SERIAL_MAX_N = limit
 
         return go
 

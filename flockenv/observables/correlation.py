@@ -238,8 +238,13 @@ def _exact_counts(
 ) -> tuple[np.ndarray, np.ndarray]:
     n = pos.shape[0]
     dr = edges[1] - edges[0]
-    kernel = _k.all_pairs_histogram_serial if n <= SERIAL_MAX_N else _k.all_pairs_histogram
+    kernel = _k.all_pairs_histogram_serial if _serial_pairs(n) else _k.all_pairs_histogram
     return kernel(pos, w, box, 1.0 / dr, edges.size - 1, r_hi2, _triangle_chunks(n))
+
+
+def _serial_pairs(n: int) -> bool:
+    """Whether the exact pair kernels of ``n`` particles take their single-threaded twin."""
+    return n <= SERIAL_MAX_N
 
 
 @functools.lru_cache(maxsize=64)

@@ -41,11 +41,11 @@ import numpy as np
 from flockenv.observables import _loo_kernels as _k
 from flockenv.observables.correlation import (
     MIN_PAIRS,
-    SERIAL_MAX_N,
     _as_box,
     _as_positions,
     _bins,
     _check_bins,
+    _serial_pairs,
     correlation_length,
     speed_correlation_counts,
     speed_fluctuations,
@@ -120,7 +120,7 @@ def leave_one_out_xi(
     _check_bins(dr, None)
     edges, r_hi2 = _bins(b, float(dr), None)
     nbins = edges.size - 1
-    serial = p.shape[0] <= SERIAL_MAX_N  # same bits either way
+    serial = _serial_pairs(p.shape[0])  # same bits either way
     pp, qq = (_k.partner_sums_serial if serial else _k.partner_sums)(
         p, w, b, 1.0 / float(dr), nbins, r_hi2
     )
