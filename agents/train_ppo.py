@@ -296,10 +296,13 @@ def load_policy_weights(model: Any, source: str | Path) -> None:
     """
     from stable_baselines3 import PPO
 
-    path = Path(source)
-    if path.is_dir():
-        path = path / "model.zip"
-    if not path.is_file():
+    from agents.policies import _ppo_paths
+
+    try:
+        path = _ppo_paths(Path(source))[0]  # the analysis tools' rule for a run folder
+    except ValueError:
+        path = None
+    if path is None or not path.is_file():
         raise ConfigError(
             f"init_policy={str(source)!r}: no model.zip there; give a finished training run "
             "folder or its model.zip"
