@@ -159,6 +159,30 @@ def kick_response(
     ]
 
 
+def _credit_parts(
+    kw: dict[str, Any], seed: int, lam: float, decisions: int, every: int
+) -> tuple[Any, np.ndarray, np.ndarray]:
+    """One flock_v1 episode under marginal control ``lam``: the per-bird credit parts.
+
+    Returns:
+        ``(env, corr, drift)``: the env, and ``credit_corr`` / ``credit_drift`` of its
+        infos after every ``every``-th of ``decisions`` env steps, ``(decisions // every, N)``.
+    """
+    from baselines import MarginalController
+    from flockenv import flock_v1
+
+    env = flock_v1.parallel_env(**kw)
+    obs, _ = env.reset_array(seed=int(seed))
+    pol = MarginalController(lam, v0=env.config.v0)
+    corr, drift = [], []
+    for t in range(decisions):
+        obs, _, _, _, info = env.step_array(pol(obs))
+        if (t + 1) % every == 0:  # with every = corr_every: the steps that refreshed xi
+            corr.append(np.array(info["credit_corr"], dtype=np.float64))
+            drift.append(np.array(info["credit_drift"], dtype=np.float64))
+    return env, np.array(corr), np.array(drift)
+
+
 def credit_spread(
     box: Sequence[int],
     seeds: Sequence[int],
@@ -188,9 +212,6 @@ def credit_spread(
     Raises:
         ValueError: ``credit`` is ``"team"`` (no per-bird parts) or ``steps < 1``.
     """
-    from baselines import MarginalController
-    from flockenv import flock_v1
-
     if credit == "team" or steps < 1 or not seeds:
         raise ValueError(
             f"credit_spread: needs a per-bird credit ('difference', 'impulse'), steps >= 1 "
@@ -201,13 +222,9 @@ def credit_spread(
     corr_sd, drift_sd, corr_m, drift_m = [], [], [], []
     n = 0
     for seed in seeds:
-        env = flock_v1.parallel_env(**kw)
+        env, corr, drift = _credit_parts(kw, seed, lam, steps, every=1)
         n = env.n_birds
-        obs, _ = env.reset_array(seed=int(seed))
-        pol = MarginalController(lam, v0=env.config.v0)
-        for _ in range(steps):
-            obs, _, _, _, info = env.step_array(pol(obs))
-            c, d = np.asarray(info["credit_corr"]), np.asarray(info["credit_drift"])
+        for c, d in zip(corr, drift, strict=True):
             corr_sd.append(c.std())
             drift_sd.append(d.std())
             corr_m.append(c.mean())
@@ -275,9 +292,6 @@ def credit_autocorrelation(
     Raises:
         ValueError: ``credit`` is ``"team"``, no seeds, or a lag out of range.
     """
-    from baselines import MarginalController
-    from flockenv import flock_v1
-
     if credit == "team" or not seeds or not lags or max(lags) > refreshes - 2 or min(lags) < 1:
         raise ValueError(
             f"credit_autocorrelation: needs a per-bird credit ('difference', 'impulse'), seeds "
@@ -290,18 +304,10 @@ def credit_autocorrelation(
     series: dict[str, list[np.ndarray]] = {"corr": [], "drift": []}
     n, h = 0, 0.0
     for seed in seeds:
-        env = flock_v1.parallel_env(**kw)
+        env, corr, drift = _credit_parts(kw, seed, lam, refreshes * every, every)
         n, h = env.n_birds, env.config.substeps * env.config.dt  # time units per decision
-        obs, _ = env.reset_array(seed=int(seed))
-        pol = MarginalController(lam, v0=env.config.v0)
-        rows: dict[str, list[np.ndarray]] = {"corr": [], "drift": []}
-        for t in range(refreshes * every):
-            obs, _, _, _, info = env.step_array(pol(obs))
-            if (t + 1) % every == 0:  # the step that refreshed xi
-                rows["corr"].append(np.array(info["credit_corr"], dtype=np.float64))
-                rows["drift"].append(np.array(info["credit_drift"], dtype=np.float64))
-        for part in series:
-            series[part].append(np.array(rows[part]))
+        series["corr"].append(corr)
+        series["drift"].append(drift)
     out = []
     for part, xs in series.items():
         sd = float(np.mean([x.std(axis=1).mean() for x in xs]))
