@@ -590,8 +590,7 @@ def _gradient_csv(args: argparse.Namespace) -> None:
         "force bias b and slope c (force = b + c (|v_i|/v0 - 1) + exploration, sigma = 1e-3) "
         "against the team objective's finite differences fd_*, in flock_v1's PPO training env "
         f"(zero base force, {args.gradient_decisions}-decision episodes from the warm-start "
-        "snapshots); g_*_1: gamma = "
-        "1, g_*: gamma = 0.99; standard errors over episodes"
+        "snapshots); g_*_1: gamma = 1, g_*: gamma = 0.99; standard errors over episodes"
     )
     path = write_csv(Path(args.out) / "gradient_check.csv", rows, header)
     print(f"wrote {path}")

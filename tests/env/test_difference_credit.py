@@ -108,7 +108,7 @@ def test_kernel_is_thread_independent():
 def test_serial_and_threaded_loo_kernels_give_the_same_bits(kw):
     # Flocks up to correlation.SERIAL_MAX_N run the single-threaded compilations.
     pos, vel, _ = _state(kw, steps=50)
-    box = SimConfig(**{k: v for k, v in kw.items() if k == "L"}).box_array
+    box = SimConfig(L=kw["L"]).box_array
     w = speed_fluctuations(vel)
     nbins = 14
     args = (pos, w, box, 4.0, nbins, np.inf)
