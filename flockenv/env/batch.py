@@ -309,6 +309,10 @@ def _make_observe_flocks(stamp: int):
         s_out,
         phi_out,
         obs,
+        fuse,
+        step,
+        nsum,
+        nsum_step,
     ):
         """The post-physics observation pass of ``step_array`` for each flock in ``flocks``.
 
@@ -323,6 +327,12 @@ def _make_observe_flocks(stamp: int):
 
         Writes ``speed``, ``speed_avg``, ``feat`` ``(N_tot, 4)``, ``s_out[b]``,
         ``phi_out[b]`` and ``obs`` rows; flocks on threads, bitwise the same either way.
+
+        Where ``fuse[b]`` (the features' radius is the physics' own, ``r2[b]`` equal to
+        the flock's ``r_cut2``), the neighbour pass also leaves the sums the flock's
+        next step needs in the batch's ``nsum`` rows and marks them valid for its step
+        counter (``nsum_step[b] = step[b]``): the batch's next step then skips its own
+        pass over the list (:func:`flockenv.sim.integrate.step_given_sums`).
         """
         if stamp < 0:  # never: only ties numba's cache to the feature kernels' sources
             return
@@ -350,7 +360,10 @@ def _make_observe_flocks(stamp: int):
                     nbrs[seg[b] : seg[b + 1]],
                     cap,
                     feat[o0:o1],
+                    nsum[o0:o1] if fuse[b] else nsum[o0:o0],
                 )
+                if fuse[b]:
+                    nsum_step[b] = step[b]
             ref = v0_ref[b]
             t_frac = cycle[b] / max_cycles[b]
             for g in range(o0, o1):
@@ -655,14 +668,14 @@ class LockstepBookkeeping:
             env._xi_age = a
         if self._local:
             batch.refresh_neighbours(fl)  # what each env's sim.neighbours would build
-        dt, r2 = self._batch_arrays()
+        dt, r2, fuse = self._batch_arrays()
         kernel = observe_flocks_serial if batch._serial else observe_flocks
         kernel(
             fl, batch._pos, batch._vel, batch._v0, batch._off, batch._rows, batch._nbrs,
             batch._seg, batch._box, r2, self._local, self._use_avg, self._avg_rate,
             self._v0_ref, cycle, self._max_cycles, self._cols, self._lo, self._hi,
             float(NBR_COUNT_CAP), self._speed, self._speed_avg, self._feat, self._s,
-            self._phi, obs,
+            self._phi, obs, fuse, batch._step, batch._nsum, batch._nsum_step,
         )  # fmt: skip
         s, phi, v0_bar, xi = self._s, self._phi, self._v0_bar, self._xi
         drift_s = s
@@ -717,15 +730,18 @@ class LockstepBookkeeping:
         """``(N_tot,)`` float64 rewards of the last :meth:`step` (rows of its flocks)."""
         return self._rew
 
-    def _batch_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+    def _batch_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # Per flock of the current batch (rebuilt when a flock's physics changes): the
-        # sim's dt (Simulation.t = step_count * config.dt) and the features' squared
+        # sim's dt (Simulation.t = step_count * config.dt), the features' squared
         # radius, inf for a topological table (every entry interacts, as the env's
-        # NeighbourFeatures.compute treats a topological list).
+        # NeighbourFeatures.compute treats a topological list), and whether that is
+        # the physics' own radius, so that the feature pass's sums are the step's.
         batch = self.physics.batch
         if self._arrays_of is not batch:
             self._arrays_of = batch
             self._dt_of = np.array([c.dt for c in batch.configs])
             topo = np.array([c.interaction == "topological" for c in batch.configs])
             self._r2_of = np.where(topo, math.inf, self._r2)
-        return self._dt_of, self._r2_of
+            sim_r2 = np.array([c.kernel_params.r_cut2 for c in batch.configs])
+            self._fuse_of = self._r2_of == sim_r2
+        return self._dt_of, self._r2_of, self._fuse_of

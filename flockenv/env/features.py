@@ -65,11 +65,17 @@ def _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out):
     out[i, 3] = min(cnt, cap) / cap
 
 
-def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out):
+def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, sums):
     """Local features from a CSR candidate list.
 
     Compiled twice from this body: ``local_features_csr`` runs the birds on threads,
     ``local_features_csr_serial`` on one (small flocks); both give the same bits.
+
+    The pass also yields the sums the next physics step needs, ``W_i`` and ``n_i``
+    (the step's alignment force, :mod:`flockenv.sim.integrate`): given an ``(N, 4)``
+    ``sums`` it stores ``(W_x, W_y, W_z, n_i)`` there, so the step can skip its own
+    pass (:func:`flockenv.sim.integrate.step_given_sums`); both sum the same
+    neighbours in the same order, so the step's result is bitwise unchanged.
 
     Args:
         pos, vel: ``(N, 3)`` float64 state.
@@ -81,8 +87,10 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out):
         offsets, nbrs: CSR candidates (rows sorted).
         cap: neighbour-count cap of the ``nbr_count`` column.
         out: ``(N, 4)`` float64 output, columns :data:`COLUMNS`.
+        sums: ``(N, 4)`` float64 output of the raw sums, or a ``(0, 4)`` array for none.
     """
     n = pos.shape[0]
+    store = sums.shape[0] == n
     bx, by, bz = box[0], box[1], box[2]
     hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
     for i in prange(n):
@@ -103,8 +111,16 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out):
                 wx += vel[j, 0]
                 wy += vel[j, 1]
                 wz += vel[j, 2]
+        if store:
+            sums[i, 0] = wx
+            sums[i, 1] = wy
+            sums[i, 2] = wz
+            sums[i, 3] = cnt
         _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out)
 
+
+#: The ``sums`` argument of :func:`local_features_csr` that asks for none.
+NO_SUMS = np.zeros((0, 4))
 
 local_features_csr, local_features_csr_serial = parallel_and_serial(
     local_features_csr, "local_features_csr_serial"
@@ -210,7 +226,7 @@ class NeighbourFeatures:
             # Threads cost more than the pass for small flocks; same bits either way.
             kernel = local_features_csr_serial if self.n <= BRUTE_MAX_N else local_features_csr
             off, idx = neighbours.offsets, neighbours.indices
-            kernel(pos, vel, speed, v0, self.box, r2, off, idx, cap, self.out)
+            kernel(pos, vel, speed, v0, self.box, r2, off, idx, cap, self.out, NO_SUMS)
             return self.out
         if self.brute:
             local_features_brute(pos, vel, speed, v0, self.box, self.r_c2, cap, self.out)
@@ -225,7 +241,9 @@ class NeighbourFeatures:
                 self._own = new
                 self.n_rebuilds += 1
         off, idx = self._own.offsets, self._own.indices
-        local_features_csr(pos, vel, speed, v0, self.box, self.r_c2, off, idx, cap, self.out)
+        local_features_csr(
+            pos, vel, speed, v0, self.box, self.r_c2, off, idx, cap, self.out, NO_SUMS
+        )
         return self.out
 
 

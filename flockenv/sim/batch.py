@@ -161,6 +161,11 @@ class BatchSimulation:
         self._ref_vbar = np.zeros((n_flocks, 3))
         self._ref_step = np.zeros(n_flocks, dtype=np.int64)
         self._drift2 = np.full(n_flocks, np.inf)  # inf: no list yet
+        # Neighbour sums (W_x, W_y, W_z, n_i) of the current state, valid for flock b
+        # while _nsum_step[b] equals its step counter: written by the env's
+        # observation pass, taken by the next step instead of a pass over the list.
+        self._nsum = np.zeros((n_tot, 4))
+        self._nsum_step = np.full(n_flocks, -1, dtype=np.int64)
         self._n_builds = np.zeros(n_flocks, dtype=np.int64)
         self._builds_before = np.zeros(n_flocks, dtype=np.int64)
         # Metric flocks: the Verlet list's cell geometry; topological flocks: the
@@ -251,6 +256,7 @@ class BatchSimulation:
         self._builds_before[b] += self._n_builds[b]
         self._n_builds[b] = 0
         self._drift2[b] = np.inf  # a new state needs a new list
+        self._nsum_step[b] = -1  # and new neighbour sums
         self._generation[b] += 1
 
     def get_state(self, b: int) -> SimState:
@@ -513,8 +519,8 @@ class BatchSimulation:
                 self._counts, self._off, self._params, self._box, self._key, self._step,
                 self._rows, self._nbrs, self._seg, self._ref_pos, self._ref_vbar,
                 self._ref_step, self._drift2, self._ncell, self._table, self._tcount,
-                self._cell_off, self._n_builds, self._n_c, self._done, self._bad,
-                self._need,
+                self._cell_off, self._n_builds, self._n_c, self._nsum, self._nsum_step,
+                self._done, self._bad, self._need,
             )  # fmt: skip
             bad += self._bad
             if not self._need.any():

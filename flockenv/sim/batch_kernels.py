@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.sim import cells, integrate, jit, neighbors, rng, space
-from flockenv.sim.integrate import step_csr_serial
+from flockenv.sim.integrate import step_csr_serial, step_given_sums_serial
 from flockenv.sim.jit import parallel_and_serial
 from flockenv.sim.neighbors import topological_neighbours_cells_serial, verlet_list_cells_serial
 
@@ -175,6 +175,8 @@ def advance_flock(
     cell_off,
     n_builds,
     n_c,
+    nsum,
+    nsum_step,
 ):
     """Up to ``n_steps`` Euler steps of flock ``b`` (the loop of ``run_metric_serial``).
 
@@ -183,6 +185,12 @@ def advance_flock(
     step, as ``Simulation`` does); then the engine's
     ``step_csr_serial`` advances the flock's rows. The state ends in
     ``pos[off[b]:off[b + 1]]`` (and ``vel``) whatever the parity of the steps done.
+
+    If ``nsum_step[b]`` equals the flock's step counter, rows ``off[b]:off[b + 1]``
+    of ``nsum`` hold the neighbour sums of the current state (written by the env's
+    observation pass) and the first step takes them
+    (:func:`~flockenv.sim.integrate.step_given_sums_serial`, bitwise the same step)
+    instead of summing over the list again.
 
     Returns:
         ``(done, n_bad, need)``: steps completed; runaway birds of the step that
@@ -202,6 +210,7 @@ def advance_flock(
     n_bad = 0
     need = 0
     swapped = False
+    given = nsum_step[b] == step[b]
     for _ in range(n_steps):
         if drift2[b] > half_skin2:
             if swapped:  # the builder reads pos[o0:o1]: put the state there first
@@ -234,24 +243,17 @@ def advance_flock(
                 break
             drift2[b] = 0.0
             n_builds[b] += 1
-        max_d2, n_bad = step_csr_serial(
-            P,
-            V,
-            PB,
-            VB,
-            r,
-            nb,
-            v0b,
-            fb,
-            cb,
-            rp,
-            ref_vbar[b],
-            ref_step[b],
-            key[b],
-            step[b],
-            bx,
-            p,
-        )
+        if given:  # the sums of this state, from the observation pass
+            given = False
+            max_d2, n_bad = step_given_sums_serial(
+                P, V, PB, VB, nsum[o0:o1], v0b, fb, cb, rp, ref_vbar[b], ref_step[b],
+                key[b], step[b], bx, p,
+            )  # fmt: skip
+        else:
+            max_d2, n_bad = step_csr_serial(
+                P, V, PB, VB, r, nb, v0b, fb, cb, rp, ref_vbar[b], ref_step[b],
+                key[b], step[b], bx, p,
+            )  # fmt: skip
         if n_bad:
             break
         # A topological table is exact for the step it was built at only.
@@ -295,6 +297,8 @@ def _make_advance_all(stamp: int):
         cell_off,
         n_builds,
         n_c,
+        nsum,
+        nsum_step,
         done,
         n_bad,
         need,
@@ -341,6 +345,8 @@ def _make_advance_all(stamp: int):
                 cell_off,
                 n_builds,
                 n_c,
+                nsum,
+                nsum_step,
             )
             done[b] = d
             n_bad[b] = k

@@ -191,9 +191,16 @@ def _csr_body(
             nn += int(w)
     counts[i] = nn
     _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
-    ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, hx) - cx
-    ey = fold_1d(pos_new[i, 1] - ref_pos[i, 1], by, hy) - cy
-    ez = fold_1d(pos_new[i, 2] - ref_pos[i, 2], bz, hz) - cz
+    return _drift2(i, pos_new, ref_pos, cx, cy, cz, box)
+
+
+@njit(cache=True, inline="always")
+def _drift2(i, pos_new, ref_pos, cx, cy, cz, box):
+    """Squared displacement of bird ``i`` since the list build, relative to ``(cx, cy, cz)``."""
+    bx, by, bz = box[0], box[1], box[2]
+    ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, 0.5 * bx) - cx
+    ey = fold_1d(pos_new[i, 1] - ref_pos[i, 1], by, 0.5 * by) - cy
+    ez = fold_1d(pos_new[i, 2] - ref_pos[i, 2], bz, 0.5 * bz) - cz
     return ex * ex + ey * ey + ez * ez
 
 
@@ -281,6 +288,67 @@ def step_csr(
 
 
 step_csr, step_csr_serial = parallel_and_serial(step_csr, "step_csr_serial")
+
+
+def step_given_sums(
+    pos,
+    vel,
+    pos_new,
+    vel_new,
+    sums,
+    v0,
+    f_ext,
+    counts,
+    ref_pos,
+    ref_vbar,
+    ref_step,
+    key,
+    step,
+    box,
+    p,
+):
+    """One Euler step from neighbour sums computed beforehand (no pass over the list).
+
+    An observation of the state may already have summed ``W_i = sum_j n_ij v_j`` and
+    ``n_i`` over each bird's neighbours in increasing ``j`` order (the env's local
+    features do, in one pass over the same list); the next step needs exactly those
+    sums, so a collector that observes every step hands them over instead of letting
+    the step compute them again (:class:`~flockenv.sim.BatchSimulation` keeps them
+    per flock, valid for one step counter). Given the sums of the current state, the
+    result is bitwise that of :func:`step_csr`: the step's branch-free accumulation
+    adds exact zeros for the candidates that do not interact, and a bird's update
+    (:func:`_update_one`) and drift are the same code.
+
+    Args:
+        sums: ``(N, 4)`` float64, row ``i`` = ``(W_x, W_y, W_z, n_i)`` of the state
+            ``(pos, vel)``; the caller guarantees they belong to it.
+        Other arguments and the return value: as :func:`step_csr` (no ``offsets`` /
+        ``nbrs``; ``ref_pos``, ``ref_vbar``, ``ref_step`` still give the drift).
+    """
+    n = pos.shape[0]
+    max_d2 = 0.0
+    n_bad = 0
+    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    elapsed = (step + 1 - ref_step) * dt
+    cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
+    for i in prange(n):
+        nn = int(sums[i, 3])
+        counts[i] = nn
+        _update_one(
+            i, pos, vel, pos_new, vel_new, sums[i, 0], sums[i, 1], sums[i, 2], nn,
+            v0, f_ext, key, step, box, p,
+        )  # fmt: skip
+        d2 = _drift2(i, pos_new, ref_pos, cx, cy, cz, box)
+        max_d2 = max(max_d2, d2)
+        s2 = vel_new[i, 0] ** 2 + vel_new[i, 1] ** 2 + vel_new[i, 2] ** 2
+        if not s2 < limit2:  # also true for NaN
+            n_bad += 1
+    return max_d2, n_bad
+
+
+step_given_sums, step_given_sums_serial = parallel_and_serial(
+    step_given_sums, "step_given_sums_serial"
+)
 
 
 @njit(cache=True)

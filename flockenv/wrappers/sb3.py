@@ -48,7 +48,7 @@ from flockenv.env.features import clip_actions
 from flockenv.env.flock import FlockParallelEnv
 from flockenv.rollout import STEP_MEAN_KEYS, EpisodeMeans
 
-__all__ = ["MAX_PENDING_EPISODES", "SHARED_FIELDS", "FlockVecEnv", "ScaledActions"]
+__all__ = ["MAX_PENDING_EPISODES", "NO_INFO", "SHARED_FIELDS", "FlockVecEnv", "ScaledActions"]
 
 #: Config fields that must agree between flocks (they define the shared spaces).
 SHARED_FIELDS: tuple[str, ...] = ("features", "obs_dtype", "a_max", "speed_obs_max", "render_mode")
@@ -70,6 +70,40 @@ def _as_config(cfg: FlockEnvConfig | Mapping[str, Any], j: int) -> FlockEnvConfi
     raise TypeError(
         f"configs[{j}]: expected a FlockEnvConfig or a mapping, got {type(cfg).__name__}"
     )
+
+
+class _EmptyInfo(dict):
+    """An empty ``dict`` that refuses to be changed (the type of :data:`NO_INFO`).
+
+    Reads are a plain dict's (``info.get(k)``, ``k in info``, ``info.copy()`` gives an
+    ordinary dict); every method that would add, change or remove an item raises.
+    """
+
+    __slots__ = ()
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError(
+            "FlockVecEnv infos: this slot's info is NO_INFO, the one read-only empty dict "
+            "shared by every slot whose episode did not end on this step; copy it "
+            "(dict(info)) before adding keys"
+        )
+
+    __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = __ior__ = _refuse
+
+    def __reduce__(self) -> tuple:  # a copy or unpickled one is the shared instance
+        return (_no_info, ())
+
+
+def _no_info() -> _EmptyInfo:
+    return NO_INFO
+
+
+#: The info of every slot with nothing to report on a step (its flock's episode went
+#: on): one shared, read-only empty ``dict``. Building a new dict per slot cost
+#: ~70 ns each, 4.5 us per 64-bird flock and step, more than a third of the rest of
+#: the vectorised step; Stable-Baselines3 only reads these (its wrappers copy or
+#: write the infos of finished episodes, which are fresh dicts).
+NO_INFO = _EmptyInfo()
 
 
 class FlockVecEnv(VecEnv):
@@ -102,10 +136,11 @@ class FlockVecEnv(VecEnv):
         trajectories in any process.
 
     Infos:
-        ``step_wait`` returns one new dict per slot; it is empty unless the slot's
-        flock has just finished an episode, in which case it holds
-        ``"terminal_observation"`` (the bird's last observation row, a copy) and
-        ``"TimeLimit.truncated"`` (``truncated and not terminated``). The team info
+        ``step_wait`` returns one new dict per slot whose flock has just finished an
+        episode, holding ``"terminal_observation"`` (the bird's last observation row,
+        a copy) and ``"TimeLimit.truncated"`` (``truncated and not terminated``); every
+        other slot's info is :data:`NO_INFO`, one shared read-only empty dict (adding
+        a key to it raises ``TypeError``: copy it first). The team info
         of each flock (keys ``team_reward, corr_term, drift_term, drift_penalty,
         xi_over_L, s_over_v0, polarization, unstable, cycle, ...``, see
         :mod:`flockenv.env.flock`) is in :attr:`last_infos` instead of being
@@ -431,7 +466,8 @@ class FlockVecEnv(VecEnv):
 
         Returns:
             ``(obs (num_envs, k), rewards (num_envs,) float32, dones (num_envs,) bool,
-            infos)`` with one new dict per slot (see the class docstring).
+            infos)``: a new dict for each slot whose episode ended, :data:`NO_INFO` for
+            the others (see the class docstring).
         """
         a = self._actions
         if a is None:
@@ -441,7 +477,7 @@ class FlockVecEnv(VecEnv):
         obs = np.empty((n, self._k), dtype=self._obs_dtype)
         rewards = np.empty(n, dtype=np.float32)
         dones = np.zeros(n, dtype=bool)
-        infos: list[dict[str, Any]] = [{} for _ in range(n)]
+        infos: list[dict[str, Any]] = [NO_INFO] * n  # fresh dicts for ended episodes below
         if self.physics is not None:
             # All flocks' physics in one call (the env's own clip of the actions); the
             # bookkeeping, or an env's step_array below, then takes each flock's result.
@@ -491,8 +527,7 @@ class FlockVecEnv(VecEnv):
                 final = np.array(o, dtype=self._obs_dtype, copy=True)
                 time_limit = bool(truncated and not terminated)
                 for i, row in zip(range(sl.start, sl.stop), final, strict=True):
-                    infos[i]["terminal_observation"] = row
-                    infos[i]["TimeLimit.truncated"] = time_limit
+                    infos[i] = {"terminal_observation": row, "TimeLimit.truncated": time_limit}
                 self._finish_episode(j, bool(terminated), time_limit)
                 o = self._reset_flock(j, self._draw_seed(), None)
                 if self.physics is not None:

@@ -6,6 +6,7 @@ import pytest
 import flockenv.sim.neighbour_list as nlmod
 from flockenv.env import parallel_env
 from flockenv.env.features import (
+    NO_SUMS,
     NeighbourFeatures,
     local_features_brute,
     local_features_csr,
@@ -114,7 +115,7 @@ def test_local_features_parallel_and_serial_compilations_agree(rng):
     outs = []
     for kernel in (local_features_csr, local_features_csr_serial):
         out = np.empty((343, 4))
-        kernel(pos, vel, speed, np.ones(343), box, 1.44, nl.offsets, nl.indices, 64.0, out)
+        kernel(pos, vel, speed, np.ones(343), box, 1.44, nl.offsets, nl.indices, 64.0, out, NO_SUMS)
         outs.append(out)
     np.testing.assert_array_equal(*outs)
     # Sums in increasing j order: the all-pairs twin's bits, whatever the list.

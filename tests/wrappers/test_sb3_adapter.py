@@ -15,6 +15,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from flockenv.env import FlockEnvConfig, FlockParallelEnv
 from flockenv.sim import ConfigError
 from flockenv.wrappers import FlockVecEnv
+from flockenv.wrappers.sb3 import NO_INFO
 
 torch.set_num_threads(1)
 
@@ -85,7 +86,8 @@ def test_flocks_auto_reset_independently_with_terminal_observation():
     done_steps = {0: [], 1: []}
     for t in range(1, 16):
         obs, _, dones, infos = venv.step(zero)
-        assert len({id(d) for d in infos}) == 20  # one new dict per slot
+        # A new dict per slot of a finished episode, the shared NO_INFO elsewhere.
+        assert len({id(d) for d in infos}) == int(dones.sum()) + int(not dones.all())
         for j, rec in enumerate(recs):
             sl = venv.slices[j]
             assert dones[sl].all() or not dones[sl].any()
@@ -103,7 +105,7 @@ def test_flocks_auto_reset_independently_with_terminal_observation():
                 np.testing.assert_array_equal(obs[sl], rec.resets[-1][2][0])
                 assert venv.envs[j]._cycle == 0
             else:
-                assert all(infos[i] == {} for i in range(sl.start, sl.stop))
+                assert all(infos[i] is NO_INFO for i in range(sl.start, sl.stop))
                 np.testing.assert_array_equal(obs[sl], last_obs)
     assert done_steps == {0: [5, 10, 15], 1: [7, 14]}
     # Auto-resets draw fresh seeds: every episode of a flock starts differently.
@@ -343,3 +345,39 @@ def test_attr_plumbing_maps_slots_to_flocks():
     assert venv.render() is None
     venv.close()
     venv.close()
+
+
+def test_no_info_is_a_read_only_empty_dict_that_sb3_wrappers_accept():
+    import copy
+    import pickle
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    assert isinstance(NO_INFO, dict) and NO_INFO == {} and NO_INFO.get("episode") is None
+    for change in (
+        lambda d: d.__setitem__("k", 1),
+        lambda d: d.update(k=1),
+        lambda d: d.setdefault("k", 1),
+        lambda d: d.pop("k", None),
+        lambda d: d.clear(),
+    ):
+        with pytest.raises(TypeError, match=r"NO_INFO.*copy it \(dict\(info\)\)"):
+            change(NO_INFO)
+    assert NO_INFO == {}
+    mine = NO_INFO.copy()
+    mine["k"] = 1  # a copy is an ordinary dict
+    assert type(mine) is dict and NO_INFO == {}
+    assert copy.deepcopy(NO_INFO) is NO_INFO and pickle.loads(pickle.dumps(NO_INFO)) is NO_INFO
+    # SB3's monitor and normaliser read the shared info and rewrite the fresh ones.
+    venv = VecNormalize(VecMonitor(mixed(seed=0)))
+    venv.reset()
+    seen_end = False
+    for _ in range(12):
+        _, _, dones, infos = venv.step(np.zeros((20, 1), np.float32))
+        for i, info in enumerate(infos):
+            if dones[i]:
+                seen_end = True
+                assert "episode" in info and "terminal_observation" in info
+            else:
+                assert info is NO_INFO
+    assert seen_end

@@ -236,6 +236,13 @@ def test_vectorised_step_is_bitwise_the_per_env_path(case):
     assert fast.bookkeeping is not None and fast.per_env_flocks == {}
     push = 2 if case.startswith("mixed") else None
     ends, done = run_pair(ref, fast, 45, seed=3, push_flock=push)
+    # The observation pass hands its neighbour sums to the next physics step (the
+    # fused path these bitwise checks cover): valid for every flock it observed and
+    # did not reset.
+    d = fast.step(np.zeros((fast.num_envs, 1)))[2]
+    batch = fast.physics.batch
+    kept = [j for j in range(len(cfgs)) if not d[fast.slices[j]].any()]
+    assert kept and all(batch._nsum_step[j] == batch.step_counts[j] for j in kept)
     if case == "N27":  # the clip was exercised
         assert (fast.step(np.zeros((fast.num_envs, 1)))[0][:, 0] == np.float32(1.02)).any()
     assert ends >= 5

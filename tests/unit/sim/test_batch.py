@@ -314,3 +314,46 @@ def test_refresh_neighbours_grows_a_full_segment(monkeypatch):
         ad = filter_csr(batch.pos(b), c.box_array, nl.offsets, nl.indices, c.r_c)
         ad_ref = filter_csr(batch.pos(b), c.box_array, ref.offsets, ref.indices, c.r_c)
         assert np.array_equal(ad[0], ad_ref[0]) and np.array_equal(ad[1], ad_ref[1])
+
+
+def test_sums_handed_to_the_batch_give_the_same_step_and_are_read():
+    # What the env's observation pass does: leave the neighbour sums of each flock's
+    # current state in the batch (its feature kernel, on the flock's list) and mark
+    # them valid for its step counter. The next step takes them instead of its own
+    # pass: the trajectory is still the flock's alone.
+    from flockenv.env.features import local_features_csr_serial
+
+    cfgs = [c for c in MIXED if c.interaction == "metric"]
+    batch = BatchSimulation(cfgs, SEEDS[: len(cfgs)])
+    sims = [Simulation(c, seed=s) for c, s in zip(cfgs, SEEDS, strict=False)]
+    for _ in range(12):
+        for b, c in enumerate(cfgs):
+            sl = slice(int(batch.offsets[b]), int(batch.offsets[b + 1]))
+            nl = batch.neighbours(b)
+            vel = np.array(batch.vel(b))
+            local_features_csr_serial(
+                np.array(batch.pos(b)), vel, np.linalg.norm(vel, axis=1), np.ones(len(vel)),
+                c.box_array, c.kernel_params.r_cut2, nl.offsets, nl.indices, 64.0,
+                np.empty((len(vel), 4)), batch._nsum[sl],
+            )  # fmt: skip
+        batch._nsum_step[:] = batch.step_counts
+        batch.step(2)  # the first step from the sums, the second on its own
+        for s in sims:
+            s.step(2)
+    for b, s in enumerate(sims):
+        assert_same(batch, b, s)
+    # Sums marked valid are used: wrong ones change the flock, and only it.
+    batch._nsum[:] = 0.0
+    batch._nsum_step[0] = batch.step_counts[0]
+    batch.step(1)
+    for s in sims:
+        s.step(1)
+    assert not np.array_equal(batch.vel(0), sims[0].vel)
+    for b in range(1, len(sims)):
+        assert_same(batch, b, sims[b])
+    # A new state invalidates them.
+    batch._nsum_step[0] = batch.step_counts[0]
+    batch.set_state(0, sims[0].get_state())
+    assert batch._nsum_step[0] == -1
+    batch.step(1)
+    assert_same(batch, 0, sims[0].step(1))

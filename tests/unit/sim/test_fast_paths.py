@@ -7,7 +7,13 @@ import pytest
 from numba import njit
 
 from flockenv.sim import SimConfig, Simulation
-from flockenv.sim.integrate import step_brute_metric, step_csr, step_csr_serial
+from flockenv.sim.integrate import (
+    step_brute_metric,
+    step_csr,
+    step_csr_serial,
+    step_given_sums,
+    step_given_sums_serial,
+)
 from flockenv.sim.neighbors import (
     CellGeometry,
     interior_ball,
@@ -145,3 +151,63 @@ def test_lattice_flock_fast_paths_equal_brute_over_rebuilds():
     for nb in ("verlet", "cells"):
         sim = Simulation(cfg.replace(neighbours=nb), seed=2).step(150)
         assert np.array_equal(sim.pos, ref.pos) and np.array_equal(sim.vel, ref.vel)
+
+
+def neighbour_sums_twin(pos, vel, box, r_c2):
+    """``(W_x, W_y, W_z, n_i)`` per bird in plain Python: all pairs, minimum image by
+    rounding, neighbours added one by one in increasing index order."""
+    n = len(pos)
+    out = np.zeros((n, 4))
+    for i in range(n):
+        d = pos - pos[i]
+        d -= box * np.round(d / box)
+        d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        wx = wy = wz = 0.0
+        cnt = 0
+        for j in np.flatnonzero(d2 < r_c2):
+            if j != i:
+                wx += float(vel[j, 0])
+                wy += float(vel[j, 1])
+                wz += float(vel[j, 2])
+                cnt += 1
+        out[i] = (wx, wy, wz, cnt)
+    return out
+
+
+@pytest.mark.parametrize("box", [(4, 4, 4), (6, 3, 5)])
+def test_step_from_given_sums_is_the_list_step(box):
+    # The step that takes the neighbour sums of the state (computed here by a plain
+    # Python twin) is bitwise the step that sums over the Verlet list itself.
+    cfg = SimConfig(box=box, control="marginal", lam=0.5, T=0.2, init="random")
+    sim = Simulation(cfg, seed=4).step(30)  # some disorder and a rebuilt list
+    pos, vel, b = np.array(sim.pos), np.array(sim.vel), cfg.box_array
+    n = len(pos)
+    nl = sim.neighbours
+    sums = neighbour_sums_twin(pos, vel, b, cfg.kernel_params.r_cut2)
+    kp = tuple(cfg.kernel_params)
+    v0, f = np.ones(n), np.zeros(n)
+    key = noise_key(np.random.SeedSequence(1))
+    args = (v0, f)
+    ref = []
+    for kernel in (step_csr, step_given_sums, step_csr_serial, step_given_sums_serial):
+        pn, vn, cn = np.empty_like(pos), np.empty_like(vel), np.zeros(n, dtype=np.int64)
+        if kernel in (step_csr, step_csr_serial):
+            out = kernel(pos, vel, pn, vn, nl.offsets, nl.indices, *args, cn, nl.ref_pos,
+                         nl.ref_vbar, nl.step, key, 30, b, kp)  # fmt: skip
+        else:
+            out = kernel(pos, vel, pn, vn, sums, *args, cn, nl.ref_pos, nl.ref_vbar,
+                         nl.step, key, 30, b, kp)  # fmt: skip
+        ref.append((out, pn, vn, cn))
+    for out, pn, vn, cn in ref[1:]:
+        assert out == ref[0][0]  # (max drift^2, runaway count)
+        assert np.array_equal(pn, ref[0][1]) and np.array_equal(vn, ref[0][2])
+        assert np.array_equal(cn, ref[0][3])
+    assert np.array_equal(ref[0][3], sums[:, 3].astype(np.int64))
+    # The sums are what the step reads: other sums, another step.
+    bad = sums.copy()
+    bad[0, 0] += 1.0
+    vn = np.empty_like(vel)
+    step_given_sums_serial(pos, vel, np.empty_like(pos), vn, bad, *args,
+                           np.zeros(n, dtype=np.int64), nl.ref_pos, nl.ref_vbar, nl.step,
+                           key, 30, b, kp)  # fmt: skip
+    assert not np.array_equal(vn[0], ref[0][2][0]) and np.array_equal(vn[1:], ref[0][2][1:])

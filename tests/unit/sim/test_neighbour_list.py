@@ -209,7 +209,7 @@ def test_kernel_params_match_the_config(interaction):
     # The kernels unpack the tuple by position: their unpacking line is the field order.
     unpack = ", ".join(KernelParams._fields) + " = p"
     src = inspect.getsource(integrate)
-    assert src.count(unpack) == 5
+    assert src.count(unpack) == 6
 
 
 def test_simulation_passes_the_config_params():
