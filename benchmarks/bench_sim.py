@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from frozen.simulation import Simulation as FrozenSimulation  # noqa: E402
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True)  # not cached: it compiles in the noise of flockenv.sim.rng
 def _noise_floor(out, key, step):
     n = out.shape[0]
     for i in prange(n):

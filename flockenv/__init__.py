@@ -4,7 +4,12 @@
 names below are imported lazily on first use.
 """
 
-from flockenv.provenance import __version__
+from flockenv._jit_cache import purge_stale_caches
+
+# Before any kernel runs: drop cached kernels compiled from other kernel sources.
+purge_stale_caches()
+
+from flockenv.provenance import __version__  # noqa: E402
 
 _ENV_NAMES = ("flock_v0", "flock_v1", "parallel_env", "raw_env", "register_envs")
 __all__ = ["__version__", *_ENV_NAMES]

@@ -6,21 +6,31 @@ are split among threads, on how many steps a call advances, or on whether the
 run was checkpointed and resumed. Numba's own ``np.random`` keeps one state per
 thread and is not seeded by NumPy, which would break all three properties.
 
-Generator: the SplitMix64 output function (Steele, Lea & Flood 2014) applied to
-the 64-bit counter ``key + c * GOLDEN`` with
-``c = (step * N + i) * 3 + k`` (``k`` = 0, 1, 2 are three words per particle).
-Counters are distinct for every draw of one run as long as
-``3 N steps < 2**64`` (``N = 3e5`` particles allow ``2e13`` steps). Words 0 and 1
-give two 53-bit uniforms for one Box–Muller pair (two normals); word 2 is split
-into two 32-bit uniforms for the third normal (``|z|`` up to 6.8, i.e. tails
-truncated at a probability of ``1e-11``).
+Words: the SplitMix64 output function (Steele, Lea & Flood 2014) applied to the
+64-bit counter ``key + m * GOLDEN``. Normal ``k`` (0, 1, 2) of particle ``i`` at
+``step`` has counter ``m = (step * N + i) * 3 + k``: its first word. The rare draws
+that need more words take them from counters ``2**63 + 64 m + t`` (``t`` = 0, 1, ...),
+disjoint from every first word. All counters of one run are distinct as long as
+``3 N steps < 2**57`` (``N = 3e5`` particles allow ``1.6e11`` steps) and no normal
+needs more than 64 extra words (some 31 rejections in a row, each of probability
+``1 - sqrt(pi / 2) / (128 v) = 1.2 %``: below ``1e-50``).
 
-The Box–Muller angle goes through :func:`sincos2pi`, a branch-free polynomial
-``(cos 2 pi u, sin 2 pi u)`` accurate to 1e-15, instead of three libm trigonometric
-calls: the noise of a step costs 1.6x less (N = 32768, 2 threads), and it was a third
-of the step. (Since the December 2026 speed-ups; the normals differ from the libm ones
-by < 3e-15, so trajectories differ from earlier versions in the last bits, not in
-distribution.)
+Normals: the ziggurat method of Marsaglia & Tsang (J. Stat. Softw. 5(8), 2000) with
+128 layers of equal area ``v = 9.91256303526217e-3`` above the tail at
+``r = 3.442619855899``, in the exact form that takes the layer index and the
+uniform from disjoint bits of a word (Doornik 2005): index = the low 7 bits,
+signed uniform ``u`` in ``(-1, 1)`` from the top 53 bits, ``z = u x_i`` accepted at
+once when ``|u| < x_{i+1} / x_i`` (97.2 % of draws: one hash, two table reads, a
+multiply); otherwise the point is tested against ``exp(-z^2/2)`` with one more
+uniform, or, in the base layer, drawn from the tail beyond ``r`` (Marsaglia 1964),
+and a rejected point draws a new word. The draw is exact up to the published
+digits of ``r`` (the top layer's area is ``v`` to a relative 1e-9, a probability
+error near 1e-11): the normals have the standard normal law, tails included (tested
+against the CDF, the tail probabilities and a plain-Python twin). Since the December
+2026 speed-ups it replaces a Box–Muller transform (two logarithms, two square roots
+and two angles per three normals): the noise of a step costs ~6x less, and it was
+about a third of the step. The normals, hence trajectories, differ from earlier
+versions; their law does not.
 """
 
 from __future__ import annotations
@@ -37,23 +47,35 @@ _S30 = np.uint64(30)
 _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
-_S32 = np.uint64(32)
-_LOW32 = np.uint64(0xFFFFFFFF)
 _THREE = np.uint64(3)
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
-_INV32 = 1.0 / 4294967296.0  # 2**-32
-_HALF_PI = 0.5 * math.pi
-# Taylor coefficients of sin and cos: on |p| <= pi/4 the first omitted terms are
-# below 5e-17 (sin, p^17/17!) and 2e-18 (cos, p^18/18!).
-_S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
-_S11C, _S13, _S15 = -1.0 / 39916800.0, 1.0 / 6227020800.0, -1.0 / 1307674368000.0
-_C2, _C4, _C6, _C8 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0
-_C10, _C12, _C14, _C16 = (
-    -1.0 / 3628800.0,
-    1.0 / 479001600.0,
-    -1.0 / 87178291200.0,
-    1.0 / 20922789888000.0,
-)
+_LOW7 = np.uint64(127)
+_RETRY = np.uint64(1 << 63)
+_S6 = np.uint64(6)
+
+# Ziggurat tables (Marsaglia & Tsang 2000, 128 layers): x_1 = r, x_128 = 0, and for
+# the layers in between the area condition x_i (f(x_{i+1}) - f(x_i)) = v with
+# f(x) = exp(-x^2 / 2); x_0 = v / f(r) is the width of the base layer's rectangle
+# of the same area v (its part beyond r stands for the tail).
+_ZIG_N = 128
+_ZIG_R = 3.442619855899
+_ZIG_V = 9.91256303526217e-3
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x = np.zeros(_ZIG_N + 1)
+    f = math.exp(-0.5 * _ZIG_R * _ZIG_R)
+    x[0] = _ZIG_V / f
+    x[1] = _ZIG_R
+    for i in range(2, _ZIG_N):
+        x[i] = math.sqrt(-2.0 * math.log(_ZIG_V / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    fx = np.exp(-0.5 * x * x)
+    return x, x[1:] / x[:-1], fx
+
+
+#: ``x_i`` (129), the fast-acceptance ratios ``x_{i+1} / x_i`` (128) and ``f(x_i)`` (129).
+ZIG_X, ZIG_RATIO, ZIG_F = _ziggurat_tables()
 
 
 @njit(cache=True, inline="always")
@@ -66,32 +88,53 @@ def splitmix64(x: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, inline="always")
-def sincos2pi(u: float):
-    """``(cos 2 pi u, sin 2 pi u)`` for ``0 <= u <= 1``, to 1e-15, without branches.
+def _unit(w: np.uint64) -> float:
+    # 53-bit uniform in (0, 1): the +0.5 keeps log() finite.
+    return (np.float64(w >> _S11) + 0.5) * _INV53
 
-    ``4u`` is split exactly into a quadrant ``q`` and a remainder in ``[-1/2, 1/2]``;
-    Taylor polynomials on ``|p| <= pi/4`` give ``(cos p, sin p)``, which the quadrant
-    rotates (selects, not jumps: the quadrant of a random angle is unpredictable).
+
+@njit(cache=True)
+def _normal_slow(key: np.uint64, m: np.uint64, w: np.uint64) -> float:
+    """The ziggurat's rare branches, for the normal of counter ``m`` (first word ``w``).
+
+    Reached when ``w`` is not accepted at once; extra words come from the counters
+    ``2**63 + 64 m + t``.
     """
-    t = 4.0 * u
-    q = math.floor(t + 0.5)
-    p = (t - q) * _HALF_PI
-    p2 = p * p
-    s = p * (
-        1.0
-        + p2 * (_S3 + p2 * (_S5 + p2 * (_S7 + p2 * (_S9 + p2 * (_S11C + p2 * (_S13 + p2 * _S15))))))
-    )
-    c = 1.0 + p2 * (
-        _C2
-        + p2 * (_C4 + p2 * (_C6 + p2 * (_C8 + p2 * (_C10 + p2 * (_C12 + p2 * (_C14 + p2 * _C16))))))
-    )
-    qm = int(q) & 3
-    odd = (qm & 1) == 1
-    cq = s if odd else c
-    sq = c if odd else s
-    cq = -cq if (qm == 1 or qm == 2) else cq
-    sq = -sq if qm >= 2 else sq
-    return cq, sq
+    base = _RETRY + (m << _S6)
+    t = np.uint64(0)
+    while True:
+        i = np.int64(w & _LOW7)
+        u = 2.0 * _unit(w) - 1.0
+        if abs(u) < ZIG_RATIO[i]:
+            return u * ZIG_X[i]
+        if i == 0:
+            # Tail beyond r (Marsaglia 1964): x = -ln(U1) / r, accepted if
+            # -2 ln(U2) > x^2; the sign is u's.
+            while True:
+                a = -math.log(_unit(splitmix64(key + (base + t) * _GOLDEN))) / _ZIG_R
+                b = -math.log(_unit(splitmix64(key + (base + t + np.uint64(1)) * _GOLDEN)))
+                t += np.uint64(2)
+                if b + b > a * a:
+                    return _ZIG_R + a if u > 0.0 else -(_ZIG_R + a)
+        z = u * ZIG_X[i]
+        # Under the curve? A uniform height in the layer, [f(x_i), f(x_{i+1})].
+        y = _unit(splitmix64(key + (base + t) * _GOLDEN))
+        t += np.uint64(1)
+        if ZIG_F[i] + y * (ZIG_F[i + 1] - ZIG_F[i]) < math.exp(-0.5 * z * z):
+            return z
+        w = splitmix64(key + (base + t) * _GOLDEN)  # rejected: a new point
+        t += np.uint64(1)
+
+
+@njit(cache=True, inline="always")
+def normal(key: np.uint64, m: np.uint64) -> float:
+    """The standard normal of counter ``m`` (ziggurat; see the module docstring)."""
+    w = splitmix64(key + m * _GOLDEN)
+    i = np.int64(w & _LOW7)
+    u = 2.0 * ((np.float64(w >> _S11) + 0.5) * _INV53) - 1.0
+    if abs(u) < ZIG_RATIO[i]:
+        return u * ZIG_X[i]
+    return _normal_slow(key, m, w)
 
 
 @njit(cache=True, inline="always")
@@ -105,22 +148,10 @@ def gaussian3(key: np.uint64, step: np.int64, i: np.int64, n: np.int64):
         n: number of particles.
 
     Returns:
-        ``(z0, z1, z2)``, each ``N(0, 1)``.
+        ``(z0, z1, z2)``, each ``N(0, 1)``: the normals of counters ``3 (step n + i) + k``.
     """
     c = (np.uint64(step) * np.uint64(n) + np.uint64(i)) * _THREE
-    w0 = splitmix64(key + c * _GOLDEN)
-    w1 = splitmix64(key + (c + np.uint64(1)) * _GOLDEN)
-    w2 = splitmix64(key + (c + np.uint64(2)) * _GOLDEN)
-    # 53-bit uniforms in (0, 1): the +0.5 keeps log() finite.
-    u0 = (np.float64(w0 >> _S11) + 0.5) * _INV53
-    u1 = (np.float64(w1 >> _S11) + 0.5) * _INV53
-    r = math.sqrt(-2.0 * math.log(u0))
-    c1, s1 = sincos2pi(u1)
-    u2 = (np.float64(w2 >> _S32) + 0.5) * _INV32
-    u3 = (np.float64(w2 & _LOW32) + 0.5) * _INV32
-    c3, _ = sincos2pi(u3)
-    z2 = math.sqrt(-2.0 * math.log(u2)) * c3
-    return r * c1, r * s1, z2
+    return normal(key, c), normal(key, c + np.uint64(1)), normal(key, c + np.uint64(2))
 
 
 @njit(cache=True)

@@ -90,23 +90,24 @@ def test_run_all_keeps_job_order_and_logs_strict_json(tmp_path):
 
 
 def test_a_half_without_xi_refresh_scores_the_value_in_force(tmp_path):
-    # corr_every = 30 over 40 steps: one refresh (step 30), none in the first half.
-    job = next(j for j in eval_run.make_jobs(tiny(tmp_path, "env.corr_every=30")) if j["seed"] == 2)
+    # corr_every = 30 over 40 steps: one refresh (step 30), none in the first half. A
+    # seed whose reset xi is not 0 makes the check meaningful (the old code scored this
+    # half 0.0).
+    jobs = eval_run.make_jobs(tiny(tmp_path, "env.corr_every=30"))
+    job = next(j for j in jobs if reset_xi(j) > 0)
     rec = eval_run.run_one(job)
     at_reset = reset_xi(job)
-    assert at_reset > 0  # a meaningful check: the old code scored this half 0.0
     assert rec["n_xi"] == 1
     assert rec["xi_first_half"] == at_reset
     assert rec["xi_second_half"] == rec["xi_over_L"] != at_reset
 
 
 def test_an_episode_without_xi_refresh_scores_the_reset_value(tmp_path):
-    job = next(
-        j for j in eval_run.make_jobs(tiny(tmp_path, "env.corr_every=1000")) if j["seed"] == 2
-    )
+    jobs = eval_run.make_jobs(tiny(tmp_path, "env.corr_every=1000"))
+    job = next(j for j in jobs if reset_xi(j) > 0)  # as above: a reset xi other than 0
     rec = eval_run.run_one(job)
     at_reset = reset_xi(job)
-    assert rec["n_xi"] == 0 and at_reset > 0
+    assert rec["n_xi"] == 0
     assert rec["xi_over_L"] == rec["xi_first_half"] == rec["xi_second_half"] == at_reset
     w_corr = FlockEnvConfig.from_dict(job["env"]).w_corr
     assert rec["corr_term"] == pytest.approx(w_corr * at_reset)

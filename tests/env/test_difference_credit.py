@@ -251,20 +251,21 @@ def test_pickled_env_keeps_the_held_counterfactual():
 
 # ------------------------------------------------------------ team credit unchanged
 #: sha256 (first 16 hex digits) of a seeded team-credit episode. First recorded before
-#: ``credit`` existed (the script below, run on the code of that time); the reward digests
-#: were re-recorded when the engine's Box-Muller angle became a polynomial (normals change
-#: by < 3e-15, so float64 rewards change in the last bits; the float32 observations did
-#: not change). Checked at that point: the engine commit alone, without the env's new
-#: reward options, gives exactly these digests, and the commit before it the old ones
-#: (``metric_rew`` was ``aecbd492ea3f8217``), so the reward options leave team credit
-#: bit for bit as it was.
+#: ``credit`` existed (the script below, run on the code of that time); re-recorded
+#: whenever the engine's noise changed, in a commit that changed nothing else the
+#: episode depends on: when the Box-Muller angle became a polynomial (normals changed
+#: by < 3e-15: the float64 rewards changed in the last bits, the float32 observations
+#: not; the commit before gave the old digests, ``metric_rew`` was ``aecbd492ea3f8217``),
+#: and when the ziggurat replaced Box-Muller (new normals, so every digest changed;
+#: the commit before gave ``metric_rew`` ``260e567fbac83e8d``). So the reward options
+#: leave team credit bit for bit as it was.
 TEAM_DIGESTS = {
-    "metric_obs": "a09ed339eb88b2dd",
-    "metric_rew": "260e567fbac83e8d",
-    "metric_team": "1b6ca40002139d35",
-    "topo_obs": "dd73529710b593c3",
-    "topo_rew": "5e2f229b6d6b911f",
-    "topo_team": "48c139fc0981eb69",
+    "metric_obs": "d11f1a67bb054b5b",
+    "metric_rew": "426b5d50cd64fe6d",
+    "metric_team": "6a0d35f62e172f7f",
+    "topo_obs": "25987de9cd872383",
+    "topo_rew": "8e6b34bbbf3afe2b",
+    "topo_team": "14fd8a970fffdf4c",
 }
 
 

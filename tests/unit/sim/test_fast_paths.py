@@ -1,10 +1,9 @@
-"""Issue #12 fast paths: polynomial Box-Muller angle and fold-free interior rows."""
+"""Issue #12 fast paths: ziggurat noise, fold-free interior rows, sums handed to the step."""
 
 import math
 
 import numpy as np
 import pytest
-from numba import njit
 
 from flockenv.sim import SimConfig, Simulation
 from flockenv.sim.integrate import (
@@ -22,65 +21,77 @@ from flockenv.sim.neighbors import (
     verlet_list_cells_serial,
 )
 from flockenv.sim.neighbour_list import allocate
-from flockenv.sim.rng import (
-    _GOLDEN,
-    _INV32,
-    _INV53,
-    _LOW32,
-    _S11,
-    _S32,
-    _THREE,
-    gaussian_block,
-    noise_key,
-    sincos2pi,
-    splitmix64,
-)
+from flockenv.sim.rng import ZIG_F, ZIG_RATIO, ZIG_X, gaussian_block, noise_key
+
+MASK = (1 << 64) - 1
 
 
-@njit(cache=True)
-def _sincos_many(u):
-    out = np.empty((u.size, 2))
-    for k in range(u.size):
-        out[k, 0], out[k, 1] = sincos2pi(u[k])
-    return out
+def _mix(x):
+    """SplitMix64's finaliser on Python ints."""
+    z = x & MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
+    return z ^ (z >> 31)
 
 
-@njit(cache=True)
-def _libm_block(key, step, n):
-    """The generator with libm trigonometry (what gaussian3 did before issue #12)."""
-    out = np.empty((n, 3))
-    for i in range(n):
-        c = (np.uint64(step) * np.uint64(n) + np.uint64(i)) * _THREE
-        w0 = splitmix64(key + c * _GOLDEN)
-        w1 = splitmix64(key + (c + np.uint64(1)) * _GOLDEN)
-        w2 = splitmix64(key + (c + np.uint64(2)) * _GOLDEN)
-        u0 = (np.float64(w0 >> _S11) + 0.5) * _INV53
-        u1 = (np.float64(w1 >> _S11) + 0.5) * _INV53
-        r = math.sqrt(-2.0 * math.log(u0))
-        u2 = (np.float64(w2 >> _S32) + 0.5) * _INV32
-        u3 = (np.float64(w2 & _LOW32) + 0.5) * _INV32
-        out[i, 0] = r * math.cos(2.0 * math.pi * u1)
-        out[i, 1] = r * math.sin(2.0 * math.pi * u1)
-        out[i, 2] = math.sqrt(-2.0 * math.log(u2)) * math.cos(2.0 * math.pi * u3)
-    return out
+def _word(key, m):
+    return _mix(int(key) + m * 0x9E3779B97F4A7C15)
 
 
-def test_sincos2pi_matches_libm_everywhere():
-    rng = np.random.default_rng(0)
-    edges = np.array([0.0, 1e-17, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0 - 1e-16, 1.0])
-    u = np.concatenate([edges, np.nextafter(edges, 2.0), rng.random(200_000)])
-    got = _sincos_many(u)
-    assert np.max(np.abs(got[:, 0] - np.cos(2 * np.pi * u))) < 2e-15
-    assert np.max(np.abs(got[:, 1] - np.sin(2 * np.pi * u))) < 2e-15
+def _unit(w):
+    return ((w >> 11) + 0.5) / 2.0**53
 
 
-def test_noise_equals_the_libm_box_muller_to_rounding():
-    # Same counters, same uniforms, same radii: only the last bits of the angle differ.
+def normal_twin(key, m):
+    """The ziggurat normal of counter ``m`` written out in plain Python (the rule of
+    :mod:`flockenv.sim.rng`, not its code): returns ``(z, extra words used)``."""
+    w, t, base = _word(key, m), 0, (1 << 63) + (m << 6)
+    while True:
+        i, u = w & 127, 2.0 * _unit(w) - 1.0
+        if abs(u) < ZIG_RATIO[i]:
+            return u * ZIG_X[i], t
+        if i == 0:
+            while True:
+                a = -math.log(_unit(_word(key, base + t))) / ZIG_X[1]
+                b = -math.log(_unit(_word(key, base + t + 1)))
+                t += 2
+                if 2 * b > a * a:
+                    return (ZIG_X[1] + a if u > 0 else -(ZIG_X[1] + a)), t
+        z = u * ZIG_X[i]
+        y = _unit(_word(key, base + t))
+        t += 1
+        if ZIG_F[i] + y * (ZIG_F[i + 1] - ZIG_F[i]) < math.exp(-0.5 * z * z):
+            return z, t
+        w = _word(key, base + t)
+        t += 1
+
+
+def test_ziggurat_tables_have_equal_layer_areas():
+    # x_1 = r, x_128 = 0, x decreasing, every layer (and the base strip) of area v.
+    v = 9.91256303526217e-3
+    assert ZIG_X[1] == 3.442619855899 and ZIG_X[128] == 0.0
+    assert np.all(np.diff(ZIG_X[1:]) < 0)
+    areas = ZIG_X[1:128] * (ZIG_F[2:] - ZIG_F[1:128])
+    np.testing.assert_allclose(areas, v, rtol=2e-9)
+    # Base strip: rectangle [0, r] x [0, f(r)] plus the tail beyond r.
+    tail = math.sqrt(math.pi / 2) * math.erfc(ZIG_X[1] / math.sqrt(2))
+    assert ZIG_X[1] * ZIG_F[1] + tail == pytest.approx(v, rel=1e-9)
+    assert ZIG_X[0] * ZIG_F[1] == pytest.approx(v, rel=1e-15)
+
+
+def test_noise_is_the_plain_python_ziggurat_bitwise():
+    # Every draw equals the twin's, including those on the rare branches (tail,
+    # wedge tests, rejections), which these counters reach some hundred times.
     key = noise_key(np.random.SeedSequence(5))
+    extra = 0
     for step in (0, 3):
-        np.testing.assert_allclose(
-            gaussian_block(key, step, 5000), _libm_block(key, step, 5000), rtol=0, atol=1e-14
-        )
+        got = gaussian_block(key, step, 4000)
+        for i in range(4000):
+            for k in range(3):
+                z, t = normal_twin(key, (step * 4000 + i) * 3 + k)
+                extra += t > 0
+                assert got[i, k] == z, (step, i, k)
+    assert extra > 100
 
 
 def test_interior_ball_is_a_strict_inside_test():

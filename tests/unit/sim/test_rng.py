@@ -29,3 +29,19 @@ def test_noise_is_a_function_of_the_counter():
     assert not np.array_equal(a, gaussian_block(key, 8, 100))
     other = noise_key(np.random.SeedSequence(1))
     assert not np.array_equal(a, gaussian_block(other, 7, 100))
+
+
+def test_gaussian_tails_have_the_normal_probabilities():
+    # The ziggurat's rare branches: the tail beyond r = 3.4426 (base layer) and the
+    # wedges. Counts of |z| > c over m draws are binomial: within 5 sd of m P(|z| > c).
+    key = noise_key(np.random.SeedSequence(11))
+    z = np.concatenate([gaussian_block(key, s, 200_000) for s in range(5)]).ravel()  # 3e6
+    m = z.size
+    for c in (0.5, 1.5, 2.5, 3.4426, 4.0, 4.5):
+        p = 2 * stats.norm.sf(c)
+        k = int(np.count_nonzero(np.abs(z) > c))
+        assert abs(k - m * p) < 5 * np.sqrt(m * p * (1 - p)) + 1, c
+    assert np.abs(z).max() > 4.5  # the tail branch is reached
+    # The whole distribution: KS over all 3e6 draws, and each sign equally likely.
+    assert stats.kstest(z, "norm").pvalue > 1e-4
+    assert abs(np.count_nonzero(z > 0) - m / 2) < 5 * np.sqrt(m / 4)

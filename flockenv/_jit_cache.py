@@ -1,0 +1,119 @@
+"""Keep numba's on-disk kernel cache in step with the package's kernel sources.
+
+Numba's ``cache=True`` keys a compiled kernel on its own source file (modification
+time and size) and bytecode only. A kernel that compiles in functions of another
+module -- the step kernel inlines the noise generator of ``flockenv.sim.rng``, the
+feature kernels the periodic fold of ``flockenv.sim.space`` -- keeps its old machine
+code after an edit or an upgrade of that other module, and silently runs the old
+physics. :func:`purge_stale_caches` runs when ``flockenv`` is imported, before any
+kernel is called (numba loads a cached kernel at its first call, not at its
+definition): it hashes the sources of every module that defines kernels and, where
+the hash differs from the one recorded in a cache folder, deletes that folder's
+cached kernels of those modules, so that each is compiled afresh on first use.
+
+The cache folder of a source folder is the one numba itself picks (the first of its
+locators that can serve the file: ``NUMBA_CACHE_DIR``, ``__pycache__`` next to the
+source, or the user-wide cache). Only files named after the package's own kernel
+modules are removed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+#: Name of the file, in each cache folder, that records the kernel sources' hash.
+STAMP_NAME = "flockenv-kernel-sources.sha256"
+
+
+def _kernel_modules(package_dir: Path) -> list[Path]:
+    """The package's ``.py`` files that define numba kernels (they mention ``njit``)."""
+    out = []
+    for path in sorted(package_dir.rglob("*.py")):
+        if "__pycache__" in path.parts:
+            continue
+        try:
+            if "njit" in path.read_text(encoding="utf-8"):
+                out.append(path)
+        except OSError:  # pragma: no cover - unreadable file: numba could not cache it either
+            continue
+    return out
+
+
+def _sources_hash(package_dir: Path, modules: list[Path]) -> str:
+    h = hashlib.sha256()
+    for path in modules:
+        h.update(str(path.relative_to(package_dir)).encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _probe() -> None:  # pragma: no cover - never called: a function for numba's locators
+    return None
+
+
+def _cache_dir(source: Path) -> Path | None:
+    """The folder numba caches kernels of ``source`` in (``None``: numba cannot cache)."""
+    try:
+        from numba.core.caching import CacheImpl
+    except ImportError:  # pragma: no cover - numba without this internal: leave the cache be
+        return None
+    for cls in CacheImpl._locator_classes:
+        try:
+            locator = cls.from_function(_probe, str(source))
+        except Exception:  # noqa: BLE001 - a locator that cannot serve this file
+            continue
+        if locator is not None:
+            return Path(locator.get_cache_path())
+    return None
+
+
+def purge_stale_caches(package_dir: Path | None = None) -> list[Path]:
+    """Delete cached kernels compiled from kernel sources other than the present ones.
+
+    Args:
+        package_dir: the package folder (default: ``flockenv``'s).
+
+    Returns:
+        The cache files removed (empty when every cache folder was current).
+    """
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        return []
+    package_dir = Path(package_dir or Path(__file__).resolve().parent)
+    modules = _kernel_modules(package_dir)
+    if not modules:
+        return []
+    digest = _sources_hash(package_dir, modules)
+    by_dir: dict[Path, set[str]] = {}
+    for path in modules:
+        folder = _cache_dir(path)
+        if folder is not None:
+            by_dir.setdefault(folder, set()).add(path.stem)
+    removed: list[Path] = []
+    for folder, stems in by_dir.items():
+        stamp = folder / STAMP_NAME
+        try:
+            if stamp.read_text(encoding="ascii").strip() == digest:
+                continue
+        except OSError:
+            pass  # no stamp yet: whatever is cached there is of unknown sources
+        if not folder.is_dir():
+            continue
+        for entry in folder.iterdir():
+            # Numba names cache files "<module>.<qualname>-<line>.py<ver>.{nbi,nbc}".
+            if entry.suffix in (".nbi", ".nbc") and entry.name.split(".", 1)[0] in stems:
+                try:
+                    entry.unlink()
+                    removed.append(entry)
+                except OSError:  # pragma: no cover - e.g. removed by a concurrent import
+                    pass
+        try:
+            tmp = folder / f"{STAMP_NAME}.{os.getpid()}"
+            tmp.write_text(digest + "\n", encoding="ascii")
+            os.replace(tmp, stamp)
+        except OSError:  # pragma: no cover - read-only cache folder: purge again next time
+            pass
+    return removed
