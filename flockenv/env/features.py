@@ -46,23 +46,23 @@ COLUMNS = ("nbr_speed", "speed_diff", "alignment", "nbr_count")
 
 
 @njit(cache=True, inline="always")
-def _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out):
-    inv_v0 = 1.0 / v0[i]
+def _finish(vx, vy, vz, speed_i, v0_i, cnt, ssum, wx, wy, wz, cap):
+    """The four feature columns of one bird from its neighbour sums.
+
+    Scalars only: an inlined helper taking arrays costs reference counting per bird
+    when compiled single-threaded.
+    """
+    inv_v0 = 1.0 / v0_i
     if cnt > 0:
         mean_s = ssum / cnt
-        out[i, 0] = mean_s * inv_v0
-        out[i, 1] = (speed[i] - mean_s) * inv_v0
         wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-        if wn > 0.0 and speed[i] > 0.0:
-            c = (vel[i, 0] * wx + vel[i, 1] * wy + vel[i, 2] * wz) / (wn * speed[i])
-            out[i, 2] = min(1.0, max(-1.0, c))
+        if wn > 0.0 and speed_i > 0.0:
+            c = (vx * wx + vy * wy + vz * wz) / (wn * speed_i)
+            align = min(1.0, max(-1.0, c))
         else:
-            out[i, 2] = 0.0
-    else:
-        out[i, 0] = 0.0
-        out[i, 1] = speed[i] * inv_v0
-        out[i, 2] = 0.0
-    out[i, 3] = min(cnt, cap) / cap
+            align = 0.0
+        return mean_s * inv_v0, (speed_i - mean_s) * inv_v0, align, min(cnt, cap) / cap
+    return 0.0, speed_i * inv_v0, 0.0, min(cnt, cap) / cap
 
 
 def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, sums):
@@ -93,6 +93,10 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, 
     store = sums.shape[0] == n
     bx, by, bz = box[0], box[1], box[2]
     hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
+    # Candidates read at the unsigned flat offset 3 j (views of C-contiguous arrays):
+    # no stride multiply and no negative-index wrap per access, as in the step.
+    pf = pos.ravel()
+    vf = vel.ravel()
     for i in prange(n):
         cnt = 0
         ssum = 0.0
@@ -101,22 +105,25 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, 
         wz = 0.0
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         for k in range(offsets[i], offsets[i + 1]):
-            j = nbrs[k]
-            dx = fold_1d(pos[j, 0] - xi, bx, hx)
-            dy = fold_1d(pos[j, 1] - yi, by, hy)
-            dz = fold_1d(pos[j, 2] - zi, bz, hz)
+            ju = np.uint64(nbrs[k])
+            j3 = np.uint64(3) * ju
+            dx = fold_1d(pf[j3] - xi, bx, hx)
+            dy = fold_1d(pf[j3 + np.uint64(1)] - yi, by, hy)
+            dz = fold_1d(pf[j3 + np.uint64(2)] - zi, bz, hz)
             if dx * dx + dy * dy + dz * dz < r_c2:
                 cnt += 1
-                ssum += speed[j]
-                wx += vel[j, 0]
-                wy += vel[j, 1]
-                wz += vel[j, 2]
+                ssum += speed[ju]
+                wx += vf[j3]
+                wy += vf[j3 + np.uint64(1)]
+                wz += vf[j3 + np.uint64(2)]
         if store:
             sums[i, 0] = wx
             sums[i, 1] = wy
             sums[i, 2] = wz
             sums[i, 3] = cnt
-        _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _finish(
+            vel[i, 0], vel[i, 1], vel[i, 2], speed[i], v0[i], cnt, ssum, wx, wy, wz, cap
+        )
 
 
 #: The ``sums`` argument of :func:`local_features_csr` that asks for none.
@@ -149,7 +156,9 @@ def local_features_brute(pos, vel, speed, v0, box, r_c2, cap, out):
                 wx += vel[j, 0]
                 wy += vel[j, 1]
                 wz += vel[j, 2]
-        _finish(i, vel, speed, v0, cnt, ssum, wx, wy, wz, cap, out)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _finish(
+            vel[i, 0], vel[i, 1], vel[i, 2], speed[i], v0[i], cnt, ssum, wx, wy, wz, cap
+        )
 
 
 class NeighbourFeatures:

@@ -9,7 +9,7 @@ segment); its cell table is ``table[cell_off[b]:cell_off[b + 1]]``.
 
 Nothing of the physics is written here: each flock is advanced by the engine's own
 step kernel (:func:`flockenv.sim.integrate.step_csr_serial`, which runs the
-per-bird update ``_update_one``, ``speed_factor`` and ``gaussian3``) on views of
+per-bird update ``_euler``, ``speed_factor`` and ``gaussian3``) on views of
 its rows, and its list is rebuilt by the engine's builder
 (:func:`flockenv.sim.neighbors.verlet_list_cells_serial`). A flock's trajectory
 is therefore bitwise that of a :class:`~flockenv.sim.Simulation` of the same

@@ -15,20 +15,23 @@ evaluated on the old configuration. The noise per component has variance
 Speed control ``F_sc = a_i v_i`` with the scalar factor ``a_i`` of
 :func:`speed_factor` (``law`` codes in :data:`flockenv.sim.config.CONTROL_CODE`).
 
-Layout: the per-bird update (:func:`_csr_body`) and the step over all birds
-(:func:`step_csr`) are written once; ``step_csr`` is compiled multi-threaded and
-``step_csr_serial`` single-threaded from the same body (:mod:`flockenv.sim.jit`),
-and the small-flock driver :func:`run_metric_serial` loops over ``step_csr_serial``.
-The run's scalars arrive as one :class:`~flockenv.sim.params.KernelParams` tuple
-(``SimConfig.kernel_params``); the neighbour list is the caller's
-(:class:`~flockenv.sim.neighbour_list.NeighbourList`, owned by the simulation).
-:func:`step_brute_metric` is the independent all-pairs twin.
+Layout: the per-bird update (:func:`_euler`, scalars in and out) and the step over
+all birds (:func:`step_csr`) are written once; ``step_csr`` is compiled
+multi-threaded and ``step_csr_serial`` single-threaded from the same body
+(:mod:`flockenv.sim.jit`), and the small-flock driver :func:`run_metric_serial` loops
+over ``step_csr_serial``. :func:`step_given_sums` is the step from neighbour sums
+computed beforehand. The run's scalars arrive as one
+:class:`~flockenv.sim.params.KernelParams` tuple (``SimConfig.kernel_params``); the
+neighbour list is the caller's (:class:`~flockenv.sim.neighbour_list.NeighbourList`,
+owned by the simulation). :func:`step_brute_metric` is the independent all-pairs twin.
 
 Speed: rows of birds whose ``r_c``-ball lies inside the box
 (:func:`~flockenv.sim.neighbors.interior_ball`; ~80 % of them at L = 32) skip the
-periodic fold of every candidate, which is exact bitwise (see ``_csr_body``), and the
-noise draws use a polynomial Box–Muller angle (:mod:`flockenv.sim.rng`). Measured
-against the engine before the issue (``benchmarks/bench_sim.py``, frozen baseline).
+periodic fold of every candidate, which is exact bitwise (see ``step_csr``);
+candidates are read at unsigned flat offsets; the noise is a ziggurat
+(:mod:`flockenv.sim.rng`); and the per-bird helpers take scalars only, so the
+single-threaded compilation pays no reference counting per bird. Measured against
+the engine before the issue (``benchmarks/bench_sim.py``, frozen baseline).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from flockenv.sim.rng import gaussian3
 from flockenv.sim.space import fold_1d, minimum_image_1d
 
 LAW_NONE, LAW_LINEAR, LAW_MARGINAL, LAW_QUARTIC, LAW_EXTERNAL = 0, 1, 2, 3, 4
+_ONE_U, _TWO_U, _THREE_U = np.uint64(1), np.uint64(2), np.uint64(3)
 
 
 @njit(cache=True, inline="always")
@@ -81,126 +85,58 @@ def speed_factor(law: int, speed: float, v0: float, g: float, lam: float, f_ext:
 
 
 @njit(cache=True, inline="always")
-def _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p):
+def _wrap(x: float, length: float) -> float:
+    """A coordinate after one Euler move, folded back into ``[0, L)``."""
+    # One fold suffices: |dt v| << L (checked by the stability guard).
+    if x >= length:
+        x -= length
+    elif x < 0.0:
+        x += length
+        if x >= length:  # x was a tiny negative number
+            x = 0.0
+    return x
+
+
+@njit(cache=True, inline="always")
+def _euler(i, n, vx, vy, vz, x, y, z, sx, sy, sz, nn, v0i, fi, key, step, bx, by, bz, p):
     """Euler update of bird ``i`` from its neighbour sums ``(sx, sy, sz)`` and count ``nn``.
 
     ``F_int = -J (nn v_i - sum_j v_j)``, ``F_sc = a v_i``; the new velocity adds the
-    counter-based noise of ``(key, step, i)``, the new position uses the old velocity.
+    counter-based noise of ``(key, step, i)`` (``n`` birds), the new position uses the
+    old velocity. Scalars in, scalars out: the step kernels store the results. (An
+    inlined helper taking arrays costs a reference-count increment and decrement of
+    each array per call in the single-threaded compilations, which made them ~3x
+    slower than the threaded ones.)
+
+    Returns:
+        ``(vx', vy', vz', x', y', z')``.
     """
     J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
-    n = pos.shape[0]
-    vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
     fx = -J * (nn * vx - sx)
     fy = -J * (nn * vy - sy)
     fz = -J * (nn * vz - sz)
     speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-    a = speed_factor(law, speed, v0[i], g, lam, f_ext[i])
+    a = speed_factor(law, speed, v0i, g, lam, fi)
     fx += a * vx
     fy += a * vy
     fz += a * vz
     z0, z1, z2 = gaussian3(key, step, i, n)
-    vel_new[i, 0] = vx + dt * fx + noise_std * z0
-    vel_new[i, 1] = vy + dt * fy + noise_std * z1
-    vel_new[i, 2] = vz + dt * fz + noise_std * z2
-    for a_ in range(3):
-        x = pos[i, a_] + dt * vel[i, a_]
-        # One fold suffices: |dt v| << L (checked by the stability guard).
-        if x >= box[a_]:
-            x -= box[a_]
-        elif x < 0.0:
-            x += box[a_]
-            if x >= box[a_]:  # x was a tiny negative number
-                x = 0.0
-        pos_new[i, a_] = x
+    return (
+        vx + dt * fx + noise_std * z0,
+        vy + dt * fy + noise_std * z1,
+        vz + dt * fz + noise_std * z2,
+        _wrap(x + dt * vx, bx),
+        _wrap(y + dt * vy, by),
+        _wrap(z + dt * vz, bz),
+    )
 
 
 @njit(cache=True, inline="always")
-def _csr_body(
-    i,
-    pos,
-    vel,
-    pos_new,
-    vel_new,
-    offsets,
-    nbrs,
-    v0,
-    f_ext,
-    counts,
-    ref_pos,
-    cx,
-    cy,
-    cz,
-    key,
-    step,
-    box,
-    p,
-):
-    """Update bird ``i`` from its CSR candidates; returns its squared drift since the build.
-
-    The drift is measured relative to the expected common displacement ``(cx, cy, cz)``.
-    """
-    bx, by, bz = box[0], box[1], box[2]
-    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
-    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
-    sx = 0.0
-    sy = 0.0
-    sz = 0.0
-    nn = 0
-    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-    if interior_ball(xi, yi, zi, bx, by, bz, r_cut2):
-        # The ball of radius r_c around i lies inside the box: a neighbour closer
-        # than r_c has the raw difference as its minimum image (bitwise), and a
-        # farther one has a raw distance >= its minimum-image one, so it does not
-        # interact either. Skipping the fold makes the loop ~1.5x faster.
-        for k in range(offsets[i], offsets[i + 1]):
-            j = nbrs[k]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            dz = pos[j, 2] - zi
-            w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
-            sx += w * vel[j, 0]
-            sy += w * vel[j, 1]
-            sz += w * vel[j, 2]
-            nn += int(w)
-    else:
-        # The same argument axis by axis: only the axes along which the ball crosses
-        # a face need the fold (a bird near a face is usually near one only).
-        rc = math.sqrt(r_cut2) * (1.0 + 1e-9) + 1e-12
-        fold_x = not (xi >= rc and xi + rc <= bx)
-        fold_y = not (yi >= rc and yi + rc <= by)
-        fold_z = not (zi >= rc and zi + rc <= bz)
-        for k in range(offsets[i], offsets[i + 1]):
-            j = nbrs[k]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            dz = pos[j, 2] - zi
-            if fold_x:
-                dx = fold_1d(dx, bx, hx)
-            if fold_y:
-                dy = fold_1d(dy, by, hy)
-            if fold_z:
-                dz = fold_1d(dz, bz, hz)
-            # Branch-free accumulation: whether a candidate interacts is close to a
-            # coin flip in a disordered flock, and mispredicted branches cost ~1.8x
-            # here. Adding w * v with w = 0 leaves each sum bitwise unchanged, so the
-            # result still equals the brute-force twin exactly.
-            w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
-            sx += w * vel[j, 0]
-            sy += w * vel[j, 1]
-            sz += w * vel[j, 2]
-            nn += int(w)
-    counts[i] = nn
-    _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
-    return _drift2(i, pos_new, ref_pos, cx, cy, cz, box)
-
-
-@njit(cache=True, inline="always")
-def _drift2(i, pos_new, ref_pos, cx, cy, cz, box):
-    """Squared displacement of bird ``i`` since the list build, relative to ``(cx, cy, cz)``."""
-    bx, by, bz = box[0], box[1], box[2]
-    ex = fold_1d(pos_new[i, 0] - ref_pos[i, 0], bx, 0.5 * bx) - cx
-    ey = fold_1d(pos_new[i, 1] - ref_pos[i, 1], by, 0.5 * by) - cy
-    ez = fold_1d(pos_new[i, 2] - ref_pos[i, 2], bz, 0.5 * bz) - cz
+def _drift_sq(x, y, z, rx, ry, rz, cx, cy, cz, bx, by, bz):
+    """Squared displacement from ``(rx, ry, rz)`` (at the list build) less ``(cx, cy, cz)``."""
+    ex = fold_1d(x - rx, bx, 0.5 * bx) - cx
+    ey = fold_1d(y - ry, by, 0.5 * by) - cy
+    ez = fold_1d(z - rz, bz, 0.5 * bz) - cz
     return ex * ex + ey * ey + ez * ez
 
 
@@ -256,32 +192,80 @@ def step_csr(
     max_d2 = 0.0
     n_bad = 0
     J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    bx, by, bz = box[0], box[1], box[2]
+    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
     # Scalars, not a (3,) array: a heap allocation per call shows at N = 27.
     elapsed = (step + 1 - ref_step) * dt
     cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
+    rc = math.sqrt(r_cut2) * (1.0 + 1e-9) + 1e-12  # the fold test's radius, as interior_ball's
+    # Candidates are read from the flat arrays at an unsigned offset 3 j: no stride
+    # multiply and no negative-index wrap per access (1.4x on the loop, N = 32768).
+    pf = pos.ravel()  # views of C-contiguous arrays (a copy otherwise: same values)
+    vf = vel.ravel()
     for i in prange(n):
-        d2 = _csr_body(
-            i,
-            pos,
-            vel,
-            pos_new,
-            vel_new,
-            offsets,
-            nbrs,
-            v0,
-            f_ext,
-            counts,
-            ref_pos,
-            cx,
-            cy,
-            cz,
-            key,
-            step,
-            box,
-            p,
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        cnt = 0.0
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        if interior_ball(xi, yi, zi, bx, by, bz, r_cut2):
+            # The ball of radius r_c around i lies inside the box: a neighbour closer
+            # than r_c has the raw difference as its minimum image (bitwise), and a
+            # farther one has a raw distance >= its minimum-image one, so it does not
+            # interact either. Skipping the fold makes the loop ~1.5x faster.
+            for k in range(offsets[i], offsets[i + 1]):
+                j3 = _THREE_U * np.uint64(nbrs[k])
+                dx = pf[j3] - xi
+                dy = pf[j3 + _ONE_U] - yi
+                dz = pf[j3 + _TWO_U] - zi
+                w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
+                sx += w * vf[j3]
+                sy += w * vf[j3 + _ONE_U]
+                sz += w * vf[j3 + _TWO_U]
+                cnt += w
+        else:
+            # The same argument axis by axis: only the axes along which the ball
+            # crosses a face need the fold (a bird near a face is usually near one).
+            fold_x = not (xi >= rc and xi + rc <= bx)
+            fold_y = not (yi >= rc and yi + rc <= by)
+            fold_z = not (zi >= rc and zi + rc <= bz)
+            for k in range(offsets[i], offsets[i + 1]):
+                j3 = _THREE_U * np.uint64(nbrs[k])
+                dx = pf[j3] - xi
+                dy = pf[j3 + _ONE_U] - yi
+                dz = pf[j3 + _TWO_U] - zi
+                if fold_x:
+                    dx = fold_1d(dx, bx, hx)
+                if fold_y:
+                    dy = fold_1d(dy, by, hy)
+                if fold_z:
+                    dz = fold_1d(dz, bz, hz)
+                # Branch-free accumulation: whether a candidate interacts is close to
+                # a coin flip in a disordered flock, and mispredicted branches cost
+                # ~1.8x here. Adding w * v with w = 0 leaves each sum bitwise
+                # unchanged, so the result still equals the brute-force twin exactly.
+                w = 1.0 if dx * dx + dy * dy + dz * dz < r_cut2 else 0.0
+                sx += w * vf[j3]
+                sy += w * vf[j3 + _ONE_U]
+                sz += w * vf[j3 + _TWO_U]
+                cnt += w  # an exact count: small integers are exact in float64
+        nn = int(cnt)
+        counts[i] = nn
+        ux, uy, uz, x1, y1, z1 = _euler(
+            i, n, vel[i, 0], vel[i, 1], vel[i, 2], xi, yi, zi, sx, sy, sz, nn,
+            v0[i], f_ext[i], key, step, bx, by, bz, p,
+        )  # fmt: skip
+        vel_new[i, 0] = ux
+        vel_new[i, 1] = uy
+        vel_new[i, 2] = uz
+        pos_new[i, 0] = x1
+        pos_new[i, 1] = y1
+        pos_new[i, 2] = z1
+        d2 = _drift_sq(
+            x1, y1, z1, ref_pos[i, 0], ref_pos[i, 1], ref_pos[i, 2], cx, cy, cz, bx, by, bz
         )
         max_d2 = max(max_d2, d2)
-        s2 = vel_new[i, 0] ** 2 + vel_new[i, 1] ** 2 + vel_new[i, 2] ** 2
+        s2 = ux**2 + uy**2 + uz**2
         if not s2 < limit2:  # also true for NaN
             n_bad += 1
     return max_d2, n_bad
@@ -317,7 +301,7 @@ def step_given_sums(
     per flock, valid for one step counter). Given the sums of the current state, the
     result is bitwise that of :func:`step_csr`: the step's branch-free accumulation
     adds exact zeros for the candidates that do not interact, and a bird's update
-    (:func:`_update_one`) and drift are the same code.
+    (:func:`_euler`) and drift are the same code.
 
     Args:
         sums: ``(N, 4)`` float64, row ``i`` = ``(W_x, W_y, W_z, n_i)`` of the state
@@ -331,16 +315,26 @@ def step_given_sums(
     J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
     elapsed = (step + 1 - ref_step) * dt
     cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
+    bx, by, bz = box[0], box[1], box[2]
     for i in prange(n):
         nn = int(sums[i, 3])
         counts[i] = nn
-        _update_one(
-            i, pos, vel, pos_new, vel_new, sums[i, 0], sums[i, 1], sums[i, 2], nn,
-            v0, f_ext, key, step, box, p,
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        ux, uy, uz, x1, y1, z1 = _euler(
+            i, n, vel[i, 0], vel[i, 1], vel[i, 2], xi, yi, zi, sums[i, 0], sums[i, 1],
+            sums[i, 2], nn, v0[i], f_ext[i], key, step, bx, by, bz, p,
         )  # fmt: skip
-        d2 = _drift2(i, pos_new, ref_pos, cx, cy, cz, box)
+        vel_new[i, 0] = ux
+        vel_new[i, 1] = uy
+        vel_new[i, 2] = uz
+        pos_new[i, 0] = x1
+        pos_new[i, 1] = y1
+        pos_new[i, 2] = z1
+        d2 = _drift_sq(
+            x1, y1, z1, ref_pos[i, 0], ref_pos[i, 1], ref_pos[i, 2], cx, cy, cz, bx, by, bz
+        )
         max_d2 = max(max_d2, d2)
-        s2 = vel_new[i, 0] ** 2 + vel_new[i, 1] ** 2 + vel_new[i, 2] ** 2
+        s2 = ux**2 + uy**2 + uz**2
         if not s2 < limit2:  # also true for NaN
             n_bad += 1
     return max_d2, n_bad
@@ -477,7 +471,16 @@ def step_brute_metric(pos, vel, pos_new, vel_new, v0, f_ext, counts, key, step, 
                 sz += vel[j, 2]
                 nn += 1
         counts[i] = nn
-        _update_one(i, pos, vel, pos_new, vel_new, sx, sy, sz, nn, v0, f_ext, key, step, box, p)
+        ux, uy, uz, x1, y1, z1 = _euler(
+            i, n, vel[i, 0], vel[i, 1], vel[i, 2], pos[i, 0], pos[i, 1], pos[i, 2],
+            sx, sy, sz, nn, v0[i], f_ext[i], key, step, box[0], box[1], box[2], p,
+        )  # fmt: skip
+        vel_new[i, 0] = ux
+        vel_new[i, 1] = uy
+        vel_new[i, 2] = uz
+        pos_new[i, 0] = x1
+        pos_new[i, 1] = y1
+        pos_new[i, 2] = z1
 
 
 @njit(cache=True)

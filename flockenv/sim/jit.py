@@ -17,7 +17,7 @@ from numba import njit
 
 
 def parallel_and_serial(body: Callable, serial_name: str) -> tuple[Callable, Callable]:
-    """``(njit(parallel=True)(body), njit(body))``, both cached on disk.
+    """``(njit(parallel=True)(body), njit(body))``, both cached on disk, NumPy error model.
 
     Numba's on-disk cache names a kernel by its module, ``__qualname__`` and first
     line, and its index does not record the ``parallel`` flag: two dispatchers of one
@@ -34,7 +34,11 @@ def parallel_and_serial(body: Callable, serial_name: str) -> tuple[Callable, Cal
     Returns:
         ``(parallel, serial)`` numba dispatchers.
     """
-    parallel = njit(cache=True, parallel=True)(body)
+    # NumPy's error model (a float division by zero gives inf or nan instead of raising
+    # ZeroDivisionError) for both: what the parallel loops use anyway, so the two
+    # compilations share one semantics; and under Python's model the serial loops ran
+    # ~3x slower (the step at N = 32768: 250 vs 87 ns per bird on one thread).
+    parallel = njit(cache=True, parallel=True, error_model="numpy")(body)
     clone = types.FunctionType(
         body.__code__, body.__globals__, serial_name, body.__defaults__, body.__closure__
     )
@@ -45,5 +49,5 @@ def parallel_and_serial(body: Callable, serial_name: str) -> tuple[Callable, Cal
         f"Single-threaded compilation of :func:`{body.__name__}` (same body, ``prange`` "
         "runs as ``range``; bitwise-equal results)."
     )
-    serial = njit(cache=True)(clone)
+    serial = njit(cache=True, error_model="numpy")(clone)
     return parallel, serial

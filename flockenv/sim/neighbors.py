@@ -28,11 +28,22 @@ from flockenv.sim.space import fold_1d, minimum_image_1d
 
 
 @njit(cache=True, inline="always")
-def _dist2(pos: np.ndarray, i: int, j: int, box: np.ndarray) -> float:
-    dx = minimum_image_1d(pos[j, 0] - pos[i, 0], box[0])
-    dy = minimum_image_1d(pos[j, 1] - pos[i, 1], box[1])
-    dz = minimum_image_1d(pos[j, 2] - pos[i, 2], box[2])
+def _dist2s(dx: float, dy: float, dz: float, bx: float, by: float, bz: float) -> float:
+    """Squared minimum-image length of the raw difference ``(dx, dy, dz)``."""
+    dx = minimum_image_1d(dx, bx)
+    dy = minimum_image_1d(dy, by)
+    dz = minimum_image_1d(dz, bz)
     return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, inline="always")
+def _dist2(pos: np.ndarray, i: int, j: int, box: np.ndarray) -> float:
+    # The form for loops that are not hot (an inlined helper with array arguments
+    # costs reference counting per call in single-threaded compilations).
+    return _dist2s(
+        pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2],
+        box[0], box[1], box[2],
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -56,38 +67,6 @@ def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
             a[m + 1] = a[m]
             m -= 1
         a[m + 1] = x
-
-
-@njit(cache=True, inline="always")
-def _scan_row_capped(i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap):
-    """Write up to ``cap`` list entries of ``i`` into ``buf[i]``; return the true count."""
-    c = cell_of[i]
-    k = 0
-    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-    if interior_ball(xi, yi, zi, box[0], box[1], box[2], r2):
-        # Raw differences are the minimum images of every pair within the radius
-        # (see interior_ball): the same list as with _dist2, without its divisions.
-        for t in range(tcount[c]):
-            o = table[c, t]
-            for q in range(cell_start[o], cell_start[o + 1]):
-                j = cell_particles[q]
-                dx = pos[j, 0] - xi
-                dy = pos[j, 1] - yi
-                dz = pos[j, 2] - zi
-                if j != i and dx * dx + dy * dy + dz * dz < r2:
-                    if k < cap:
-                        buf[i, k] = j
-                    k += 1
-        return k
-    for t in range(tcount[c]):
-        o = table[c, t]
-        for q in range(cell_start[o], cell_start[o + 1]):
-            j = cell_particles[q]
-            if j != i and _dist2(pos, i, j, box) < r2:
-                if k < cap:
-                    buf[i, k] = j
-                k += 1
-    return k
 
 
 def verlet_list_cells(
@@ -125,13 +104,46 @@ def verlet_list_cells(
     cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
     counts = np.zeros(n + 1, dtype=np.int64)
     cap = 64
+    bx, by, bz = box[0], box[1], box[2]
+    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
+    r = math.sqrt(r2) * (1.0 + 1e-9) + 1e-12  # the fold test's radius, as interior_ball's
+    # Candidates read at the unsigned flat offset 3 j (a view of a C-contiguous array):
+    # no stride multiply and no negative-index wrap per access. The row scan is
+    # written out here, not in a helper taking arrays (reference counting per bird in
+    # the single-threaded compilation).
+    pf = pos.ravel()
     while True:
-        buf = np.empty((n, cap), dtype=np.int32)
+        # Row i keeps up to cap entries; column cap is a scratch slot: every candidate
+        # is written at min(k, cap) and kept by advancing k (branch-free).
+        buf = np.empty((n, cap + 1), dtype=np.int32)
         n_over = 0
         for i in prange(n):
-            k = _scan_row_capped(
-                i, pos, box, r2, cell_of, cell_start, cell_particles, table, tcount, buf, cap
-            )
+            c = cell_of[i]
+            k = 0
+            xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+            # Raw differences are the minimum images of every pair within the radius
+            # along the axes where the ball does not cross a face (see interior_ball):
+            # the same list as with the minimum image everywhere, with fewer folds.
+            fold_x = not (xi >= r and xi + r <= bx)
+            fold_y = not (yi >= r and yi + r <= by)
+            fold_z = not (zi >= r and zi + r <= bz)
+            for t in range(tcount[c]):
+                o = table[c, t]
+                for q in range(cell_start[o], cell_start[o + 1]):
+                    j = cell_particles[q]
+                    j3 = np.uint64(3) * np.uint64(j)
+                    dx = pf[j3] - xi
+                    dy = pf[j3 + np.uint64(1)] - yi
+                    dz = pf[j3 + np.uint64(2)] - zi
+                    if fold_x:
+                        dx = fold_1d(dx, bx, hx)
+                    if fold_y:
+                        dy = fold_1d(dy, by, hy)
+                    if fold_z:
+                        dz = fold_1d(dz, bz, hz)
+                    keep = (dx * dx + dy * dy + dz * dz < r2) & (j != i)
+                    buf[i, min(k, cap)] = j
+                    k += keep
             counts[i + 1] = k
             if k > cap:
                 n_over += 1
@@ -183,22 +195,6 @@ def _before(d2a: float, ja: int, d2b: float, jb: int) -> bool:
     return d2a < d2b or (d2a == d2b and ja < jb)
 
 
-@njit(cache=True, inline="always")
-def _offer(best_d: np.ndarray, best_j: np.ndarray, i: int, m: int, d2: float, j: int) -> int:
-    """Insert (d2, j) into row i of the sorted top-m buffers; returns the new fill."""
-    n_c = best_d.shape[1]
-    if m == n_c and not _before(d2, j, best_d[i, n_c - 1], best_j[i, n_c - 1]):
-        return m
-    p = m if m < n_c else n_c - 1
-    while p > 0 and _before(d2, j, best_d[i, p - 1], best_j[i, p - 1]):
-        best_d[i, p] = best_d[i, p - 1]
-        best_j[i, p] = best_j[i, p - 1]
-        p -= 1
-    best_d[i, p] = d2
-    best_j[i, p] = j
-    return m + 1 if m < n_c else m
-
-
 def topological_neighbours_cells(
     pos: np.ndarray, box: np.ndarray, n_c: int, ncell: np.ndarray
 ) -> np.ndarray:
@@ -227,8 +223,10 @@ def topological_neighbours_cells(
     side = min(box[0] / nx, min(box[1] / ny, box[2] / nz))
     best_d = np.empty((n, n_c))
     best_j = np.empty((n, n_c), dtype=np.int64)
+    bx, by, bz = box[0], box[1], box[2]
     for i in prange(n):
         c = cell_of[i]
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         cx = c // (ny * nz)
         cy = (c // nz) % ny
         cz = c % nz
@@ -247,8 +245,24 @@ def topological_neighbours_cells(
                         o = (ix * ny + iy) * nz + (cz + oz) % nz
                         for q in range(cell_start[o], cell_start[o + 1]):
                             j = cell_particles[q]
-                            if j != i:
-                                m = _offer(best_d, best_j, i, m, _dist2(pos, i, j, box), j)
+                            if j == i:
+                                continue
+                            d2 = _dist2s(pos[j, 0] - xi, pos[j, 1] - yi, pos[j, 2] - zi, bx, by, bz)
+                            # Insert (d2, j) into row i's sorted top-n_c (written out,
+                            # not a helper taking the arrays: see _dist2).
+                            if m == n_c and not _before(
+                                d2, j, best_d[i, n_c - 1], best_j[i, n_c - 1]
+                            ):
+                                continue
+                            p = m if m < n_c else n_c - 1
+                            while p > 0 and _before(d2, j, best_d[i, p - 1], best_j[i, p - 1]):
+                                best_d[i, p] = best_d[i, p - 1]
+                                best_j[i, p] = best_j[i, p - 1]
+                                p -= 1
+                            best_d[i, p] = d2
+                            best_j[i, p] = j
+                            if m < n_c:
+                                m += 1
             full = 2 * k + 1 >= nx and 2 * k + 1 >= ny and 2 * k + 1 >= nz
             reach = k * side
             if full or (m == n_c and best_d[i, n_c - 1] <= reach * reach):

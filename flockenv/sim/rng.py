@@ -93,12 +93,13 @@ def _unit(w: np.uint64) -> float:
     return (np.float64(w >> _S11) + 0.5) * _INV53
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _normal_slow(key: np.uint64, m: np.uint64, w: np.uint64) -> float:
     """The ziggurat's rare branches, for the normal of counter ``m`` (first word ``w``).
 
     Reached when ``w`` is not accepted at once; extra words come from the counters
-    ``2**63 + 64 m + t``.
+    ``2**63 + 64 m + t``. Inlined: a call in the per-bird loop made the
+    single-threaded step kernels ~3.5x slower, though it is rarely taken.
     """
     base = _RETRY + (m << _S6)
     t = np.uint64(0)

@@ -206,10 +206,12 @@ def test_kernel_params_match_the_config(interaction):
     assert type(p.law) is int and all(
         type(v) is float for k, v in p._asdict().items() if k != "law"
     )
-    # The kernels unpack the tuple by position: their unpacking line is the field order.
-    unpack = ", ".join(KernelParams._fields) + " = p"
-    src = inspect.getsource(integrate)
-    assert src.count(unpack) == 6
+    # The kernels unpack the tuple by position: every unpacking of p is the field order.
+    import re
+
+    unpacks = re.findall(r"^\s*([\w, ]+) = p\b", inspect.getsource(integrate), re.M)
+    assert len(unpacks) >= 4
+    assert all(u.strip() == ", ".join(KernelParams._fields) for u in unpacks), unpacks
 
 
 def test_simulation_passes_the_config_params():
