@@ -249,6 +249,9 @@ Version History
   ``xi / xi_ref - 2.5 |s_avg / v0 - 1|`` (``drift_tau = 50``), ``corr_every = 100``,
   ``max_cycles = 20000``. Its evaluation and training mix add the drift end, ``N = 27``
   (``configs/eval/flock_v1.yaml``).
+* v0, v1 (unreleased): the engine's noise is an exact ziggurat instead of Box–Muller:
+  the same law, other normals, so a seed gives another (equally distributed)
+  episode than in earlier releases. Spaces, rewards and infos are unchanged.
 
 Fast path
 ---------
@@ -258,7 +261,8 @@ and ``(N,)`` rewards out); the dict API is a thin edge over them. For
 Stable-Baselines3, :class:`flockenv.wrappers.sb3.FlockVecEnv` makes every bird of
 one or more flocks (of different sizes) one slot of a native ``VecEnv`` over this
 path (parameter sharing; seeding, ``terminal_observation`` and
-``TimeLimit.truncated`` as SB3 expects); ``agents/train_ppo.py`` trains on it.
+``TimeLimit.truncated`` as SB3 expects; the slots with nothing to report share one
+read-only empty info dict); ``agents/train_ppo.py`` trains on it.
 
 Example:
     >>> from flockenv.env.flock import parallel_env
