@@ -332,7 +332,7 @@ def _make_observe_flocks(stamp: int):
         the flock's ``r_cut2``), the neighbour pass also leaves the sums the flock's
         next step needs in the batch's ``nsum`` rows and marks them valid for its step
         counter (``nsum_step[b] = step[b]``): the batch's next step then skips its own
-        pass over the list (:func:`flockenv.sim.integrate.step_given_sums`).
+        pass over the list (``flockenv.sim.integrate.step_csr(..., sums=)``).
         """
         if stamp < 0:  # never: only ties numba's cache to the feature kernels' sources
             return

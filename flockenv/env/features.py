@@ -74,7 +74,7 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, 
     The pass also yields the sums the next physics step needs, ``W_i`` and ``n_i``
     (the step's alignment force, :mod:`flockenv.sim.integrate`): given an ``(N, 4)``
     ``sums`` it stores ``(W_x, W_y, W_z, n_i)`` there, so the step can skip its own
-    pass (:func:`flockenv.sim.integrate.step_given_sums`); both sum the same
+    pass (``flockenv.sim.integrate.step_csr(..., sums=)``); both sum the same
     neighbours in the same order, so the step's result is bitwise unchanged.
 
     Args:

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.sim import cells, integrate, jit, neighbors, rng, space
-from flockenv.sim.integrate import step_csr_serial, step_given_sums_serial
+from flockenv.sim.integrate import step_csr_serial
 from flockenv.sim.jit import parallel_and_serial
 from flockenv.sim.neighbors import topological_neighbours_cells_serial, verlet_list_cells_serial
 
@@ -39,11 +39,12 @@ def engine_stamp() -> int:
     """A 56-bit hash of the sources of the engine modules compiled into these kernels.
 
     Numba's on-disk cache keys a kernel on its own file, bytecode and closure, not
-    on the functions it compiles in from other modules: after an edit of the
-    engine (:mod:`flockenv.sim.integrate`, the noise, the list builders) a cached
-    batch kernel would keep the old physics while ``Simulation`` recompiles. The
-    kernels that compile the engine in carry this stamp as a closure variable, so
-    any such edit recompiles them too.
+    on the functions it compiles in from other modules. The kernels here carry this
+    stamp as a closure variable, so an edit of the engine recompiles them; but that
+    covers only code inlined into them, not the engine kernels they call as separate
+    dispatchers (``step_csr_serial``, the builders), which numba links from their own
+    caches. What keeps every cached kernel current is the purge at import
+    (:mod:`flockenv._jit_cache`); the stamp is a second, narrower guard.
     """
     h = hashlib.sha256()
     for module in (integrate, neighbors, rng, space, cells, jit):
@@ -189,7 +190,7 @@ def advance_flock(
     If ``nsum_step[b]`` equals the flock's step counter, rows ``off[b]:off[b + 1]``
     of ``nsum`` hold the neighbour sums of the current state (written by the env's
     observation pass) and the first step takes them
-    (:func:`~flockenv.sim.integrate.step_given_sums_serial`, bitwise the same step)
+    (``step_csr_serial(..., sums=)``, bitwise the same step)
     instead of summing over the list again.
 
     Returns:
@@ -245,9 +246,9 @@ def advance_flock(
             n_builds[b] += 1
         if given:  # the sums of this state, from the observation pass
             given = False
-            max_d2, n_bad = step_given_sums_serial(
-                P, V, PB, VB, nsum[o0:o1], v0b, fb, cb, rp, ref_vbar[b], ref_step[b],
-                key[b], step[b], bx, p,
+            max_d2, n_bad = step_csr_serial(
+                P, V, PB, VB, r, nb, v0b, fb, cb, rp, ref_vbar[b], ref_step[b],
+                key[b], step[b], bx, p, nsum[o0:o1],
             )  # fmt: skip
         else:
             max_d2, n_bad = step_csr_serial(

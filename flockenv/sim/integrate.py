@@ -19,8 +19,8 @@ Layout: the per-bird update (:func:`_euler`, scalars in and out) and the step ov
 all birds (:func:`step_csr`) are written once; ``step_csr`` is compiled
 multi-threaded and ``step_csr_serial`` single-threaded from the same body
 (:mod:`flockenv.sim.jit`), and the small-flock driver :func:`run_metric_serial` loops
-over ``step_csr_serial``. :func:`step_given_sums` is the step from neighbour sums
-computed beforehand. The run's scalars arrive as one
+over ``step_csr_serial``; given neighbour sums computed beforehand (``sums=``), the
+step skips its pass over the list. The run's scalars arrive as one
 :class:`~flockenv.sim.params.KernelParams` tuple (``SimConfig.kernel_params``); the
 neighbour list is the caller's (:class:`~flockenv.sim.neighbour_list.NeighbourList`,
 owned by the simulation). :func:`step_brute_metric` is the independent all-pairs twin.
@@ -157,8 +157,9 @@ def step_csr(
     step,
     box,
     p,
+    sums=None,
 ):
-    """One Euler step with neighbours from a CSR candidate list.
+    """One Euler step with neighbours from a CSR candidate list (or sums given).
 
     Written once, compiled twice (:mod:`flockenv.sim.jit`): ``step_csr`` runs the
     birds on threads, ``step_csr_serial`` on one (small flocks, and the inner step
@@ -182,6 +183,17 @@ def step_csr(
         p: :class:`~flockenv.sim.params.KernelParams` or the plain tuple of its
             values in field order (what the simulation passes: numba types a plain
             tuple ~1 us faster per call); unpacked by position.
+        sums: ``None`` (the step sums over the list), or ``(N, 4)`` float64 with row
+            ``i`` = ``(W_x, W_y, W_z, n_i)``, ``W_i = sum_j n_ij v_j``, of the state
+            ``(pos, vel)``: the sums an observation of this state already made (the
+            env's local features add the same neighbours in the same increasing
+            ``j`` order, in one pass over the same list), which a collector that
+            observes every step hands over instead of letting the step compute them
+            again (:class:`~flockenv.sim.BatchSimulation` keeps them per flock, valid
+            for one step counter; the caller guarantees they belong to the state).
+            The result is bitwise the same: the list pass's branch-free
+            accumulation adds exact zeros for the candidates that do not interact.
+            (A compile-time choice: ``sums is None`` is resolved per specialisation.)
 
     Returns:
         ``(max_rel_disp2, n_bad)``: the largest squared displacement since the build
@@ -208,7 +220,9 @@ def step_csr(
         sz = 0.0
         cnt = 0.0
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        if interior_ball(xi, yi, zi, bx, by, bz, r_cut2):
+        if sums is not None:
+            sx, sy, sz, cnt = sums[i, 0], sums[i, 1], sums[i, 2], sums[i, 3]
+        elif interior_ball(xi, yi, zi, bx, by, bz, r_cut2):
             # The ball of radius r_c around i lies inside the box: a neighbour closer
             # than r_c has the raw difference as its minimum image (bitwise), and a
             # farther one has a raw distance >= its minimum-image one, so it does not
@@ -272,77 +286,6 @@ def step_csr(
 
 
 step_csr, step_csr_serial = parallel_and_serial(step_csr, "step_csr_serial")
-
-
-def step_given_sums(
-    pos,
-    vel,
-    pos_new,
-    vel_new,
-    sums,
-    v0,
-    f_ext,
-    counts,
-    ref_pos,
-    ref_vbar,
-    ref_step,
-    key,
-    step,
-    box,
-    p,
-):
-    """One Euler step from neighbour sums computed beforehand (no pass over the list).
-
-    An observation of the state may already have summed ``W_i = sum_j n_ij v_j`` and
-    ``n_i`` over each bird's neighbours in increasing ``j`` order (the env's local
-    features do, in one pass over the same list); the next step needs exactly those
-    sums, so a collector that observes every step hands them over instead of letting
-    the step compute them again (:class:`~flockenv.sim.BatchSimulation` keeps them
-    per flock, valid for one step counter). Given the sums of the current state, the
-    result is bitwise that of :func:`step_csr`: the step's branch-free accumulation
-    adds exact zeros for the candidates that do not interact, and a bird's update
-    (:func:`_euler`) and drift are the same code.
-
-    Args:
-        sums: ``(N, 4)`` float64, row ``i`` = ``(W_x, W_y, W_z, n_i)`` of the state
-            ``(pos, vel)``; the caller guarantees they belong to it.
-        Other arguments and the return value: as :func:`step_csr` (no ``offsets`` /
-        ``nbrs``; ``ref_pos``, ``ref_vbar``, ``ref_step`` still give the drift).
-    """
-    n = pos.shape[0]
-    max_d2 = 0.0
-    n_bad = 0
-    J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
-    elapsed = (step + 1 - ref_step) * dt
-    cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
-    bx, by, bz = box[0], box[1], box[2]
-    for i in prange(n):
-        nn = int(sums[i, 3])
-        counts[i] = nn
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        ux, uy, uz, x1, y1, z1 = _euler(
-            i, n, vel[i, 0], vel[i, 1], vel[i, 2], xi, yi, zi, sums[i, 0], sums[i, 1],
-            sums[i, 2], nn, v0[i], f_ext[i], key, step, bx, by, bz, p,
-        )  # fmt: skip
-        vel_new[i, 0] = ux
-        vel_new[i, 1] = uy
-        vel_new[i, 2] = uz
-        pos_new[i, 0] = x1
-        pos_new[i, 1] = y1
-        pos_new[i, 2] = z1
-        d2 = _drift_sq(
-            x1, y1, z1, ref_pos[i, 0], ref_pos[i, 1], ref_pos[i, 2], cx, cy, cz, bx, by, bz
-        )
-        max_d2 = max(max_d2, d2)
-        s2 = ux**2 + uy**2 + uz**2
-        if not s2 < limit2:  # also true for NaN
-            n_bad += 1
-    return max_d2, n_bad
-
-
-step_given_sums, step_given_sums_serial = parallel_and_serial(
-    step_given_sums, "step_given_sums_serial"
-)
 
 
 @njit(cache=True)

@@ -10,8 +10,6 @@ from flockenv.sim.integrate import (
     step_brute_metric,
     step_csr,
     step_csr_serial,
-    step_given_sums,
-    step_given_sums_serial,
 )
 from flockenv.sim.neighbors import (
     CellGeometry,
@@ -200,14 +198,12 @@ def test_step_from_given_sums_is_the_list_step(box):
     key = noise_key(np.random.SeedSequence(1))
     args = (v0, f)
     ref = []
-    for kernel in (step_csr, step_given_sums, step_csr_serial, step_given_sums_serial):
+    for kernel, given in ((step_csr, None), (step_csr, sums), (step_csr_serial, None),
+                          (step_csr_serial, sums)):  # fmt: skip
         pn, vn, cn = np.empty_like(pos), np.empty_like(vel), np.zeros(n, dtype=np.int64)
-        if kernel in (step_csr, step_csr_serial):
-            out = kernel(pos, vel, pn, vn, nl.offsets, nl.indices, *args, cn, nl.ref_pos,
-                         nl.ref_vbar, nl.step, key, 30, b, kp)  # fmt: skip
-        else:
-            out = kernel(pos, vel, pn, vn, sums, *args, cn, nl.ref_pos, nl.ref_vbar,
-                         nl.step, key, 30, b, kp)  # fmt: skip
+        call = (pos, vel, pn, vn, nl.offsets, nl.indices, *args, cn, nl.ref_pos,
+                nl.ref_vbar, nl.step, key, 30, b, kp)  # fmt: skip
+        out = kernel(*call) if given is None else kernel(*call, given)
         ref.append((out, pn, vn, cn))
     for out, pn, vn, cn in ref[1:]:
         assert out == ref[0][0]  # (max drift^2, runaway count)
@@ -218,7 +214,7 @@ def test_step_from_given_sums_is_the_list_step(box):
     bad = sums.copy()
     bad[0, 0] += 1.0
     vn = np.empty_like(vel)
-    step_given_sums_serial(pos, vel, np.empty_like(pos), vn, bad, *args,
-                           np.zeros(n, dtype=np.int64), nl.ref_pos, nl.ref_vbar, nl.step,
-                           key, 30, b, kp)  # fmt: skip
+    step_csr_serial(pos, vel, np.empty_like(pos), vn, nl.offsets, nl.indices, *args,
+                    np.zeros(n, dtype=np.int64), nl.ref_pos, nl.ref_vbar, nl.step,
+                    key, 30, b, kp, bad)  # fmt: skip
     assert not np.array_equal(vn[0], ref[0][2][0]) and np.array_equal(vn[1:], ref[0][2][1:])
