@@ -42,7 +42,12 @@ import numpy as np
 from numba import njit, prange
 
 from flockenv.sim.jit import parallel_and_serial
-from flockenv.sim.neighbors import interior_ball, verlet_list_cells_serial
+from flockenv.sim.neighbors import (
+    fold_axes,
+    interior_ball,
+    margin_radius,
+    verlet_list_cells_serial,
+)
 from flockenv.sim.rng import gaussian3
 from flockenv.sim.space import fold_1d, minimum_image_1d
 
@@ -205,11 +210,10 @@ def step_csr(
     n_bad = 0
     J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
     bx, by, bz = box[0], box[1], box[2]
-    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
     # Scalars, not a (3,) array: a heap allocation per call shows at N = 27.
     elapsed = (step + 1 - ref_step) * dt
     cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
-    rc = math.sqrt(r_cut2) * (1.0 + 1e-9) + 1e-12  # the fold test's radius, as interior_ball's
+    rc = margin_radius(r_cut2)  # the fold test's radius, as interior_ball's
     # Candidates are read from the flat arrays at an unsigned offset 3 j: no stride
     # multiply and no negative-index wrap per access (1.4x on the loop, N = 32768).
     pf = pos.ravel()  # views of C-contiguous arrays (a copy otherwise: same values)
@@ -245,15 +249,10 @@ def step_csr(
             fold_z = not (zi >= rc and zi + rc <= bz)
             for k in range(offsets[i], offsets[i + 1]):
                 j3 = _THREE_U * np.uint64(nbrs[k])
-                dx = pf[j3] - xi
-                dy = pf[j3 + _ONE_U] - yi
-                dz = pf[j3 + _TWO_U] - zi
-                if fold_x:
-                    dx = fold_1d(dx, bx, hx)
-                if fold_y:
-                    dy = fold_1d(dy, by, hy)
-                if fold_z:
-                    dz = fold_1d(dz, bz, hz)
+                dx, dy, dz = fold_axes(
+                    pf[j3] - xi, pf[j3 + _ONE_U] - yi, pf[j3 + _TWO_U] - zi,
+                    fold_x, fold_y, fold_z, bx, by, bz,
+                )  # fmt: skip
                 # Branch-free accumulation: whether a candidate interacts is close to
                 # a coin flip in a disordered flock, and mispredicted branches cost
                 # ~1.8x here. Adding w * v with w = 0 leaves each sum bitwise

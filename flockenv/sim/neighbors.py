@@ -47,6 +47,29 @@ def _dist2(pos: np.ndarray, i: int, j: int, box: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
+def margin_radius(r2):
+    """The radius of squared ``r2`` with the relative margin 1e-9 of :func:`interior_ball`."""
+    return math.sqrt(r2) * (1.0 + 1e-9) + 1e-12
+
+
+@njit(cache=True, inline="always")
+def fold_axes(dx, dy, dz, fold_x, fold_y, fold_z, bx, by, bz):
+    """Minimum image of a difference of wrapped positions along the flagged axes only.
+
+    An axis along which a bird's ball (radius :func:`margin_radius`) crosses no face
+    needs no fold: the raw difference is the minimum image of every neighbour within
+    the radius there, and a farther one stays farther.
+    """
+    if fold_x:
+        dx = fold_1d(dx, bx, 0.5 * bx)
+    if fold_y:
+        dy = fold_1d(dy, by, 0.5 * by)
+    if fold_z:
+        dz = fold_1d(dz, bz, 0.5 * bz)
+    return dx, dy, dz
+
+
+@njit(cache=True, inline="always")
 def interior_ball(x, y, z, bx, by, bz, r2):
     """Whether the ball of squared radius ``r2`` around ``(x, y, z)`` lies inside the box.
 
@@ -54,7 +77,7 @@ def interior_ball(x, y, z, bx, by, bz, r2):
     cannot matter; false for ``r2 = inf`` (topological tables) and for boxes
     narrower than ``2 r``.
     """
-    r = math.sqrt(r2) * (1.0 + 1e-9) + 1e-12
+    r = margin_radius(r2)
     return x >= r and y >= r and z >= r and x + r <= bx and y + r <= by and z + r <= bz
 
 
@@ -105,8 +128,7 @@ def verlet_list_cells(
     counts = np.zeros(n + 1, dtype=np.int64)
     cap = 64
     bx, by, bz = box[0], box[1], box[2]
-    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
-    r = math.sqrt(r2) * (1.0 + 1e-9) + 1e-12  # the fold test's radius, as interior_ball's
+    r = margin_radius(r2)
     # Candidates read at the unsigned flat offset 3 j (a view of a C-contiguous array):
     # no stride multiply and no negative-index wrap per access. The row scan is
     # written out here, not in a helper taking arrays (reference counting per bird in
@@ -132,15 +154,10 @@ def verlet_list_cells(
                 for q in range(cell_start[o], cell_start[o + 1]):
                     j = cell_particles[q]
                     j3 = np.uint64(3) * np.uint64(j)
-                    dx = pf[j3] - xi
-                    dy = pf[j3 + np.uint64(1)] - yi
-                    dz = pf[j3 + np.uint64(2)] - zi
-                    if fold_x:
-                        dx = fold_1d(dx, bx, hx)
-                    if fold_y:
-                        dy = fold_1d(dy, by, hy)
-                    if fold_z:
-                        dz = fold_1d(dz, bz, hz)
+                    dx, dy, dz = fold_axes(
+                        pf[j3] - xi, pf[j3 + np.uint64(1)] - yi, pf[j3 + np.uint64(2)] - zi,
+                        fold_x, fold_y, fold_z, bx, by, bz,
+                    )  # fmt: skip
                     keep = (dx * dx + dy * dy + dz * dz < r2) & (j != i)
                     buf[i, min(k, cap)] = j
                     k += keep
