@@ -27,26 +27,30 @@ from pathlib import Path
 STAMP_NAME = "flockenv-kernel-sources.sha256"
 
 
-def _kernel_modules(package_dir: Path) -> list[Path]:
-    """The package's ``.py`` files that define numba kernels (they mention ``njit``)."""
-    out = []
+def _kernel_modules(package_dir: Path) -> dict[Path, bytes]:
+    """The package's ``.py`` files that define numba kernels, with their sources.
+
+    A kernel module mentions ``njit``; each file is read once, for this test and the hash.
+    """
+    out = {}
     for path in sorted(package_dir.rglob("*.py")):
         if "__pycache__" in path.parts:
             continue
         try:
-            if "njit" in path.read_text(encoding="utf-8"):
-                out.append(path)
+            src = path.read_bytes()
         except OSError:  # pragma: no cover - unreadable file: numba could not cache it either
             continue
+        if b"njit" in src:
+            out[path] = src
     return out
 
 
-def _sources_hash(package_dir: Path, modules: list[Path]) -> str:
+def _sources_hash(package_dir: Path, modules: dict[Path, bytes]) -> str:
     h = hashlib.sha256()
-    for path in modules:
+    for path, src in modules.items():
         h.update(str(path.relative_to(package_dir)).encode())
         h.update(b"\0")
-        h.update(path.read_bytes())
+        h.update(src)
         h.update(b"\0")
     return h.hexdigest()
 

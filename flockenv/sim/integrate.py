@@ -44,6 +44,7 @@ from numba import njit, prange
 from flockenv.sim.jit import parallel_and_serial
 from flockenv.sim.neighbors import (
     fold_axes,
+    fold_flags,
     interior_ball,
     margin_radius,
     verlet_list_cells_serial,
@@ -244,9 +245,7 @@ def step_csr(
         else:
             # The same argument axis by axis: only the axes along which the ball
             # crosses a face need the fold (a bird near a face is usually near one).
-            fold_x = not (xi >= rc and xi + rc <= bx)
-            fold_y = not (yi >= rc and yi + rc <= by)
-            fold_z = not (zi >= rc and zi + rc <= bz)
+            fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, rc)
             for k in range(offsets[i], offsets[i + 1]):
                 j3 = _THREE_U * np.uint64(nbrs[k])
                 dx, dy, dz = fold_axes(

@@ -53,6 +53,19 @@ def margin_radius(r2):
 
 
 @njit(cache=True, inline="always")
+def fold_flags(x, y, z, bx, by, bz, r):
+    """Along which axes the ball of radius ``r`` (a :func:`margin_radius`) crosses a face.
+
+    ``(False, False, False)`` is :func:`interior_ball`; the flags feed :func:`fold_axes`.
+    """
+    return (
+        not (x >= r and x + r <= bx),
+        not (y >= r and y + r <= by),
+        not (z >= r and z + r <= bz),
+    )
+
+
+@njit(cache=True, inline="always")
 def fold_axes(dx, dy, dz, fold_x, fold_y, fold_z, bx, by, bz):
     """Minimum image of a difference of wrapped positions along the flagged axes only.
 
@@ -146,9 +159,7 @@ def verlet_list_cells(
             # Raw differences are the minimum images of every pair within the radius
             # along the axes where the ball does not cross a face (see interior_ball):
             # the same list as with the minimum image everywhere, with fewer folds.
-            fold_x = not (xi >= r and xi + r <= bx)
-            fold_y = not (yi >= r and yi + r <= by)
-            fold_z = not (zi >= r and zi + r <= bz)
+            fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, r)
             for t in range(tcount[c]):
                 o = table[c, t]
                 for q in range(cell_start[o], cell_start[o + 1]):

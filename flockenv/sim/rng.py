@@ -88,6 +88,12 @@ def splitmix64(x: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, inline="always")
+def _word(key: np.uint64, m: np.uint64) -> np.uint64:
+    """The 64-bit word of counter ``m``: SplitMix64 of ``key + m * GOLDEN``."""
+    return splitmix64(key + m * _GOLDEN)
+
+
+@njit(cache=True, inline="always")
 def _unit(w: np.uint64) -> float:
     # 53-bit uniform in (0, 1): the +0.5 keeps log() finite.
     return (np.float64(w >> _S11) + 0.5) * _INV53
@@ -112,27 +118,27 @@ def _normal_slow(key: np.uint64, m: np.uint64, w: np.uint64) -> float:
             # Tail beyond r (Marsaglia 1964): x = -ln(U1) / r, accepted if
             # -2 ln(U2) > x^2; the sign is u's.
             while True:
-                a = -math.log(_unit(splitmix64(key + (base + t) * _GOLDEN))) / _ZIG_R
-                b = -math.log(_unit(splitmix64(key + (base + t + np.uint64(1)) * _GOLDEN)))
+                a = -math.log(_unit(_word(key, base + t))) / _ZIG_R
+                b = -math.log(_unit(_word(key, base + t + np.uint64(1))))
                 t += np.uint64(2)
                 if b + b > a * a:
                     return _ZIG_R + a if u > 0.0 else -(_ZIG_R + a)
         z = u * ZIG_X[i]
         # Under the curve? A uniform height in the layer, [f(x_i), f(x_{i+1})].
-        y = _unit(splitmix64(key + (base + t) * _GOLDEN))
+        y = _unit(_word(key, base + t))
         t += np.uint64(1)
         if ZIG_F[i] + y * (ZIG_F[i + 1] - ZIG_F[i]) < math.exp(-0.5 * z * z):
             return z
-        w = splitmix64(key + (base + t) * _GOLDEN)  # rejected: a new point
+        w = _word(key, base + t)  # rejected: a new point
         t += np.uint64(1)
 
 
 @njit(cache=True, inline="always")
 def normal(key: np.uint64, m: np.uint64) -> float:
     """The standard normal of counter ``m`` (ziggurat; see the module docstring)."""
-    w = splitmix64(key + m * _GOLDEN)
+    w = _word(key, m)
     i = np.int64(w & _LOW7)
-    u = 2.0 * ((np.float64(w >> _S11) + 0.5) * _INV53) - 1.0
+    u = 2.0 * _unit(w) - 1.0
     if abs(u) < ZIG_RATIO[i]:
         return u * ZIG_X[i]
     return _normal_slow(key, m, w)
