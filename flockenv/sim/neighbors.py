@@ -94,6 +94,11 @@ def interior_ball(x, y, z, bx, by, bz, r2):
     return x >= r and y >= r and z >= r and x + r <= bx and y + r <= by and z + r <= bz
 
 
+#: :func:`verlet_list_cells` sorts rows of up to this many candidates by rank (O(m^2),
+#: vectorised), longer ones by insertion.
+RANK_SORT_MAX = 64
+
+
 @njit(cache=True, inline="always")
 def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
     for k in range(lo + 1, hi):
@@ -115,9 +120,10 @@ def verlet_list_cells(
 ) -> tuple[np.ndarray, np.ndarray]:
     """All pairs closer than ``r_list``, as a CSR list built with a cell list.
 
-    One pass over the cells fills a per-bird buffer of fixed capacity (64, doubled
-    and repeated if a bird has more candidates), then rows are compacted into CSR
-    and sorted: about half the work of a count-then-fill build.
+    One pass over the cells (cell by cell, on cell-sorted coordinates) fills a
+    per-bird buffer of fixed capacity (64, doubled and repeated if a bird has more
+    candidates), then rows are compacted into CSR and sorted (by rank, up to
+    :data:`RANK_SORT_MAX` entries): about half the work of a count-then-fill build.
 
     This one body is compiled twice (:mod:`flockenv.sim.jit`): ``verlet_list_cells``
     runs the rows on threads, ``verlet_list_cells_serial`` on one (small flocks,
@@ -137,44 +143,52 @@ def verlet_list_cells(
     """
     n = pos.shape[0]
     r2 = r_list * r_list
-    cell_of, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    _, cell_start, cell_particles = build_cell_list(pos, box, ncell)
+    n_cells = cell_start.shape[0] - 1
+    # Cell-sorted copies of the coordinates: the scan below goes cell by cell, so the
+    # birds of one cell (which share their 27 neighbour cells) are scanned in a row
+    # and every candidate cell is a contiguous run of memory (~10 % per build).
+    xs = np.empty(n)
+    ys = np.empty(n)
+    zs = np.empty(n)
+    for q in prange(n):
+        j = cell_particles[q]
+        xs[q] = pos[j, 0]
+        ys[q] = pos[j, 1]
+        zs[q] = pos[j, 2]
     counts = np.zeros(n + 1, dtype=np.int64)
     cap = 64
     bx, by, bz = box[0], box[1], box[2]
     r = margin_radius(r2)
-    # Candidates read at the unsigned flat offset 3 j (a view of a C-contiguous array):
-    # no stride multiply and no negative-index wrap per access. The row scan is
-    # written out here, not in a helper taking arrays (reference counting per bird in
-    # the single-threaded compilation).
-    pf = pos.ravel()
+    # The row scan is written out here, not in a helper taking arrays (reference
+    # counting per bird in the single-threaded compilation).
     while True:
         # Row i keeps up to cap entries; column cap is a scratch slot: every candidate
         # is written at min(k, cap) and kept by advancing k (branch-free).
         buf = np.empty((n, cap + 1), dtype=np.int32)
         n_over = 0
-        for i in prange(n):
-            c = cell_of[i]
-            k = 0
-            xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-            # Raw differences are the minimum images of every pair within the radius
-            # along the axes where the ball does not cross a face (see interior_ball):
-            # the same list as with the minimum image everywhere, with fewer folds.
-            fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, r)
-            for t in range(tcount[c]):
-                o = table[c, t]
-                for q in range(cell_start[o], cell_start[o + 1]):
-                    j = cell_particles[q]
-                    j3 = np.uint64(3) * np.uint64(j)
-                    dx, dy, dz = fold_axes(
-                        pf[j3] - xi, pf[j3 + np.uint64(1)] - yi, pf[j3 + np.uint64(2)] - zi,
-                        fold_x, fold_y, fold_z, bx, by, bz,
-                    )  # fmt: skip
-                    keep = (dx * dx + dy * dy + dz * dz < r2) & (j != i)
-                    buf[i, min(k, cap)] = j
-                    k += keep
-            counts[i + 1] = k
-            if k > cap:
-                n_over += 1
+        for c in prange(n_cells):
+            for qi in range(cell_start[c], cell_start[c + 1]):
+                i = cell_particles[qi]
+                xi, yi, zi = xs[qi], ys[qi], zs[qi]
+                k = 0
+                # Raw differences are the minimum images of every pair within the
+                # radius along the axes where the ball does not cross a face (see
+                # interior_ball): the same list as with the minimum image everywhere.
+                fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, r)
+                for t in range(tcount[c]):
+                    o = table[c, t]
+                    for q in range(cell_start[o], cell_start[o + 1]):
+                        dx, dy, dz = fold_axes(
+                            xs[q] - xi, ys[q] - yi, zs[q] - zi,
+                            fold_x, fold_y, fold_z, bx, by, bz,
+                        )  # fmt: skip
+                        keep = (dx * dx + dy * dy + dz * dz < r2) & (q != qi)
+                        buf[i, min(k, cap)] = cell_particles[q]
+                        k += keep
+                counts[i + 1] = k
+                if k > cap:
+                    n_over += 1
         if n_over == 0:
             break
         cap *= 2
@@ -182,9 +196,24 @@ def verlet_list_cells(
     nbrs = np.empty(offsets[n], dtype=np.int64)
     for i in prange(n):
         o = offsets[i]
-        for q in range(counts[i + 1]):
-            nbrs[o + q] = buf[i, q]
-        _insertion_sort(nbrs, o, offsets[i + 1])
+        m = counts[i + 1]
+        if m <= RANK_SORT_MAX:
+            # Sorted by rank: entry a goes to the number of entries before it in
+            # (index, position) order. O(m^2) but branch-free and vectorised: ~4x
+            # faster than an insertion sort on rows of ~20 (its inner loop exits at
+            # an unpredictable point). The position tie-break keeps it a
+            # permutation even if a row held an index twice (it cannot).
+            for a in range(m):
+                x = buf[i, a]
+                rank = 0
+                for b in range(m):
+                    y = buf[i, b]
+                    rank += (y < x) | ((y == x) & (b < a))
+                nbrs[o + rank] = x
+        else:
+            for q in range(m):
+                nbrs[o + q] = buf[i, q]
+            _insertion_sort(nbrs, o, o + m)
     return offsets, nbrs
 
 

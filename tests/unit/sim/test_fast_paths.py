@@ -1,4 +1,5 @@
-"""Issue #12 fast paths: ziggurat noise, fold-free interior rows, sums handed to the step."""
+"""Issue #12 fast paths: ziggurat noise, fold-free interior rows, sums handed to the step,
+the cell-ordered list build with rank-sorted rows."""
 
 import math
 
@@ -12,6 +13,7 @@ from flockenv.sim.integrate import (
     step_csr_serial,
 )
 from flockenv.sim.neighbors import (
+    RANK_SORT_MAX,
     CellGeometry,
     interior_ball,
     verlet_list_brute,
@@ -126,6 +128,22 @@ def test_builder_interior_rows_equal_brute(box):
     g = CellGeometry(b, 1.6)
     for build in (verlet_list_cells, verlet_list_cells_serial):
         out = build(pos, b, g.ncell, g.table, g.tcount, 1.6)
+        assert np.array_equal(out[0], ref[0]) and np.array_equal(out[1], ref[1])
+
+
+def test_builder_long_rows_equal_brute():
+    # Rows on both sides of RANK_SORT_MAX (rank sort and insertion sort) and past the
+    # first buffer capacity (64, doubled): the same sorted rows as the all-pairs twin.
+    b = np.array([7.0, 6.0, 8.0])
+    rng = np.random.default_rng(4)
+    pos = np.ascontiguousarray(rng.uniform(0.0, 1.0, size=(600, 3)) * b)
+    r = 2.0
+    ref = verlet_list_brute(pos, b, r)
+    lengths = np.diff(ref[0])
+    assert lengths.min() <= RANK_SORT_MAX < lengths.max() and lengths.max() > 64
+    g = CellGeometry(b, r)
+    for build in (verlet_list_cells, verlet_list_cells_serial):
+        out = build(pos, b, g.ncell, g.table, g.tcount, r)
         assert np.array_equal(out[0], ref[0]) and np.array_equal(out[1], ref[1])
 
 
