@@ -128,28 +128,32 @@ all_pairs_histogram, all_pairs_histogram_serial = parallel_and_serial(
 
 @njit(cache=True)
 def deposit_ngp(
-    pos: np.ndarray, w: np.ndarray, box: np.ndarray, ngrid: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest-grid-point (cell) assignment of ``w`` and of unit weights.
+    pos: np.ndarray, w: np.ndarray, box: np.ndarray, ngrid: np.ndarray, scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest-grid-point (cell) assignment of ``w`` and of unit weights, packed.
 
-    Serial on purpose: scattered ``+=`` into a shared grid is not safe in
-    ``prange``, and at N = 262144 this loop costs about a millisecond.
+    The two real fields share one complex grid, ``scale * rho_w + 1j * rho_1``,
+    so that one complex FFT each way serves both (:func:`split_power`). Serial on
+    purpose: scattered ``+=`` into a shared grid is not safe in ``prange``, and at
+    N = 262144 this loop costs about a millisecond.
 
     Args:
         pos: ``(N, 3)`` positions in ``[0, L_a)``.
         w: ``(N,)`` values.
         box: ``(3,)`` box sides.
         ngrid: ``(3,)`` int64 grid points per axis.
+        scale: factor on ``w`` (a power of two: exact, undone exactly by the caller),
+            which brings the weighted field to the scale of the counts so that the
+            rounding of one field does not swamp the other.
 
     Returns:
-        ``(rho_w, rho_1, gidx)``: the two ``ngrid``-shaped float64 fields
-        (``sum`` of ``w`` and particle count per cell) and the ``(N, 3)`` int64
-        cell index of each particle.
+        ``(rho, gidx)``: the ``ngrid``-shaped complex128 field (real part ``scale``
+        times the sum of ``w`` per cell, imaginary part the particle count per
+        cell) and the ``(N, 3)`` int64 cell index of each particle.
     """
     n = pos.shape[0]
     nx, ny, nz = ngrid[0], ngrid[1], ngrid[2]
-    rho_w = np.zeros((nx, ny, nz))
-    rho_1 = np.zeros((nx, ny, nz))
+    rho = np.zeros((nx, ny, nz), dtype=np.complex128)
     gidx = np.empty((n, 3), dtype=np.int64)
     for i in range(n):
         ix = min(max(int(pos[i, 0] / box[0] * nx), 0), nx - 1)
@@ -158,18 +162,43 @@ def deposit_ngp(
         gidx[i, 0] = ix
         gidx[i, 1] = iy
         gidx[i, 2] = iz
-        rho_w[ix, iy, iz] += w[i]
-        rho_1[ix, iy, iz] += 1.0
-    return rho_w, rho_1, gidx
+        rho[ix, iy, iz] += complex(scale * w[i], 1.0)
+    return rho, gidx
 
 
 @njit(cache=True, parallel=True)
-def power_in_place(f: np.ndarray) -> None:
-    """Replace each complex Fourier coefficient by its squared modulus."""
-    flat = f.reshape(-1)
-    for k in prange(flat.shape[0]):
-        z = flat[k]
-        flat[k] = z.real * z.real + z.imag * z.imag
+def split_power(f: np.ndarray) -> None:
+    """Turn ``FFT(a + i b)`` of two real fields into ``|FFT a|^2 + i |FFT b|^2``, in place.
+
+    With ``F = FFT(a + i b)`` and ``G_k = conj(F_{-k})``: ``FFT a = (F + G) / 2`` and
+    ``FFT b = (F - G) / (2i)``, so ``|FFT a|_k^2 = |F_k + G_k|^2 / 4`` and
+    ``|FFT b|_k^2 = |F_k - G_k|^2 / 4``. Both power spectra are real and even
+    (``k -> -k``), so the inverse FFT of the result is ``acf_a + i acf_b``: the two
+    periodic autocorrelations at the cost of one complex transform each way
+    (0.15 s against 0.21 s for two real-to-complex pairs at 160^3 on 2 threads).
+    ``k`` and ``-k`` share their value, so each pair is written once, by the
+    iteration that owns the smaller flat index (no two threads touch one pair).
+    """
+    nx, ny, nz = f.shape
+    for ixp in prange(nx):
+        ix = np.int64(ixp)  # signed: the parfor index may be unsigned
+        mx = (nx - ix) % nx
+        for iy in range(ny):
+            my = (ny - iy) % ny
+            for iz in range(nz):
+                mz = (nz - iz) % nz
+                if (ix * ny + iy) * nz + iz > (mx * ny + my) * nz + mz:
+                    continue
+                fk = f[ix, iy, iz]
+                gk = f[mx, my, mz].conjugate()
+                s = fk + gk
+                d = fk - gk
+                q = complex(
+                    0.25 * (s.real * s.real + s.imag * s.imag),
+                    0.25 * (d.real * d.real + d.imag * d.imag),
+                )
+                f[ix, iy, iz] = q
+                f[mx, my, mz] = q
 
 
 @njit(cache=True, parallel=True)

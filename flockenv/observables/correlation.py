@@ -25,7 +25,9 @@ Estimators (``method``):
 * ``"fast"``: O(N + M log M). Nearest-grid-point (NGP) sums of ``dv`` and of
   unit weights on a periodic grid of ``M`` points and spacing ``h`` (default
   ``min(0.5 a, max(L)/160)``, ``a = (V/N)^(1/3)``: 0.4 at L = 64), their
-  autocorrelations by FFT (``scipy.fft``), histogrammed by the length of the grid
+  autocorrelations by FFT (``scipy.fft``; both fields packed into one complex grid,
+  ``dv`` sums as the real part and counts as the imaginary part, so one complex
+  transform each way serves both), histogrammed by the length of the grid
   displacement in the SAME bins; the self-pairs are removed exactly from bin 0,
   and a cell-list pass moves every pair closer than ``r_exact`` (default
   ``4.0 a`` up to N ~ 50000, down to ``2.0 a`` at N = 262144: a fixed work budget,
@@ -73,6 +75,11 @@ Estimators (``method``):
   32768   100-300 (3 snaps.)    <= 8.2e-4  --
   262144  50                    +1.7e-3    0.46-0.65 (was 1.15-2.06)
   ======  ====================  =========  ===========================
+
+  With both fields packed into one complex FFT (later in December 2026; pair counts
+  unchanged, numerators equal to ~1e-15 relative on these snapshots), N = 262144 takes
+  0.32-0.38 s on synthetic snapshots (``benchmarks/bench_correlation.py``, 2 threads),
+  of which the exact short-pair pass is about half and the two FFTs a quarter.
 
   (N = 262144 reference: the same estimator with ``r_exact = 12``, i.e. exact
   in every bin below r = 12 > r0, which agrees with ``"exact"`` to 1e-15 at
@@ -136,7 +143,7 @@ FAST_REACH_BUDGET = 5.1e6
 FAST_MIN_GRID = 160
 #: ``correlation_length`` ignores bins with fewer ordered pairs when given the counts.
 MIN_PAIRS = 100
-#: Largest FFT grid of the fast estimator (2^28 points: ~2 GiB per float64 field).
+#: Largest FFT grid of the fast estimator (2^28 points: 4 GiB as the packed complex128 field).
 _MAX_GRID_POINTS = 2**28
 #: Number of work chunks of the parallel kernels (fixed, so results do not depend on threads).
 _N_CHUNKS = 64
@@ -300,19 +307,23 @@ def _fast_counts(
         # (or thin): bin every pair exactly.
         return _exact_counts(pos, w, box, edges, r_hi2)
     tx, ty, tz = _grid_tables(box, ngrid)
-    rho_w, rho_1, gidx = _k.deposit_ngp(pos, w, box, ngrid)
+    # Weights brought to O(1) by a power of two (exact), so that the packed field's
+    # rounding is relative to both parts alike; undone exactly on the histogram.
+    rms = float(np.sqrt(np.mean(w * w))) if w.size else 0.0
+    scale = 2.0 ** -round(math.log2(rms)) if rms > 0.0 else 1.0
+    rho, gidx = _k.deposit_ngp(pos, w, box, ngrid, scale)
     if workers is None:
         workers = max(1, _numba_threads())
-    shape = tuple(int(n) for n in ngrid)
-    # Periodic autocorrelations sum_x rho(x) rho(x + k) = IFFT |FFT rho|^2.
-    acf = []
-    for rho in (rho_w, rho_1):
-        f = scipy.fft.rfftn(rho, workers=workers, overwrite_x=True)
-        _k.power_in_place(f)
-        acf.append(scipy.fft.irfftn(f, s=shape, workers=workers, overwrite_x=True))
-        del f
-    num, cnt, dev = _k.grid_histogram(acf[0], acf[1], tx, ty, tz, inv_dr, nbins, r_hi2)
+    # Periodic autocorrelations sum_x rho(x) rho(x + k) = IFFT |FFT rho|^2, for both
+    # fields with one complex transform each way (see _k.split_power).
+    f = scipy.fft.fftn(rho, workers=workers, overwrite_x=True)
+    del rho
+    _k.split_power(f)
+    acf = scipy.fft.ifftn(f, workers=workers, overwrite_x=True)
+    del f
+    num, cnt, dev = _k.grid_histogram(acf.real, acf.imag, tx, ty, tz, inv_dr, nbins, r_hi2)
     del acf
+    num /= scale * scale
     if dev > 0.05:
         # Counts are integers; a large residue means the FFT lost precision.
         raise RuntimeError(f"FFT pair counts are off an integer by {dev:.3g}")

@@ -285,6 +285,28 @@ def test_serial_and_threaded_pair_kernels_give_the_same_bits(n):
     np.testing.assert_allclose(serial[0], ref_num, rtol=1e-12, atol=1e-12 * n * n)
 
 
+@pytest.mark.parametrize("shape", [(6, 5, 4), (7, 7, 9), (1, 4, 3)], ids=str)
+def test_packed_transform_gives_both_autocorrelations(shape):
+    # The fast estimator packs the dv field (real part) and the counts (imaginary part)
+    # into one complex grid; split_power turns its FFT into |FFT a|^2 + i |FFT b|^2 in
+    # place, and the inverse FFT then holds both periodic autocorrelations, here
+    # against their definition sum_x a(x) a(x + k) by explicit shifts.
+    import scipy.fft
+
+    from flockenv.observables import _correlation_kernels as K
+
+    rng = np.random.default_rng(sum(shape))
+    a, b = rng.normal(size=shape), rng.integers(0, 4, size=shape).astype(float)
+    f = scipy.fft.fftn(a + 1j * b)
+    K.split_power(f)
+    packed = scipy.fft.ifftn(f)
+    for field, got in ((a, packed.real), (b, packed.imag)):
+        want = np.empty(shape)
+        for k in np.ndindex(*shape):
+            want[k] = np.sum(field * np.roll(field, [-s for s in k], axis=(0, 1, 2)))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.sum(field * field))
+
+
 def test_auto_uses_exact_for_small_n_and_scalar_box_equals_cube():
     pos, vel, box = synthetic_flock(8, seed=4)
     a = speed_correlation(pos, vel, 8.0, method="auto")[1]
