@@ -34,8 +34,9 @@ from numba import njit, prange
 
 from flockenv.env.spaces import NBR_COUNT_CAP
 from flockenv.sim.jit import parallel_and_serial
+from flockenv.sim.neighbors import fold_axes, fold_flags, margin_radius
 from flockenv.sim.neighbour_list import NeighbourList, allocate, update
-from flockenv.sim.space import fold_1d, minimum_image_1d
+from flockenv.sim.space import minimum_image_1d
 
 #: Flocks up to this size use the all-pairs kernel when given a bare snapshot (cheaper
 #: than keeping a list), and the single-threaded list kernel when given a list.
@@ -92,30 +93,36 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, 
     n = pos.shape[0]
     store = sums.shape[0] == n
     bx, by, bz = box[0], box[1], box[2]
-    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
+    rc = margin_radius(r_c2)  # inf for a topological table: every axis folds
     # Candidates read at the unsigned flat offset 3 j (views of C-contiguous arrays):
     # no stride multiply and no negative-index wrap per access, as in the step.
     pf = pos.ravel()
     vf = vel.ravel()
     for i in prange(n):
-        cnt = 0
+        cnt_f = 0.0
         ssum = 0.0
         wx = 0.0
         wy = 0.0
         wz = 0.0
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        # As in the step: fold only the axes whose faces the r_c-ball crosses, and
+        # accumulate branch-free (w = 0 adds exact zeros, so the sums are bitwise
+        # those of the step's list pass, which the batched step takes over).
+        fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, rc)
         for k in range(offsets[i], offsets[i + 1]):
             ju = np.uint64(nbrs[k])
             j3 = np.uint64(3) * ju
-            dx = fold_1d(pf[j3] - xi, bx, hx)
-            dy = fold_1d(pf[j3 + np.uint64(1)] - yi, by, hy)
-            dz = fold_1d(pf[j3 + np.uint64(2)] - zi, bz, hz)
-            if dx * dx + dy * dy + dz * dz < r_c2:
-                cnt += 1
-                ssum += speed[ju]
-                wx += vf[j3]
-                wy += vf[j3 + np.uint64(1)]
-                wz += vf[j3 + np.uint64(2)]
+            dx, dy, dz = fold_axes(
+                pf[j3] - xi, pf[j3 + np.uint64(1)] - yi, pf[j3 + np.uint64(2)] - zi,
+                fold_x, fold_y, fold_z, bx, by, bz,
+            )  # fmt: skip
+            w = 1.0 if dx * dx + dy * dy + dz * dz < r_c2 else 0.0
+            cnt_f += w
+            ssum += w * speed[ju]
+            wx += w * vf[j3]
+            wy += w * vf[j3 + np.uint64(1)]
+            wz += w * vf[j3 + np.uint64(2)]
+        cnt = int(cnt_f)  # exact: small integers are exact in float64
         if store:
             sums[i, 0] = wx
             sums[i, 1] = wy

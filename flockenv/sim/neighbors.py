@@ -24,7 +24,7 @@ from numba import njit, prange
 
 from flockenv.sim.cells import build_cell_list, cell_grid, neighbour_cell_table
 from flockenv.sim.jit import parallel_and_serial
-from flockenv.sim.space import fold_1d, minimum_image_1d
+from flockenv.sim.space import fold_1d, fold_1d_branchless, minimum_image_1d
 
 
 @njit(cache=True, inline="always")
@@ -71,14 +71,15 @@ def fold_axes(dx, dy, dz, fold_x, fold_y, fold_z, bx, by, bz):
 
     An axis along which a bird's ball (radius :func:`margin_radius`) crosses no face
     needs no fold: the raw difference is the minimum image of every neighbour within
-    the radius there, and a farther one stays farther.
+    the radius there, and a farther one stays farther. The flags are per bird (a
+    predictable branch); the fold itself is :func:`fold_1d_branchless` (per candidate).
     """
     if fold_x:
-        dx = fold_1d(dx, bx, 0.5 * bx)
+        dx = fold_1d_branchless(dx, bx, 0.5 * bx)
     if fold_y:
-        dy = fold_1d(dy, by, 0.5 * by)
+        dy = fold_1d_branchless(dy, by, 0.5 * by)
     if fold_z:
-        dz = fold_1d(dz, bz, 0.5 * bz)
+        dz = fold_1d_branchless(dz, bz, 0.5 * bz)
     return dx, dy, dz
 
 

@@ -37,6 +37,30 @@ def test_fold_matches_minimum_image(rng):
         assert abs(a - b) < 1e-12 or abs(abs(a) - 3.5) < 1e-12
 
 
+def test_branchless_fold_is_bitwise_the_branchy_one(rng):
+    # The candidate loops fold with fold_1d_branchless; the brute twins and the drift
+    # test with fold_1d. Same bits (sign of zero included) on the domain |d| < L: random
+    # values, the fold thresholds +-L/2 and their neighbours, zeros and values next
+    # to +-L.
+    from numba import njit
+
+    from flockenv.sim.space import fold_1d, fold_1d_branchless
+
+    @njit
+    def both(d, length):
+        h = 0.5 * length
+        return fold_1d(d, length, h), fold_1d_branchless(d, length, h)
+
+    for length in (7.0, 3.0, 0.1, 64.0):
+        h = 0.5 * length
+        special = [0.0, -0.0, h, -h, length * (1 - 2**-52), -length * (1 - 2**-52), 5e-324]
+        special += [np.nextafter(x, y) for x in (h, -h) for y in (0.0, length, -length)]
+        values = np.concatenate([rng.uniform(-length, length, 2000), special, -np.array(special)])
+        for d in values:
+            a, b = both(float(d), length)
+            assert np.float64(a).tobytes() == np.float64(b).tobytes(), (d, a, b)
+
+
 def test_wrap_half_open():
     box = np.array([2.0, 3.0, 4.0])
     pos = np.array([[2.0, -1e-18, 4.0 + 1e-9], [-0.5, 3.5, -4.0]])
