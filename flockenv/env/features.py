@@ -110,7 +110,7 @@ def local_features_csr(pos, vel, speed, v0, box, r_c2, offsets, nbrs, cap, out, 
         # those of the step's list pass, which the batched step takes over).
         fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, rc)
         for k in range(offsets[i], offsets[i + 1]):
-            ju = np.uint64(nbrs[k])
+            ju = np.uint64(nbrs[np.uint64(k)])  # unsigned k: no wrap test
             j3 = np.uint64(3) * ju
             dx, dy, dz = fold_axes(
                 pf[j3] - xi, pf[j3 + np.uint64(1)] - yi, pf[j3 + np.uint64(2)] - zi,

@@ -216,7 +216,9 @@ def step_csr(
     cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
     rc = margin_radius(r_cut2)  # the fold test's radius, as interior_ball's
     # Candidates are read from the flat arrays at an unsigned offset 3 j: no stride
-    # multiply and no negative-index wrap per access (1.4x on the loop, N = 32768).
+    # multiply and no negative-index wrap per access (1.4x on the loop, N = 32768); the
+    # list itself at an unsigned k, which drops the wrap test of nbrs[k] (4 of the
+    # interior loop's 30 instructions; 1.05-1.09x on the engine, in-process A/B).
     pf = pos.ravel()  # views of C-contiguous arrays (a copy otherwise: same values)
     vf = vel.ravel()
     for i in prange(n):
@@ -233,7 +235,7 @@ def step_csr(
             # farther one has a raw distance >= its minimum-image one, so it does not
             # interact either. Skipping the fold makes the loop ~1.5x faster.
             for k in range(offsets[i], offsets[i + 1]):
-                j3 = _THREE_U * np.uint64(nbrs[k])
+                j3 = _THREE_U * np.uint64(nbrs[np.uint64(k)])
                 dx = pf[j3] - xi
                 dy = pf[j3 + _ONE_U] - yi
                 dz = pf[j3 + _TWO_U] - zi
@@ -247,7 +249,7 @@ def step_csr(
             # crosses a face need the fold (a bird near a face is usually near one).
             fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, rc)
             for k in range(offsets[i], offsets[i + 1]):
-                j3 = _THREE_U * np.uint64(nbrs[k])
+                j3 = _THREE_U * np.uint64(nbrs[np.uint64(k)])
                 dx, dy, dz = fold_axes(
                     pf[j3] - xi, pf[j3 + _ONE_U] - yi, pf[j3 + _TWO_U] - zi,
                     fold_x, fold_y, fold_z, bx, by, bz,

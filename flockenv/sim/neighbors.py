@@ -179,12 +179,13 @@ def verlet_list_cells(
                 fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, r)
                 for t in range(tcount[c]):
                     o = table[c, t]
-                    for q in range(cell_start[o], cell_start[o + 1]):
+                    for qs in range(cell_start[o], cell_start[o + 1]):
+                        q = np.uint64(qs)  # unsigned: no negative-index wrap per read
                         dx, dy, dz = fold_axes(
                             xs[q] - xi, ys[q] - yi, zs[q] - zi,
                             fold_x, fold_y, fold_z, bx, by, bz,
                         )  # fmt: skip
-                        keep = (dx * dx + dy * dy + dz * dz < r2) & (q != qi)
+                        keep = (dx * dx + dy * dy + dz * dz < r2) & (qs != qi)
                         buf[i, min(k, cap)] = cell_particles[q]
                         k += keep
                 counts[i + 1] = k
