@@ -134,8 +134,8 @@ def deposit_ngp(
 
     The two real fields share one complex grid, ``scale * rho_w + 1j * rho_1``,
     so that one complex FFT each way serves both (:func:`split_power`). Serial on
-    purpose: scattered ``+=`` into a shared grid is not safe in ``prange``, and at
-    N = 262144 this loop costs about a millisecond.
+    purpose: scattered ``+=`` into a shared grid is not safe in ``prange``; at
+    N = 262144 the call takes ~10-30 ms, most of it zeroing the 160^3 grid.
 
     Args:
         pos: ``(N, 3)`` positions in ``[0, L_a)``.

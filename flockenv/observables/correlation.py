@@ -106,7 +106,7 @@ import numpy as np
 import scipy.fft
 
 from flockenv.observables import _correlation_kernels as _k
-from flockenv.sim.cells import build_cell_list, cell_grid
+from flockenv.sim.cells import build_cell_list, cell_grid, cell_sorted_coordinates
 from flockenv.sim.space import wrap_into
 
 __all__ = [
@@ -335,7 +335,7 @@ def _fast_counts(
     n_cells = int(np.prod(ncell))
     cell_bounds = np.linspace(0, n_cells, min(_N_CHUNKS, n_cells) + 1).astype(np.int64)
     # Cell-sorted copies: the pair loop then reads contiguous memory.
-    xs, ys, zs = (np.ascontiguousarray(pos[order, a]) for a in range(3))
+    xs, ys, zs = cell_sorted_coordinates(pos, order)
     ws = w[order]
     gx, gy, gz = (np.ascontiguousarray(gidx[order, a]) for a in range(3))
     # Grid steps a pair within reach can have: k_a h_a < reach + h_a.

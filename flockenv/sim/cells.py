@@ -110,3 +110,32 @@ def build_cell_list(
         cell_particles[fill[c]] = i
         fill[c] += 1
     return cell_of, cell_start, cell_particles
+
+
+@njit(cache=True)
+def cell_sorted_coordinates(
+    pos: np.ndarray, order: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coordinates in cell order, one contiguous array per axis.
+
+    Pair loops that scan a cell list read the birds of each cell from contiguous
+    memory this way instead of gathering ``pos[j]`` per candidate.
+
+    Args:
+        pos: ``(N, 3)`` float64 positions.
+        order: ``(N,)`` int64 particle indices in cell order (``cell_particles`` of
+            :func:`build_cell_list`).
+
+    Returns:
+        ``(xs, ys, zs)``: ``(N,)`` float64 each, ``xs[q] = pos[order[q], 0]``.
+    """
+    n = order.shape[0]
+    xs = np.empty(n)
+    ys = np.empty(n)
+    zs = np.empty(n)
+    for q in range(n):
+        j = order[q]
+        xs[q] = pos[j, 0]
+        ys[q] = pos[j, 1]
+        zs[q] = pos[j, 2]
+    return xs, ys, zs

@@ -22,7 +22,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from flockenv.sim.cells import build_cell_list, cell_grid, neighbour_cell_table
+from flockenv.sim.cells import (
+    build_cell_list,
+    cell_grid,
+    cell_sorted_coordinates,
+    neighbour_cell_table,
+)
 from flockenv.sim.jit import parallel_and_serial
 from flockenv.sim.space import fold_1d, fold_1d_branchless, minimum_image_1d
 
@@ -149,14 +154,7 @@ def verlet_list_cells(
     # Cell-sorted copies of the coordinates: the scan below goes cell by cell, so the
     # birds of one cell (which share their 27 neighbour cells) are scanned in a row
     # and every candidate cell is a contiguous run of memory (~10 % per build).
-    xs = np.empty(n)
-    ys = np.empty(n)
-    zs = np.empty(n)
-    for q in prange(n):
-        j = cell_particles[q]
-        xs[q] = pos[j, 0]
-        ys[q] = pos[j, 1]
-        zs[q] = pos[j, 2]
+    xs, ys, zs = cell_sorted_coordinates(pos, cell_particles)
     counts = np.zeros(n + 1, dtype=np.int64)
     cap = 64
     bx, by, bz = box[0], box[1], box[2]
