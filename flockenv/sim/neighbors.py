@@ -29,7 +29,7 @@ from flockenv.sim.cells import (
     neighbour_cell_table,
 )
 from flockenv.sim.jit import parallel_and_serial
-from flockenv.sim.space import fold_1d, fold_1d_branchless, minimum_image_1d
+from flockenv.sim.space import fold_1d, fold_1d_toward, fold_side, minimum_image_1d
 
 
 @njit(cache=True, inline="always")
@@ -61,12 +61,15 @@ def margin_radius(r2):
 def fold_flags(x, y, z, bx, by, bz, r):
     """Along which axes the ball of radius ``r`` (a :func:`margin_radius`) crosses a face.
 
-    ``(False, False, False)`` is :func:`interior_ball`; the flags feed :func:`fold_axes`.
+    Per axis ``0.0`` where the ball stays inside (no candidate needs a fold there),
+    else the bird's :func:`~flockenv.sim.space.fold_side` (``+1.0`` or ``-1.0``), the
+    one direction a fold can take. All zeros is :func:`interior_ball`; the flags
+    feed :func:`fold_axes`.
     """
     return (
-        not (x >= r and x + r <= bx),
-        not (y >= r and y + r <= by),
-        not (z >= r and z + r <= bz),
+        0.0 if x >= r and x + r <= bx else fold_side(x, bx),
+        0.0 if y >= r and y + r <= by else fold_side(y, by),
+        0.0 if z >= r and z + r <= bz else fold_side(z, bz),
     )
 
 
@@ -76,15 +79,17 @@ def fold_axes(dx, dy, dz, fold_x, fold_y, fold_z, bx, by, bz):
 
     An axis along which a bird's ball (radius :func:`margin_radius`) crosses no face
     needs no fold: the raw difference is the minimum image of every neighbour within
-    the radius there, and a farther one stays farther. The flags are per bird (a
-    predictable branch); the fold itself is :func:`fold_1d_branchless` (per candidate).
+    the radius there, and a farther one stays farther. The flags (:func:`fold_flags`)
+    are per bird (a predictable branch); the fold itself is
+    :func:`~flockenv.sim.space.fold_1d_toward` (per candidate, one comparison). Equal
+    in value to the minimum image, so every squared distance is bitwise the same.
     """
-    if fold_x:
-        dx = fold_1d_branchless(dx, bx, 0.5 * bx)
-    if fold_y:
-        dy = fold_1d_branchless(dy, by, 0.5 * by)
-    if fold_z:
-        dz = fold_1d_branchless(dz, bz, 0.5 * bz)
+    if fold_x != 0.0:
+        dx = fold_1d_toward(dx, fold_x, fold_x * bx, 0.5 * bx)
+    if fold_y != 0.0:
+        dy = fold_1d_toward(dy, fold_y, fold_y * by, 0.5 * by)
+    if fold_z != 0.0:
+        dz = fold_1d_toward(dz, fold_z, fold_z * bz, 0.5 * bz)
     return dx, dy, dz
 
 

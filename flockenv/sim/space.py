@@ -47,19 +47,31 @@ def fold_1d(d: float, length: float, half: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def fold_1d_branchless(d: float, length: float, half: float) -> float:
-    """:func:`fold_1d` without branches: bitwise the same result, signed zeros included.
+def fold_side(x: float, length: float) -> float:
+    """The only direction a difference ``x_j - x`` from a wrapped ``x`` may need folding.
 
-    ``d - L [d > L/2]``, then ``d' - (0 - L [d' < -L/2])``: a product with an exact
-    0.0 or 1.0 and the subtraction of ``+0.0`` leave every value (``-0.0`` too) as the
-    branches would, and ``d' - (-L)`` rounds as ``d' + L``. For candidate loops
-    where a fold is a coin flip per candidate (birds near a face, every bird of a
-    small box): their branches mispredict unless the same flock is stepped again
-    and again, which a batch of distinct flocks never does (1.3x per batched step
-    at N = 27-125).
+    For ``x, x_j`` in ``[0, L)``, ``d = x_j - x`` lies in ``(-x, L - x)`` (and its
+    rounded value too: rounding is monotone and ``-x`` is exact). If ``x < L/2``
+    then ``d > -L/2``, so only ``d > L/2`` can need a fold (by ``-L``): side ``+1``.
+    Otherwise ``d <= L/2``, so only ``d < -L/2`` can (by ``+L``): side ``-1``.
     """
-    d = d - length * (1.0 if d > half else 0.0)
-    return d - (0.0 - length * (1.0 if d < -half else 0.0))
+    return 1.0 if x < 0.5 * length else -1.0
+
+
+@njit(cache=True, inline="always")
+def fold_1d_toward(d: float, side: float, side_length: float, half: float) -> float:
+    """:func:`fold_1d` of ``d = x_j - x`` without branches, knowing ``x``'s :func:`fold_side`.
+
+    ``d - s L [s d > L/2]`` with ``s = side`` and ``side_length = s L`` (computed
+    once per bird): one comparison instead of :func:`fold_1d`'s two, exact because
+    the other fold cannot occur (see :func:`fold_side`). Equal to :func:`fold_1d`
+    in value (``s d`` is exact and ``d - (-L)`` rounds as ``d + L``); only a ``-0.0``
+    may come back as ``+0.0``, which no squared distance sees. The candidate loops
+    use it, where whether a candidate folds is a coin flip (birds near a face, and
+    every bird of a small box): a branch there mispredicts unless the same flock is
+    stepped again and again, which a batch of distinct flocks never does.
+    """
+    return d - side_length * (1.0 if side * d > half else 0.0)
 
 
 @njit(cache=True)

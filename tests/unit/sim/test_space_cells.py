@@ -37,28 +37,40 @@ def test_fold_matches_minimum_image(rng):
         assert abs(a - b) < 1e-12 or abs(abs(a) - 3.5) < 1e-12
 
 
-def test_branchless_fold_is_bitwise_the_branchy_one(rng):
-    # The candidate loops fold with fold_1d_branchless; the brute twins and the drift
-    # test with fold_1d. Same bits (sign of zero included) on the domain |d| < L: random
-    # values, the fold thresholds +-L/2 and their neighbours, zeros and values next
-    # to +-L.
+def test_one_sided_fold_equals_the_minimum_image_of_wrapped_differences(rng):
+    # The candidate loops fold d = x_j - x_i with fold_1d_toward in the one direction
+    # fold_side(x_i) allows; the brute twins and the drift test use fold_1d. For
+    # positions in [0, L) the two agree in value (so every squared distance is bitwise
+    # the same): random pairs, and positions at 0, L/2, just below L and next to them,
+    # so that d hits the thresholds +-L/2 and the ends of its range.
     from numba import njit
 
-    from flockenv.sim.space import fold_1d, fold_1d_branchless
+    from flockenv.sim.space import fold_1d, fold_1d_toward, fold_side
 
     @njit
-    def both(d, length):
+    def both(xj, xi, length):
         h = 0.5 * length
-        return fold_1d(d, length, h), fold_1d_branchless(d, length, h)
+        d = xj - xi
+        s = fold_side(xi, length)
+        return fold_1d(d, length, h), fold_1d_toward(d, s, s * length, h)
 
-    for length in (7.0, 3.0, 0.1, 64.0):
+    for length in (7.0, 3.0, 0.1, 64.0, 4.0):
         h = 0.5 * length
-        special = [0.0, -0.0, h, -h, length * (1 - 2**-52), -length * (1 - 2**-52), 5e-324]
-        special += [np.nextafter(x, y) for x in (h, -h) for y in (0.0, length, -length)]
-        values = np.concatenate([rng.uniform(-length, length, 2000), special, -np.array(special)])
-        for d in values:
-            a, b = both(float(d), length)
-            assert np.float64(a).tobytes() == np.float64(b).tobytes(), (d, a, b)
+        top = np.nextafter(length, 0.0)
+        special = [0.0, 5e-324, h, np.nextafter(h, 0.0), np.nextafter(h, length), top]
+        special += [np.nextafter(top, 0.0), 0.25 * length, 0.75 * length]
+        xs = np.concatenate([rng.uniform(0.0, length, 60), special])
+        pairs = [(a, b) for a in xs for b in xs] + list(rng.uniform(0.0, length, (3000, 2)))
+        n_down = n_up = 0
+        for xj, xi in pairs:
+            a, b = both(float(xj), float(xi), length)
+            assert a == b and np.float64(a * a).tobytes() == np.float64(b * b).tobytes(), (
+                xj, xi, a, b,
+            )  # fmt: skip
+            assert -h <= b <= h
+            n_down += a < xj - xi
+            n_up += a > xj - xi
+        assert n_down > 100 and n_up > 100  # both fold directions were exercised
 
 
 def test_wrap_half_open():
