@@ -31,6 +31,7 @@ SIM_ONLY_FIELDS = {
     "control": "always 'external': the agents' actions are the speed-control force",
     "g": "no built-in law acts in an episode (warm_start_g: stiffness of the warm-start law)",
     "lam": "no built-in law acts in an episode (warm_start_lam: the warm-start amplitude)",
+    "adaptive_skin": "only the engine's speed: the env keeps SimConfig's default (True)",
 }
 
 #: The env's physics defaults where they differ from SimConfig's; every other physics
@@ -168,8 +169,9 @@ class FlockEnvConfig(EnvPhysics):
     """All arguments of the flock environment (see the table in :mod:`flockenv.env.flock`).
 
     Physics: the fields of :class:`~flockenv.sim.SimConfig` (documented there) except
-    ``control``, ``g`` and ``lam`` (:data:`SIM_ONLY_FIELDS`): ``L, box, J, interaction,
-    r_c, n_c, v0, v0_spread, T, dt, init, init_file, neighbours, skin, max_speed_factor``,
+    ``control``, ``g``, ``lam`` and ``adaptive_skin`` (:data:`SIM_ONLY_FIELDS`): ``L,
+    box, J, interaction, r_c, n_c, v0, v0_spread, T, dt, init, init_file, neighbours,
+    skin, max_speed_factor``,
     generated from SimConfig's fields, with SimConfig's defaults except those in
     :data:`ENV_PHYSICS_DEFAULTS` (each with its reason). Units: lengths in lattice
     spacings at density 1, time in units of ``1/J``. Two differ in meaning:

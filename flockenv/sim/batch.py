@@ -13,9 +13,11 @@ trajectory is bitwise that of a :class:`~flockenv.sim.Simulation` of the same
 config and seed (or state), stepped alone: the batch runs the engine's own step
 kernel on the flock's rows. Metric and topological flocks mix freely. The
 ``neighbours`` method of a config only changes the single-flock engine's speed, so
-every metric flock here keeps a Verlet list (``r_c + skin``, the config's skin),
-which gives the same bits; a topological flock's ``n_c``-nearest table is rebuilt
-at every step, as in ``Simulation``.
+every metric flock here keeps a Verlet list (``r_c + skin``; with
+``adaptive_skin`` each rebuild picks its skin by the rule of
+:func:`flockenv.sim.neighbour_list.update`, so the flock rebuilds when and as its
+Verlet ``Simulation`` would), which gives the same bits; a topological flock's
+``n_c``-nearest table is rebuilt at every step, as in ``Simulation``.
 
 Example:
     >>> from flockenv.sim import BatchSimulation, SimConfig
@@ -38,6 +40,7 @@ from flockenv.sim.batch_kernels import (
     DT,
     HALF_SKIN2,
     N_PARAMS,
+    R_LIST,
     advance_all,
     advance_all_serial,
     rebuild_flock,
@@ -167,6 +170,9 @@ class BatchSimulation:
         self._nsum = np.zeros((n_tot, 4))
         self._nsum_step = np.full(n_flocks, -1, dtype=np.int64)
         self._n_builds = np.zeros(n_flocks, dtype=np.int64)
+        # Per flock (skin of the current list, largest skin, r_c, adaptive 1.0 / 0.0):
+        # the rebuild rule of neighbour_list.update (batch_kernels.rebuild_flock).
+        self._skin = np.zeros((n_flocks, 4))
         self._builds_before = np.zeros(n_flocks, dtype=np.int64)
         # Metric flocks: the Verlet list's cell geometry; topological flocks: the
         # search grid of the topological builder (and no cell table).
@@ -253,6 +259,7 @@ class BatchSimulation:
         limit2 = (c.max_speed_factor * float(np.max(self._v0[sl]))) ** 2
         self._limit2[b] = limit2
         self._params[b] = tuple(c.kernel_params._replace(limit2=limit2))
+        self._skin[b] = (c.skin, c.skin, c.r_c, float(c.adaptive_skin))  # a first list: skin
         self._builds_before[b] += self._n_builds[b]
         self._n_builds[b] = 0
         self._drift2[b] = np.inf  # a new state needs a new list
@@ -397,7 +404,7 @@ class BatchSimulation:
                 b, self._pos, self._vel, self._off, self._rows, self._nbrs, self._seg,
                 self._ref_pos, self._ref_vbar, self._ref_step, self._step, self._box,
                 self._params, self._ncell, self._table, self._tcount, self._cell_off,
-                self._n_c,
+                self._n_c, self._n_builds, self._skin,
             )  # fmt: skip
             if need:
                 grow = np.zeros(self.n_flocks, dtype=np.int64)
@@ -429,7 +436,7 @@ class BatchSimulation:
                 flocks, self._pos, self._vel, self._off, self._rows, self._nbrs, self._seg,
                 self._ref_pos, self._ref_vbar, self._ref_step, self._step, self._box,
                 self._params, self._ncell, self._table, self._tcount, self._cell_off,
-                self._n_c, self._drift2, self._n_builds, need,
+                self._n_c, self._drift2, self._n_builds, self._skin, need,
             )  # fmt: skip
             if not need[flocks].any():
                 return
@@ -469,15 +476,17 @@ class BatchSimulation:
             indices=self._nbrs[s0 : s0 + int(rows[-1])].copy(),
             box=self._box[b].copy(),
             r_cut=math.inf if topo else float(c.r_c),
-            r_list=math.inf if topo else float(c.r_c + c.skin),
+            r_list=math.inf if topo else float(self._params[b, R_LIST]),
             n_c=int(c.n_c) if topo else 0,
-            skin=0.0 if topo else float(c.skin),
+            skin=0.0 if topo else float(self._skin[b, 0]),
             ref_pos=self._ref_pos[o0:o1].copy(),
             ref_vbar=self._ref_vbar[b].copy(),
             step=int(self._ref_step[b]),
             n_builds=max(1, int(self._n_builds[b])),
             serial=True,
             geometry=self._geometry[b],
+            skin_max=0.0 if topo else float(c.skin),
+            adaptive_skin=not topo and c.adaptive_skin,
         ).read_only()
         self._nl_cache[b] = (key, nl)
         return nl
@@ -520,7 +529,7 @@ class BatchSimulation:
                 self._rows, self._nbrs, self._seg, self._ref_pos, self._ref_vbar,
                 self._ref_step, self._drift2, self._ncell, self._table, self._tcount,
                 self._cell_off, self._n_builds, self._n_c, self._nsum, self._nsum_step,
-                self._done, self._bad, self._need,
+                self._skin, self._done, self._bad, self._need,
             )  # fmt: skip
             bad += self._bad
             if not self._need.any():

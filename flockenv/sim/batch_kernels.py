@@ -32,7 +32,11 @@ from numba import njit, prange
 from flockenv.sim import cells, integrate, jit, neighbors, rng, space
 from flockenv.sim.integrate import step_csr_serial
 from flockenv.sim.jit import parallel_and_serial
-from flockenv.sim.neighbors import topological_neighbours_cells_serial, verlet_list_cells_serial
+from flockenv.sim.neighbors import (
+    next_skin,
+    topological_neighbours_cells_serial,
+    verlet_list_cells_serial,
+)
 
 
 def engine_stamp() -> int:
@@ -99,13 +103,20 @@ def _make_rebuild_flock(stamp: int):
         tcount,
         cell_off,
         n_c,
+        n_builds,
+        skin,
     ):
         """Rebuild flock ``b``'s list at its current positions, in its segment.
 
         A metric flock (``n_c[b] == 0``) gets a Verlet list of radius ``r_c + skin``
         (the engine's cell-list builder), a topological one the table of its
         ``n_c[b]`` nearest neighbours (the engine's topological builder; ``ncell[b]``
-        is then its search grid), valid at this step only.
+        is then its search grid), valid at this step only. Row ``b`` of ``skin`` is
+        ``(skin, skin_max, r_c, adaptive)``: after the flock's first build
+        (``n_builds[b] > 0``) an adaptive flock's skin is
+        :func:`~flockenv.sim.neighbors.next_skin` of the last list's and its lifetime
+        (the rule of ``neighbour_list.update``), written with the ``R_LIST`` and
+        ``HALF_SKIN2`` columns of ``params`` once the list is built.
 
         Returns:
             0 on success, else the number of list entries the segment lacks room for
@@ -127,14 +138,20 @@ def _make_rebuild_flock(stamp: int):
                 r[i] = i * k
             nbrs[seg[b] : seg[b] + m] = nearest.reshape(m)
         else:
+            sk = skin[b, 0]
+            if n_builds[b] > 0 and skin[b, 3] != 0.0:
+                sk = next_skin(sk, step[b] - ref_step[b], skin[b, 1], skin[b, 2])
             new_off, new_nbrs = verlet_list_cells_serial(
-                p, box[b], ncell[b], table[c0:c1], tcount[c0:c1], params[b, R_LIST]
+                p, box[b], ncell[b], table[c0:c1], tcount[c0:c1], skin[b, 2] + sk
             )
             m = new_nbrs.shape[0]
             if m > seg[b + 1] - seg[b]:
-                return m
+                return m  # nothing written: a retry picks the same skin
             r[:] = new_off
             nbrs[seg[b] : seg[b] + m] = new_nbrs
+            skin[b, 0] = sk
+            params[b, R_LIST] = skin[b, 2] + sk
+            params[b, HALF_SKIN2] = (0.5 * sk) ** 2
         ref_pos[o0:o1] = p
         for a in range(3):
             ref_vbar[b, a] = vel[o0:o1, a].mean()
@@ -178,6 +195,7 @@ def advance_flock(
     n_c,
     nsum,
     nsum_step,
+    skin,
 ):
     """Up to ``n_steps`` Euler steps of flock ``b`` (the loop of ``run_metric_serial``).
 
@@ -201,7 +219,6 @@ def advance_flock(
     """
     o0, o1 = off[b], off[b + 1]
     p = _params_of(params, b)
-    half_skin2 = params[b, HALF_SKIN2]
     bx = box[b]
     P, V, PB, VB = pos[o0:o1], vel[o0:o1], pbuf[o0:o1], vbuf[o0:o1]
     v0b, fb, cb, rp = v0[o0:o1], force[o0:o1], counts[o0:o1], ref_pos[o0:o1]
@@ -213,7 +230,7 @@ def advance_flock(
     swapped = False
     given = nsum_step[b] == step[b]
     for _ in range(n_steps):
-        if drift2[b] > half_skin2:
+        if drift2[b] > params[b, HALF_SKIN2]:  # the list's own skin (a rebuild may change it)
             if swapped:  # the builder reads pos[o0:o1]: put the state there first
                 PB[:] = P
                 VB[:] = V
@@ -239,6 +256,8 @@ def advance_flock(
                 tcount,
                 cell_off,
                 n_c,
+                n_builds,
+                skin,
             )
             if need:
                 break
@@ -300,6 +319,7 @@ def _make_advance_all(stamp: int):
         n_c,
         nsum,
         nsum_step,
+        skin,
         done,
         n_bad,
         need,
@@ -348,6 +368,7 @@ def _make_advance_all(stamp: int):
                 n_c,
                 nsum,
                 nsum_step,
+                skin,
             )
             done[b] = d
             n_bad[b] = k
@@ -390,6 +411,7 @@ def _make_refresh_stale(stamp: int):
         n_c,
         drift2,
         n_builds,
+        skin,
         need,
     ):
         """Rebuild the list of every flock in ``flocks`` that the step's rule calls stale.
@@ -425,6 +447,8 @@ def _make_refresh_stale(stamp: int):
                     tcount,
                     cell_off,
                     n_c,
+                    n_builds,
+                    skin,
                 )
                 if m:
                     need[b] = m

@@ -74,9 +74,15 @@ class SimConfig:
             than ``skin / 2`` relative to the flock's drift), ``"cells"`` (cell list every
             step) or ``"brute"`` (all pairs; the reference twin). Only affects speed:
             trajectories are bitwise identical.
-        skin: Verlet skin (length).
+        skin: Verlet skin (length): of the first list, and the largest a rebuild
+            picks when ``adaptive_skin``.
         max_speed_factor: the run stops with :class:`SimulationUnstableError` when a
             speed exceeds this multiple of the largest ``v0`` or is not finite.
+        adaptive_skin: each Verlet rebuild picks its skin in ``(0, skin]`` from how
+            long the previous list lasted (:func:`flockenv.sim.neighbors.next_skin`:
+            a slowly rewiring flock gets a thinner list, fewer candidates per step);
+            ``False`` keeps ``skin`` for every build. Only affects speed:
+            trajectories are bitwise identical.
     """
 
     L: int = 16
@@ -97,6 +103,7 @@ class SimConfig:
     neighbours: str = "verlet"
     skin: float = 0.4
     max_speed_factor: float = 20.0
+    adaptive_skin: bool = True
 
     # ------------------------------------------------------------------ derived
     @property
@@ -184,6 +191,8 @@ class SimConfig:
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
                 raise bad(name, "must be a finite number")
+        if not isinstance(self.adaptive_skin, bool | np.bool_):
+            raise bad("adaptive_skin", "must be true or false")
         # Types before values: a string or a list where a number belongs must raise
         # ConfigError naming the field, not a bare ValueError/TypeError from int().
         if self.box is not None:

@@ -47,6 +47,7 @@ from flockenv.sim.neighbors import (
     fold_flags,
     interior_ball,
     margin_radius,
+    next_skin,
     verlet_list_cells_serial,
 )
 from flockenv.sim.rng import gaussian3
@@ -310,6 +311,10 @@ def run_metric_serial(
     ncell,
     table,
     tcount,
+    skin,
+    skin_max,
+    adaptive_skin,
+    r_c,
 ):
     """``n_steps`` metric Verlet-list steps in one single-threaded call (small flocks).
 
@@ -318,7 +323,9 @@ def run_metric_serial(
     because for a few tens of birds the per-call overhead of Python exceeds the
     work. It continues the simulation's Verlet list (valid for ``pos`` on entry)
     and rebuilds it whenever a bird drifted more than ``skin / 2`` from the flock's
-    mean motion (``half_skin2``), as the per-step path does.
+    mean motion (``skin / 2``), as the per-step path does, with the skin
+    :func:`~flockenv.sim.neighbors.next_skin` picks if ``adaptive_skin`` (the same
+    rule as :func:`flockenv.sim.neighbour_list.update`).
 
     Args:
         n_steps: steps to run.
@@ -327,23 +334,29 @@ def run_metric_serial(
             step counter of ``pos``).
         offsets, nbrs, ref_pos, ref_vbar, ref_step: the current Verlet list
             (:class:`~flockenv.sim.neighbour_list.NeighbourList` fields).
-        ncell, table, tcount: its cell geometry (radius ``r_list``).
+        ncell, table, tcount: its cell geometry (radius ``r_c + skin_max``).
+        skin, skin_max, adaptive_skin, r_c: the list's skin, the largest one, whether
+            rebuilds pick theirs, and the interaction radius.
 
     Returns:
         ``(pos, vel, pos_buf, vel_buf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar,
-        ref_step, drift2, n_builds)``: the state arrays, the completed steps, the
+        ref_step, drift2, n_builds, skin)``: the state arrays, the completed steps, the
         runaway count of the failed step (0 if all completed), the list now held,
-        the squared drift of the returned ``pos`` relative to it, and how many
-        lists were built.
+        the squared drift of the returned ``pos`` relative to it, how many lists
+        were built, and the skin of the list held.
     """
     J, law, g, lam, dt, noise_std, r_cut2, r_list, half_skin2, limit2 = p  # KernelParams order
+    half_skin2 = (0.5 * skin) ** 2  # the list's own, as NeighbourList.half_skin2
     drift2 = 0.0  # of the current pos: the list is valid for it on entry
     n_builds = 0
     rebuild = False
     for s in range(n_steps):
         step = step0 + s
         if rebuild:
-            offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_list)
+            if adaptive_skin:
+                skin = next_skin(skin, step - ref_step, skin_max, r_c)
+                half_skin2 = (0.5 * skin) ** 2
+            offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_c + skin)
             # Fresh arrays, never written in place: the previous list may be lent out.
             ref_pos = pos.copy()
             ref_vbar = np.empty(3)
@@ -373,7 +386,7 @@ def run_metric_serial(
         if n_bad:
             return (
                 pos, vel, pos_buf, vel_buf, s, n_bad,
-                offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds,
+                offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds, skin,
             )  # fmt: skip
         drift2 = max_d2
         rebuild = max_d2 > half_skin2
@@ -381,7 +394,7 @@ def run_metric_serial(
         vel, vel_buf = vel_buf, vel
     return (
         pos, vel, pos_buf, vel_buf, n_steps, 0,
-        offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds,
+        offsets, nbrs, ref_pos, ref_vbar, ref_step, drift2, n_builds, skin,
     )  # fmt: skip
 
 

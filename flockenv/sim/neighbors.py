@@ -105,6 +105,61 @@ def interior_ball(x, y, z, bx, by, bz, r2):
     return x >= r and y >= r and z >= r and x + r <= bx and y + r <= by and z + r <= bz
 
 
+#: Cost of one Verlet-list build per bird, in units of one step's pass over the list
+#: (both scale with the list's volume): what :func:`next_skin` trades against a longer
+#: list. Measured on 2 cores: 4-12 at N = 27-32768 (builds cost more per bird in
+#: large flocks); 12 put the rule's skin at the best fixed skin of every case timed
+#: (batches of N = 27 and 64, N = 32768 after a lattice start and 3000 steps later).
+SKIN_BUILD_COST = 12.0
+
+#: The smallest skin :func:`next_skin` picks, as a fraction of the largest.
+SKIN_MIN_FRACTION = 1.0 / 16.0
+
+
+@njit(cache=True)
+def next_skin(skin: float, lifetime: int, skin_max: float, r_c: float) -> float:
+    r"""Skin of the next Verlet build, from how long the list of skin ``skin`` lasted.
+
+    A list of skin :math:`s` is rebuilt once some bird drifted :math:`s/2` relative to
+    the flock, after ``lifetime`` :math:`\tau` steps: a drift rate
+    :math:`u = s / (2\tau)` per step. Taking the drift as ballistic (measured: the
+    lifetime grows about linearly with the skin), a list of skin :math:`s'` lasts
+    :math:`s' / (2u)` steps, and per bird and step a list pass and a build amortised
+    over its lifetime cost, in units of a list pass, about
+
+    .. math::
+
+        h(s') = (r_c + s')^3 \left(1 + \kappa\,\frac{2u}{s'}\right), \qquad
+        \kappa = \mathtt{SKIN\_BUILD\_COST},
+
+    the list's volume (its candidates) times one plus the build share. Its minimum,
+    :math:`3 s'^2 + 4\kappa u s' - 2\kappa u r_c = 0`, is
+
+    .. math::
+
+        s' = \frac{\sqrt{16\kappa^2u^2 + 24\kappa u r_c} - 4\kappa u}{6}
+        \in (0, r_c / 2),
+
+    clipped to ``[skin_max * SKIN_MIN_FRACTION, skin_max]`` and to at least
+    :math:`4u` (a list lasting two steps). Slow drift gives a thin skin (few
+    candidates, rare builds), fast drift a thick one. Any skin gives the same
+    trajectory (a Verlet list of any skin holds every interacting pair); only the
+    cost changes. Deterministic: a function of the run's state, not of timings.
+
+    Args:
+        skin: skin of the list that expired (length).
+        lifetime: steps it was used for (``<= 0``: unknown; ``skin_max`` is returned).
+        skin_max: the largest skin (the config's ``skin``; length).
+        r_c: interaction radius (length).
+    """
+    if lifetime <= 0:
+        return skin_max
+    u = 0.5 * skin / lifetime
+    ku = SKIN_BUILD_COST * u
+    s = (math.sqrt(16.0 * ku * ku + 24.0 * ku * r_c) - 4.0 * ku) / 6.0
+    return min(max(s, 4.0 * u, skin_max * SKIN_MIN_FRACTION), skin_max)
+
+
 #: :func:`verlet_list_cells` sorts rows of up to this many candidates by rank (O(m^2),
 #: vectorised), longer ones by insertion.
 RANK_SORT_MAX = 64
@@ -377,10 +432,19 @@ class CellGeometry:
         self.ncell = cell_grid(self.box, self.r_list)
         self.table, self.tcount = neighbour_cell_table(self.ncell)
 
-    def verlet(self, pos: np.ndarray, serial: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """CSR list of all pairs closer than ``r_list`` (``serial``: on one thread)."""
+    def verlet(
+        self, pos: np.ndarray, serial: bool = False, r_list: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """CSR list of all pairs closer than ``r_list`` (default: the grid's own radius).
+
+        A smaller radius than the grid's is served by the same cells (each still at
+        least that wide). ``serial``: build on one thread.
+        """
+        r = self.r_list if r_list is None else float(r_list)
+        if r > self.r_list:
+            raise ValueError(f"r_list={r:g}: this cell grid serves radii up to {self.r_list:g}")
         build = verlet_list_cells_serial if serial else verlet_list_cells
-        return build(pos, self.box, self.ncell, self.table, self.tcount, self.r_list)
+        return build(pos, self.box, self.ncell, self.table, self.tcount, r)
 
 
 @njit(cache=True, parallel=True)

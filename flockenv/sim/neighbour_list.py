@@ -57,6 +57,7 @@ from flockenv.sim.neighbors import (
     CellGeometry,
     csr_from_table,
     max_relative_drift2,
+    next_skin,
     topological_neighbours_brute,
     topological_neighbours_cells,
     topological_neighbours_cells_serial,
@@ -102,6 +103,12 @@ class NeighbourList:
         serial: build with the single-threaded kernels (small flocks).
         geometry: cached cell geometry reused by :func:`update` (``CellGeometry``,
             the topological cell counts, or ``None`` for brute lists).
+        skin_max: the largest skin of the lineage (the first build's; the cell grid
+            is sized for ``r_c + skin_max``); 0 for exact kinds.
+        adaptive_skin: whether :func:`update` picks each rebuild's skin (at most
+            ``skin_max``) from how long the previous list lasted
+            (:func:`~flockenv.sim.neighbors.next_skin`); otherwise every build keeps
+            ``skin``.
     """
 
     kind: str
@@ -119,6 +126,8 @@ class NeighbourList:
     n_builds: int = 1
     serial: bool = False
     geometry: object = field(default=None, repr=False)
+    skin_max: float = 0.0
+    adaptive_skin: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -178,6 +187,7 @@ def allocate(
     vel: np.ndarray | None = None,
     step: int | None = None,
     serial: bool = False,
+    adaptive_skin: bool = False,
 ) -> NeighbourList:
     """Build a neighbour list of ``pos`` (the first one of a run or of a bare snapshot).
 
@@ -193,6 +203,8 @@ def allocate(
         vel: ``(N, 3)`` velocities, for the simulation's drift-corrected rule.
         step: step counter of ``pos`` (``None``: a bare snapshot).
         serial: use the single-threaded builders.
+        adaptive_skin: a Verlet list whose rebuilds pick their own skin, at most
+            ``skin`` (see :class:`NeighbourList`); ignored for exact kinds.
 
     Returns:
         The list, ``n_builds = 1``.
@@ -234,6 +246,8 @@ def allocate(
         n_builds=0,
         serial=bool(serial),
         geometry=geometry,
+        skin_max=skin,
+        adaptive_skin=bool(adaptive_skin) and kind == "verlet",
     )
     return _rebuild(proto, pos, vel, step)
 
@@ -265,6 +279,7 @@ def allocate_for(
         vel=vel,
         step=step,
         serial=serial,
+        adaptive_skin=c.adaptive_skin,
     )
 
 
@@ -284,6 +299,9 @@ def update(
     simulation's step kernel does, relative to ``(t - t_build) * ref_vbar``), else
     :func:`~flockenv.sim.neighbors.max_relative_drift2` relative to the mean
     displacement (bare snapshots). Both are safe: any common shift may be removed.
+    A Verlet list with ``adaptive_skin`` is rebuilt with the skin
+    :func:`~flockenv.sim.neighbors.next_skin` picks from its lifetime (``step`` less
+    the build's step; the skin is kept when either is unknown).
 
     Args:
         nlist: the current list.
@@ -306,6 +324,9 @@ def update(
             )
         if drift2 <= nlist.half_skin2:
             return nlist
+        if nlist.adaptive_skin and step is not None and nlist.step is not None:
+            skin = next_skin(nlist.skin, step - nlist.step, nlist.skin_max, nlist.r_cut)
+            nlist = dataclasses.replace(nlist, skin=skin, r_list=nlist.r_cut + skin)
     return _rebuild(nlist, pos, vel, step)
 
 
@@ -334,7 +355,7 @@ def _rebuild(
     elif spec.method == "brute":
         offsets, indices = verlet_list_brute(p, b, spec.r_list)
     else:
-        offsets, indices = spec.geometry.verlet(p, serial=spec.serial)
+        offsets, indices = spec.geometry.verlet(p, serial=spec.serial, r_list=spec.r_list)
     # The drift reference: the simulation's rule removes the flock's mean motion
     # since the build (a polarised flock moves as a whole without changing pairs).
     vbar = np.zeros(3) if vel is None else np.asarray(vel, dtype=np.float64).mean(axis=0)

@@ -336,9 +336,13 @@ class Simulation:
             g.ncell,
             g.table,
             g.tcount,
+            nl.skin,
+            nl.skin_max,
+            nl.adaptive_skin,
+            nl.r_cut,
         )
         pos, vel, pbuf, vbuf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar, ref_step = out[:11]
-        drift2, n_builds = out[11:]
+        drift2, n_builds, skin = out[11:]
         self._pos, self._vel, self._pos_buf, self._vel_buf = pos, vel, pbuf, vbuf
         self.step_count += int(done)
         if n_builds:  # the driver continued the run's list and rebuilt it on the way
@@ -350,6 +354,8 @@ class Simulation:
                 ref_vbar=ref_vbar,
                 step=int(ref_step),
                 n_builds=nl.n_builds + int(n_builds),
+                skin=float(skin),
+                r_list=nl.r_cut + float(skin),
             )
         self._drift2 = float(drift2)
         if n_bad:
