@@ -44,14 +44,12 @@ from numba import njit, prange
 from flockenv.sim.jit import parallel_and_serial
 from flockenv.sim.neighbors import (
     fold_axes,
-    fold_flags,
     interior_ball,
-    margin_radius,
     next_skin,
     verlet_list_cells_serial,
 )
 from flockenv.sim.rng import gaussian3
-from flockenv.sim.space import fold_1d, minimum_image_1d
+from flockenv.sim.space import fold_1d, fold_side, minimum_image_1d
 
 LAW_NONE, LAW_LINEAR, LAW_MARGINAL, LAW_QUARTIC, LAW_EXTERNAL = 0, 1, 2, 3, 4
 _ONE_U, _TWO_U, _THREE_U = np.uint64(1), np.uint64(2), np.uint64(3)
@@ -215,7 +213,6 @@ def step_csr(
     # Scalars, not a (3,) array: a heap allocation per call shows at N = 27.
     elapsed = (step + 1 - ref_step) * dt
     cx, cy, cz = elapsed * ref_vbar[0], elapsed * ref_vbar[1], elapsed * ref_vbar[2]
-    rc = margin_radius(r_cut2)  # the fold test's radius, as interior_ball's
     # Candidates are read from the flat arrays at an unsigned offset 3 j: no stride
     # multiply and no negative-index wrap per access (1.4x on the loop, N = 32768); the
     # list itself at an unsigned k, which drops the wrap test of nbrs[k] (4 of the
@@ -246,9 +243,12 @@ def step_csr(
                 sz += w * vf[j3 + _TWO_U]
                 cnt += w
         else:
-            # The same argument axis by axis: only the axes along which the ball
-            # crosses a face need the fold (a bird near a face is usually near one).
-            fold_x, fold_y, fold_z = fold_flags(xi, yi, zi, bx, by, bz, rc)
+            # Every axis folds, each in the one direction this bird's position allows
+            # (fold_side: one comparison per axis and candidate). Folding only the
+            # axes whose faces the ball crosses (fold_flags, as the list builder
+            # does) was no faster at N = 32768 and 1.04-1.16x slower per batched
+            # step at N = 27 / 64, where the per-bird flag patterns mispredict.
+            fold_x, fold_y, fold_z = fold_side(xi, bx), fold_side(yi, by), fold_side(zi, bz)
             for k in range(offsets[i], offsets[i + 1]):
                 j3 = _THREE_U * np.uint64(nbrs[np.uint64(k)])
                 dx, dy, dz = fold_axes(
