@@ -176,6 +176,40 @@ def _insertion_sort(a: np.ndarray, lo: int, hi: int) -> None:
         a[m + 1] = x
 
 
+@njit(cache=True)
+def _verlet_all_pairs(pos: np.ndarray, box: np.ndarray, r2: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`verlet_list_cells` where every cell neighbours every cell: all pairs in order.
+
+    The cell scan would test every pair anyway (boxes under about three list radii a
+    side, the flocks of RL and the law search). Testing them in index order gives
+    sorted rows with no binning and no sort: about half the cost of a build at
+    N = 27 -- 64. Folds are :func:`~flockenv.sim.space.fold_1d_toward` on every axis,
+    equal in value to the minimum image, so the kept pairs are the cell scan's.
+    """
+    n = pos.shape[0]
+    bx, by, bz = box[0], box[1], box[2]
+    buf = np.empty((n, max(n, 1)), dtype=np.int32)  # k <= n - 1 at every write
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        sx, sy, sz = fold_side(xi, bx), fold_side(yi, by), fold_side(zi, bz)
+        k = 0
+        for j in range(n):
+            dx, dy, dz = fold_axes(
+                pos[j, 0] - xi, pos[j, 1] - yi, pos[j, 2] - zi, sx, sy, sz, bx, by, bz
+            )
+            buf[i, k] = j
+            k += (dx * dx + dy * dy + dz * dz < r2) & (j != i)
+        counts[i + 1] = k
+    offsets = np.cumsum(counts)
+    nbrs = np.empty(offsets[n], dtype=np.int64)
+    for i in range(n):
+        o = offsets[i]
+        for q in range(counts[i + 1]):
+            nbrs[o + q] = buf[i, q]
+    return offsets, nbrs
+
+
 def verlet_list_cells(
     pos: np.ndarray,
     box: np.ndarray,
@@ -190,6 +224,9 @@ def verlet_list_cells(
     per-bird buffer of fixed capacity (64, doubled and repeated if a bird has more
     candidates), then rows are compacted into CSR and sorted (by rank, up to
     :data:`RANK_SORT_MAX` entries): about half the work of a count-then-fill build.
+    Where every cell is adjacent to every cell (boxes under about three list radii a
+    side), it tests all pairs in index order instead (:func:`_verlet_all_pairs`):
+    the same list, with no binning or sorting.
 
     This one body is compiled twice (:mod:`flockenv.sim.jit`): ``verlet_list_cells``
     runs the rows on threads, ``verlet_list_cells_serial`` on one (small flocks,
@@ -209,6 +246,8 @@ def verlet_list_cells(
     """
     n = pos.shape[0]
     r2 = r_list * r_list
+    if tcount.shape[0] > 0 and tcount.min() == tcount.shape[0]:  # every cell is adjacent
+        return _verlet_all_pairs(pos, box, r2)
     _, cell_start, cell_particles = build_cell_list(pos, box, ncell)
     n_cells = cell_start.shape[0] - 1
     # Cell-sorted copies of the coordinates: the scan below goes cell by cell, so the

@@ -131,6 +131,33 @@ def test_builder_interior_rows_equal_brute(box):
         assert np.array_equal(out[0], ref[0]) and np.array_equal(out[1], ref[1])
 
 
+@pytest.mark.parametrize(
+    "box, r_list",
+    [
+        ((3.0, 3.0, 3.0), 1.6),
+        ((4.0, 4.0, 4.0), 1.6),
+        ((4.0, 4.0, 4.0), 1.3),
+        ((5.0, 3.0, 4.0), 1.6),
+    ],
+    ids=["L3", "L4", "L4-thin", "5x3x4"],
+)
+def test_builder_small_box_all_pairs_equal_brute(box, r_list):
+    # Grids of at most 3 cells per axis: every cell neighbours every cell, so the
+    # builder tests all pairs in index order (no binning, no sort). Dense flocks and
+    # birds on the faces and fold thresholds, against the all-pairs twin.
+    b = np.array(box)
+    g = CellGeometry(b, r_list)
+    assert g.tcount.min() == len(g.tcount) and np.all(g.ncell <= 3)
+    rng = np.random.default_rng(7)
+    for n in (2, 27, 64, 300):
+        pos = np.concatenate([_edge_positions(b, r_list, 2)[:n], rng.uniform(0, 1, (n, 3)) * b])
+        pos = np.ascontiguousarray(np.minimum(pos, np.nextafter(b, 0.0)))
+        ref = verlet_list_brute(pos, b, r_list)
+        for build in (verlet_list_cells, verlet_list_cells_serial):
+            out = build(pos, b, g.ncell, g.table, g.tcount, r_list)
+            assert np.array_equal(out[0], ref[0]) and np.array_equal(out[1], ref[1])
+
+
 def test_builder_long_rows_equal_brute():
     # Rows on both sides of RANK_SORT_MAX (rank sort and insertion sort) and past the
     # first buffer capacity (64, doubled): the same sorted rows as the all-pairs twin.
