@@ -279,7 +279,7 @@ def _identity(sim_cfg: SimConfig, run_cfg: RunConfig) -> str:
     # moved run still resumes).
     run = asdict(run_cfg)
     run.pop("output")
-    return json.dumps({"sim": sim_cfg.to_dict(), "run": run}, sort_keys=True)
+    return json.dumps({"sim": sim_cfg.identity_dict(), "run": run}, sort_keys=True)
 
 
 class _Recorder:

@@ -56,7 +56,7 @@ def snapshot_key(config: SimConfig, steps: int, seed: int) -> str:
 
     blob = json.dumps(
         {
-            "cfg": config.to_dict(),
+            "cfg": config.identity_dict(),
             "steps": int(steps),
             "seed": int(seed),
             "format": SNAPSHOT_FORMAT,

@@ -31,6 +31,11 @@ NEIGHBOUR_METHODS = ("verlet", "cells", "brute")
 CONTROL_CODE = {"none": 0, "linear": 1, "marginal": 2, "quartic": 3, "external": 4}
 
 
+#: Fields that change only the engine's speed, never a trajectory, and that result
+#: identities leave out (:meth:`SimConfig.identity_dict`).
+SPEED_ONLY_FIELDS = ("adaptive_skin",)
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Parameters of a 3D self-propelled-particle flock (paper, Methods).
@@ -316,6 +321,18 @@ class SimConfig:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         if out["box"] is not None:
             out["box"] = list(out["box"])
+        return out
+
+    def identity_dict(self) -> dict[str, Any]:
+        """:meth:`to_dict` less :data:`SPEED_ONLY_FIELDS`: what names a run's results.
+
+        Result files, sweep stores and snapshot caches key on it, so a field added
+        later that changes only the engine's speed leaves the results of earlier
+        versions recognised.
+        """
+        out = self.to_dict()
+        for name in SPEED_ONLY_FIELDS:
+            out.pop(name)
         return out
 
     def replace(self, **changes: Any) -> SimConfig:

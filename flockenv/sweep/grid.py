@@ -59,7 +59,7 @@ def run_identity(sim_cfg: SimConfig, run_cfg: RunConfig) -> str:
     """
     run = asdict(run_cfg)
     run.pop("output")
-    return json.dumps({"sim": sim_cfg.to_dict(), "run": run}, sort_keys=True)
+    return json.dumps({"sim": sim_cfg.identity_dict(), "run": run}, sort_keys=True)
 
 
 def run_id(sim_cfg: SimConfig, run_cfg: RunConfig) -> str:

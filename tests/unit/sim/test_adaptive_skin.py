@@ -129,3 +129,21 @@ def test_adaptive_skin_config_and_grid_errors():
     a = geom.verlet(pos, r_list=1.3)  # a smaller radius on the same grid: exact
     b = verlet_list_brute(pos, np.full(3, 8.0), 1.3)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def test_result_identities_leave_out_the_speed_only_switch():
+    # Result files, sweep stores and snapshot caches name a run by its physics: the
+    # switch changes no trajectory, so runs of either setting (and of versions before
+    # it existed) keep one identity.
+    from flockenv.env.snapshots import snapshot_key
+    from flockenv.simulate import RunConfig, default_output
+    from flockenv.sweep.grid import run_id
+
+    a = SimConfig(L=4, T=0.1)
+    b = a.replace(adaptive_skin=False)
+    assert "adaptive_skin" in a.to_dict() and "adaptive_skin" not in a.identity_dict()
+    assert a.identity_dict() == b.identity_dict()
+    run = RunConfig()
+    assert run_id(a, run) == run_id(b, run) and default_output(a, run) == default_output(b, run)
+    assert snapshot_key(a, 10, 0) == snapshot_key(b, 10, 0)
+    assert run_id(a, run) != run_id(a.replace(T=0.2), run)
