@@ -252,6 +252,9 @@ Version History
 * v0, v1 (unreleased): the engine's noise is an exact ziggurat instead of Box–Muller:
   the same law, other normals, so a seed gives another (equally distributed)
   episode than in earlier releases. Spaces, rewards and infos are unchanged.
+* v0, v1 (unreleased): the physics' Verlet list picks its skin at each rebuild
+  (``SimConfig.adaptive_skin``, on in the env; ``skin`` is its largest value):
+  faster steps, the same episodes bit for bit.
 
 Fast path
 ---------
