@@ -322,8 +322,8 @@ def run_metric_serial(
     trajectory is bitwise that of repeated per-step calls; this driver exists
     because for a few tens of birds the per-call overhead of Python exceeds the
     work. It continues the simulation's Verlet list (valid for ``pos`` on entry)
-    and rebuilds it whenever a bird drifted more than ``skin / 2`` from the flock's
-    mean motion (``skin / 2``), as the per-step path does, with the skin
+    and rebuilds it whenever a bird drifted more than ``skin / 2`` (the list's own
+    skin) from the flock's mean motion, as the per-step path does, with the skin
     :func:`~flockenv.sim.neighbors.next_skin` picks if ``adaptive_skin`` (the same
     rule as :func:`flockenv.sim.neighbour_list.update`).
 
