@@ -107,9 +107,11 @@ def interior_ball(x, y, z, bx, by, bz, r2):
 
 #: Cost of one Verlet-list build per bird, in units of one step's pass over the list
 #: (both scale with the list's volume): what :func:`next_skin` trades against a longer
-#: list. Measured on 2 cores: 4-12 at N = 27-32768 (builds cost more per bird in
-#: large flocks); 12 put the rule's skin at the best fixed skin of every case timed
-#: (batches of N = 27 and 64, N = 32768 after a lattice start and 3000 steps later).
+#: list. The ratio measured on 2 cores (before the all-pairs builds of small boxes,
+#: which halved theirs): 2-4 at N = 27-64, 11-12 at N = 32768 (builds cost more per
+#: bird in large flocks). 12, above the small-flock ratio, is what put the rule's skin
+#: at the best fixed skin of every case timed (batches of N = 27 and 64, N = 32768
+#: after a lattice start and 3000 steps later): the model is calibrated, not derived.
 SKIN_BUILD_COST = 12.0
 
 #: The smallest skin :func:`next_skin` picks, as a fraction of the largest.
