@@ -30,6 +30,17 @@ training flocks' warm-start states, :func:`snapshot_standardisation`). The speed
 varies by ~0.1 around 1 and the neighbour count by ~1 around 7: raw, a restoring force of
 the paper's size needs a slope of ~10 action units per unit of ``|v|/v0`` from weights
 initialised for O(1) inputs, while the constant columns dominate the first layer.
+
+**Exploration shared by a flock** (``noise_groups``; the trainer's ``exploration:
+flock``). With gSDE (``ppo.use_sde``; Raffin, Kober & Stulp, CoRL 2021) a bird's
+exploration noise is ``latent(obs) @ W``, a linear function of the actor's last hidden
+layer with a random matrix ``W`` drawn every ``sde_sample_freq`` steps. SB3 draws one
+``W`` per slot, i.e. per bird. Given ``noise_groups`` (one group id per slot: its flock),
+one ``W`` is drawn per group and shared by its slots, so all birds of a flock explore the
+same perturbation of the law while ``W`` is held: parameter-space noise for the whole
+flock (Plappert et al., ICLR 2018). That moves the team reward by O(1), where each
+bird's independent noise moves it by O(1/N). PPO's log-probabilities stay SB3's
+per-bird ones (its gSDE approximation already ignores that ``W`` is held over time).
 """
 
 from __future__ import annotations
@@ -135,6 +146,27 @@ class MaskedActorPolicy(ActorCriticPolicy):
         self.pi_features_extractor = MaskedFlatten(self.observation_space, self.actor_mask, *norm)
         self.vf_features_extractor = MaskedFlatten(self.observation_space, self.critic_mask, *norm)
         self.features_extractor = self.pi_features_extractor
+        #: Slot -> exploration group (a ``(n_slots,)`` int64 tensor), or ``None``: SB3's
+        #: gSDE, one matrix per slot. Set by the trainer for each run (and after a
+        #: resume); not saved with the policy, which does not need it to act.
+        self.noise_groups: torch.Tensor | None = None
+
+    def reset_noise(self, n_envs: int = 1) -> None:
+        """Draw new gSDE exploration matrices: one per group of ``noise_groups``, else per slot.
+
+        With ``noise_groups`` set and ``n_envs`` equal to its length (the rollout's
+        call), ``exploration_matrices[s]`` is the matrix of slot ``s``'s group, so the
+        slots of one group get the same noise function. Any other call (SB3 also
+        resets the noise for its training minibatches, whose noise it does not use)
+        draws one matrix per row, as SB3 does.
+        """
+        groups = self.noise_groups
+        if groups is None or n_envs != groups.shape[0]:
+            super().reset_noise(n_envs)
+            return
+        super().reset_noise(int(groups.max()) + 1)
+        dist = self.action_dist
+        dist.exploration_matrices = dist.exploration_matrices[groups]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -86,6 +86,9 @@ POLICY_KWARGS_SPECS: dict[str, tuple[str, str]] = {
 #: ``obs_norm`` values: ``"none"`` (raw observations) or ``"snapshots"`` (fixed per-column
 #: standardisation from the training flocks' warm-start states, :mod:`agents.ctde`).
 OBS_NORM = ("none", "snapshots")
+#: ``exploration`` values: ``"bird"`` (SB3's noise, independent per slot) or ``"flock"``
+#: (gSDE with one exploration matrix per flock, shared by its birds: :mod:`agents.ctde`).
+EXPLORATION = ("bird", "flock")
 
 PPO_RESERVED = {
     "policy",
@@ -280,6 +283,9 @@ class TrainConfig:
     #: Start from this trained run's policy (a run folder or its ``model.zip``) instead of
     #: a fresh initialisation (fine-tuning); ``None``: fresh.
     init_policy: str | None = None
+    #: ``"bird"``: each slot explores on its own (SB3); ``"flock"``: gSDE whose noise
+    #: matrix is shared by the birds of a flock (needs ``ppo.use_sde: true``).
+    exploration: str = "bird"
 
     def __post_init__(self) -> None:
         if int(self.total_timesteps) < 1:
@@ -293,6 +299,11 @@ class TrainConfig:
                 f"obs_norm={self.obs_norm!r}: must be one of {list(OBS_NORM)} ('snapshots': "
                 "standardise the policy's inputs with constants from the training flocks' "
                 "warm-start states)"
+            )
+        if self.exploration not in EXPLORATION:
+            raise ConfigError(
+                f"exploration={self.exploration!r}: must be one of {list(EXPLORATION)} "
+                "('flock': one gSDE noise matrix per flock, shared by its birds)"
             )
         if int(self.numba_threads) < 1:
             raise ConfigError(f"numba_threads={self.numba_threads}: must be >= 1")
@@ -311,6 +322,11 @@ class TrainConfig:
             )
         # Typed values (frozen dataclass: replace the section by its converted copy).
         object.__setattr__(self, "ppo", validate_ppo(self.ppo))
+        if self.exploration == "flock" and self.ppo.get("use_sde") is not True:
+            raise ConfigError(
+                "exploration='flock' shares gSDE's exploration matrix within a flock: set "
+                "ppo.use_sde: true (and optionally ppo.sde_sample_freq)"
+            )
         # Fails early, naming the field, on a bad env key or value.
         envs = self.env_configs()
         if self.actor_features is not None:
@@ -380,6 +396,8 @@ class TrainConfig:
             del d["obs_norm"]  # likewise
         if d["init_policy"] is None:
             del d["init_policy"]  # likewise
+        if d["exploration"] == "bird":
+            del d["exploration"]  # likewise
         for key in ("actor_features", "critic_features"):
             if getattr(self, key) is not None:
                 d[key] = list(getattr(self, key))

@@ -37,6 +37,8 @@ Config (YAML, rl-zoo style; every key below, unknown keys raise
     init_policy: null        # a trained run (folder or model.zip) to start from: its policy
                              # weights (and obs_norm constants) replace the fresh ones; the
                              # networks and observation columns must match
+    exploration: bird        # "flock": gSDE (ppo.use_sde: true) with one exploration
+                             # matrix per flock, shared by its birds (agents.ctde)
 
 Outputs in ``output/``:
 
@@ -119,6 +121,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from agents.train_config import (  # noqa: F401 - re-exported: the config lives there
     DEFAULT_CONFIG,
@@ -293,6 +297,10 @@ def load_policy_weights(model: Any, source: str | Path) -> None:
     Raises:
         ConfigError: no such model, or its policy does not fit ``model``'s (other
             network sizes, observation columns or policy class), naming ``init_policy``.
+
+    A source trained without gSDE may start a gSDE run (``exploration: flock``): its
+    networks are copied and the exploration parameters (``log_std``, of another shape
+    under gSDE) keep their fresh initialisation.
     """
     from stable_baselines3 import PPO
 
@@ -316,12 +324,18 @@ def load_policy_weights(model: Any, source: str | Path) -> None:
             f"{dst.observation_space}); use the same features, actor/critic columns and obs_norm"
         )
     theirs, ours = src.state_dict(), dst.state_dict()
-    if theirs.keys() != ours.keys() or any(theirs[k].shape != ours[k].shape for k in ours):
+    # A policy trained without gSDE brings its networks to a gSDE run; the exploration
+    # parameters (log_std: one per action without gSDE, a latent x action matrix with
+    # it) start fresh from ppo.policy_kwargs.log_std_init.
+    fresh = {"log_std"} if getattr(dst, "use_sde", False) and not src.use_sde else set()
+    if theirs.keys() != ours.keys() or any(
+        theirs[k].shape != ours[k].shape for k in ours if k not in fresh
+    ):
         raise ConfigError(
             f"init_policy={str(source)!r}: its networks differ from this run's "
             "(ppo.policy_kwargs net_arch, masks or obs_norm); use the same policy settings"
         )
-    dst.load_state_dict(theirs)
+    dst.load_state_dict({k: ours[k] if k in fresh else v for k, v in theirs.items()})
 
 
 def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
@@ -388,7 +402,7 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
         kwargs = cfg.ppo_kwargs
         policy: Any = "MlpPolicy"
         masked = cfg.actor_features is not None or cfg.critic_features is not None
-        if masked or cfg.obs_norm != "none":
+        if masked or cfg.obs_norm != "none" or cfg.exploration == "flock":
             from agents.ctde import MaskedActorPolicy, actor_mask, column_mask
 
             policy = MaskedActorPolicy
@@ -409,6 +423,10 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
         )
         if cfg.init_policy is not None:
             load_policy_weights(model, cfg.init_policy)
+    if cfg.exploration == "flock":
+        # Slot -> flock: FlockVecEnv gives each flock a contiguous block of slots.
+        groups = np.repeat(np.arange(len(vec.flock_sizes)), vec.flock_sizes)
+        model.policy.noise_groups = torch.as_tensor(groups, dtype=torch.int64)
     # One logger for the whole run: every learn() chunk writes to the same events file
     # (SB3 would otherwise configure a new logger, hence a new file, per learn call).
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))

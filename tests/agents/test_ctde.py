@@ -160,3 +160,53 @@ def test_snapshot_standardisation_uses_median_and_robust_spread():
     assert scale[0] == pytest.approx(0.1, rel=0.03)  # Gaussian: half the 16-84 % range = sd
     assert center[1] == 1.0 and scale[1] == 1.0  # constant column: passes shifted to 0
     assert scale[2] == pytest.approx(a[:, 2].std())
+
+
+def _sde_model(n_flocks=3):
+    configs = [{"L": 3, "max_cycles": 5, "features": FEATURES} for _ in range(n_flocks)]
+    venv = FlockVecEnv(configs, seed=0)
+    model = PPO(
+        MaskedActorPolicy,
+        venv,
+        n_steps=8,
+        n_epochs=1,
+        seed=0,
+        device="cpu",
+        use_sde=True,
+        policy_kwargs={"net_arch": [16], "log_std_init": -1.0},
+    )
+    return model, venv
+
+
+def test_noise_groups_share_one_exploration_matrix_per_flock():
+    model, venv = _sde_model()
+    policy = model.policy
+    groups = torch.as_tensor(np.repeat(np.arange(3), venv.flock_sizes))
+    policy.noise_groups = groups
+    policy.reset_noise(venv.num_envs)
+    mats = policy.action_dist.exploration_matrices
+    assert mats.shape[0] == venv.num_envs
+    for s in venv.slices:  # one matrix for all slots of a flock ...
+        assert all(torch.equal(mats[s.start], mats[k]) for k in range(s.start, s.stop))
+    starts = [s.start for s in venv.slices]  # ... and a different one per flock
+    assert not torch.equal(mats[starts[0]], mats[starts[1]])
+    assert not torch.equal(mats[starts[1]], mats[starts[2]])
+    # The noise of one observation seen by two birds: equal within a flock, not across.
+    obs = np.tile(np.random.default_rng(1).uniform(0.5, 1.5, 6), (venv.num_envs, 1))
+    with torch.no_grad():
+        actions, _, _ = policy(policy.obs_to_tensor(obs.astype(np.float32))[0])
+        mean = policy._predict(policy.obs_to_tensor(obs.astype(np.float32))[0], True)
+    noise = (actions - mean).numpy().ravel()
+    a, b = venv.slices[0], venv.slices[1]
+    np.testing.assert_array_equal(noise[a], np.full(a.stop - a.start, noise[a.start]))
+    assert noise[a.start] != noise[b.start] and abs(noise[a.start]) > 0
+    # Another batch size (SB3's minibatch reset): one matrix per row, as without groups.
+    policy.reset_noise(7)
+    assert policy.action_dist.exploration_matrices.shape[0] == 7
+    rows = policy.action_dist.exploration_matrices
+    assert not torch.equal(rows[0], rows[1])
+    # Without groups: SB3's gSDE, one matrix per slot.
+    policy.noise_groups = None
+    policy.reset_noise(venv.num_envs)
+    mats = policy.action_dist.exploration_matrices
+    assert not torch.equal(mats[0], mats[1])

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from agents import train_ppo
 from agents.policies import load_policy
@@ -335,3 +336,57 @@ def test_init_policy_mismatch_or_missing_names_the_option(tmp_path):
             _cfg(tmp_path, "c", ["total_timesteps=600", f"init_policy={tmp_path / 'nope'}"]),
             progress=False,
         )
+
+
+def test_flock_exploration_trains_with_one_noise_matrix_per_flock(tmp_path, monkeypatch):
+    from agents.ctde import MaskedActorPolicy
+
+    seen = []
+    reset = MaskedActorPolicy.reset_noise
+
+    def spy(self, n_envs=1):
+        reset(self, n_envs)
+        seen.append((n_envs, self.action_dist.exploration_matrices.clone()))
+
+    monkeypatch.setattr(MaskedActorPolicy, "reset_noise", spy)
+    flock = ["exploration=flock", "ppo.use_sde=true"]
+    a = train_ppo.train(_cfg(tmp_path, "a", flock), progress=False)
+    rollout = [m for n, m in seen if n == 27 + 36]  # the rollouts' resets (smoke: N = 27, 36)
+    assert rollout
+    for m in rollout:
+        assert all(torch.equal(m[0], m[k]) for k in range(27))
+        assert all(torch.equal(m[27], m[k]) for k in range(27, 63))
+        assert not torch.equal(m[0], m[27])
+    meta = json.loads((a.parent / "run.json").read_text())
+    assert meta["config"]["exploration"] == "flock"
+    assert "exploration" not in _cfg(tmp_path, "plain").to_dict()  # older runs resume
+    b = train_ppo.train(_cfg(tmp_path, "b", flock), progress=False)
+    pa, pb = _params(a), _params(b)
+    for k in pa:
+        np.testing.assert_array_equal(pa[k], pb[k])
+    # A policy trained without gSDE starts a gSDE run: its networks, a fresh log_std.
+    masked = ["critic_features=[nbr_speed, alignment]"]  # both runs: MaskedActorPolicy
+    plain = train_ppo.train(_cfg(tmp_path, "plain_run", masked), progress=False)
+    c = train_ppo.train(
+        _cfg(tmp_path, "c", [*flock, *masked, "total_timesteps=600", "ppo.learning_rate=1e-6",
+                             f"init_policy={plain}"]),
+        progress=False,
+    )  # fmt: skip
+    pp, pc = _params(plain), _params(c)
+    assert pc["log_std"].shape != pp["log_std"].shape
+    np.testing.assert_allclose(pc["log_std"], -3.0, atol=1e-4)  # smoke.yaml's log_std_init
+    shared = [k for k in pp if k != "log_std"]
+    assert max(np.abs(pc[k] - pp[k]).max() for k in shared) < 5 * 1e-6 * 3
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["exploration=flocks"], "exploration='flocks': must be one of"),
+        (["exploration=flock"], "exploration='flock'.*ppo.use_sde: true"),
+        (["exploration=flock", "ppo.use_sde=false"], "ppo.use_sde: true"),
+    ],
+)
+def test_bad_exploration_names_the_option_and_the_fix(tmp_path, extra, match):
+    with pytest.raises(ConfigError, match=match):
+        _cfg(tmp_path, "x", extra)
