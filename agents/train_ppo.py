@@ -290,6 +290,10 @@ def policy_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 def load_policy_weights(model: Any, source: str | Path) -> None:
     """Copy a trained run's policy parameters (and buffers) into ``model``'s policy.
 
+    A source trained without gSDE may start a gSDE run (``exploration: flock``): its
+    networks are copied and the exploration parameters (``log_std``, of another shape
+    under gSDE) keep their fresh initialisation.
+
     Args:
         model: a freshly built PPO model.
         source: a training run folder (its ``model.zip``) or a ``model.zip``.
@@ -297,10 +301,6 @@ def load_policy_weights(model: Any, source: str | Path) -> None:
     Raises:
         ConfigError: no such model, or its policy does not fit ``model``'s (other
             network sizes, observation columns or policy class), naming ``init_policy``.
-
-    A source trained without gSDE may start a gSDE run (``exploration: flock``): its
-    networks are copied and the exploration parameters (``log_std``, of another shape
-    under gSDE) keep their fresh initialisation.
     """
     from stable_baselines3 import PPO
 

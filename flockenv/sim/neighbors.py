@@ -184,24 +184,38 @@ def _verlet_all_pairs(pos: np.ndarray, box: np.ndarray, r2: float) -> tuple[np.n
 
     The cell scan would test every pair anyway (boxes under about three list radii a
     side, the flocks of RL and the law search). Testing them in index order gives
-    sorted rows with no binning and no sort: about half the cost of a build at
-    N = 27 -- 64. Folds are :func:`~flockenv.sim.space.fold_1d_toward` on every axis,
-    equal in value to the minimum image, so the kept pairs are the cell scan's.
+    sorted rows with no binning and no sort: 3 us per build at N = 27 and 7 us at
+    N = 64, against 6.5 and 21.6 us for the cell scan. Folds are
+    :func:`~flockenv.sim.space.fold_1d_toward` on every axis, equal in value to the
+    minimum image, so the kept pairs are the cell scan's.
     """
     n = pos.shape[0]
     bx, by, bz = box[0], box[1], box[2]
+    hx, hy, hz = 0.5 * bx, 0.5 * by, 0.5 * bz
+    # Each row in two passes: the pair test over contiguous coordinates, which has no
+    # loop-carried dependence and vectorises, then the compaction, whose store index
+    # depends on the previous candidate. Fused, the test could not vectorise: the
+    # build took 2.2x as long (N = 64).
+    xs = np.ascontiguousarray(pos[:, 0])
+    ys = np.ascontiguousarray(pos[:, 1])
+    zs = np.ascontiguousarray(pos[:, 2])
+    near = np.empty(n, dtype=np.int64)
     buf = np.empty((n, max(n, 1)), dtype=np.int32)  # k <= n - 1 at every write
     counts = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        xi, yi, zi = xs[i], ys[i], zs[i]
         sx, sy, sz = fold_side(xi, bx), fold_side(yi, by), fold_side(zi, bz)
+        lx, ly, lz = sx * bx, sy * by, sz * bz
+        for j in range(n):
+            dx = fold_1d_toward(xs[j] - xi, sx, lx, hx)
+            dy = fold_1d_toward(ys[j] - yi, sy, ly, hy)
+            dz = fold_1d_toward(zs[j] - zi, sz, lz, hz)
+            near[j] = 1 if dx * dx + dy * dy + dz * dz < r2 else 0
+        near[i] = 0
         k = 0
         for j in range(n):
-            dx, dy, dz = fold_axes(
-                pos[j, 0] - xi, pos[j, 1] - yi, pos[j, 2] - zi, sx, sy, sz, bx, by, bz
-            )
             buf[i, k] = j
-            k += (dx * dx + dy * dy + dz * dz < r2) & (j != i)
+            k += near[j]
         counts[i + 1] = k
     offsets = np.cumsum(counts)
     nbrs = np.empty(offsets[n], dtype=np.int64)

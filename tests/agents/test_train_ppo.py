@@ -359,6 +359,14 @@ def test_flock_exploration_trains_with_one_noise_matrix_per_flock(tmp_path, monk
         assert not torch.equal(m[0], m[27])
     meta = json.loads((a.parent / "run.json").read_text())
     assert meta["config"]["exploration"] == "flock"
+    # A resumed run shares the noise too (the policy is rebuilt from its checkpoint).
+    train_ppo.train(_cfg(tmp_path, "r", [*flock, "total_timesteps=600"]), progress=False)
+    seen.clear()
+    train_ppo.train(_cfg(tmp_path, "r", [*flock, "total_timesteps=1260"]), progress=False)
+    resumed = [m for n, m in seen if n == 63]
+    assert resumed and all(
+        torch.equal(m[0], m[26]) and not torch.equal(m[0], m[27]) for m in resumed
+    )
     assert "exploration" not in _cfg(tmp_path, "plain").to_dict()  # older runs resume
     b = train_ppo.train(_cfg(tmp_path, "b", flock), progress=False)
     pa, pb = _params(a), _params(b)
