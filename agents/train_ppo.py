@@ -122,8 +122,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from agents.train_config import (  # noqa: F401 - re-exported: the config lives there
     DEFAULT_CONFIG,
     POLICY_KWARGS_SPECS,
@@ -327,7 +325,7 @@ def load_policy_weights(model: Any, source: str | Path) -> None:
     # A policy trained without gSDE brings its networks to a gSDE run; the exploration
     # parameters (log_std: one per action without gSDE, a latent x action matrix with
     # it) start fresh from ppo.policy_kwargs.log_std_init.
-    fresh = {"log_std"} if getattr(dst, "use_sde", False) and not src.use_sde else set()
+    fresh = {"log_std"} if dst.use_sde and not src.use_sde else set()
     if theirs.keys() != ours.keys() or any(
         theirs[k].shape != ours[k].shape for k in ours if k not in fresh
     ):
@@ -424,9 +422,7 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
         if cfg.init_policy is not None:
             load_policy_weights(model, cfg.init_policy)
     if cfg.exploration == "flock":
-        # Slot -> flock: FlockVecEnv gives each flock a contiguous block of slots.
-        groups = np.repeat(np.arange(len(vec.flock_sizes)), vec.flock_sizes)
-        model.policy.noise_groups = torch.as_tensor(groups, dtype=torch.int64)
+        model.policy.noise_groups = torch.tensor(vec.slot_flocks, dtype=torch.int64)
     # One logger for the whole run: every learn() chunk writes to the same events file
     # (SB3 would otherwise configure a new logger, hence a new file, per learn call).
     model.set_logger(configure(str(out / "tb"), ["tensorboard"]))

@@ -186,6 +186,7 @@ class FlockVecEnv(VecEnv):
             bookkeeping).
         flock_sizes: ``N_j`` of each flock.
         slices: ``slices[j]`` are the slots of flock ``j``.
+        slot_flocks: ``(num_envs,)`` int64, read-only: the flock of each slot.
         num_envs: number of slots, ``sum_j N_j``.
         last_infos: per flock, the team info of its latest step (before any
             auto-reset: the final step of a finished episode), or of its reset.
@@ -236,6 +237,7 @@ class FlockVecEnv(VecEnv):
         n = int(starts[-1])
         # Slot -> flock index, looked up when mapping SB3 indices and naming bad actions.
         self._slot_flock = np.repeat(np.arange(len(self.envs)), self.flock_sizes)
+        self._slot_flock.flags.writeable = False
         e0 = self.envs[0]
         agent = e0.possible_agents[0]
         # Own copies: SB3 seeds the action space, which must not touch flock 0's.
@@ -354,6 +356,11 @@ class FlockVecEnv(VecEnv):
         self._ep_xi_in_force[fl] = xi_l[fl]
 
     # ------------------------------------------------------------------ layout
+    @property
+    def slot_flocks(self) -> np.ndarray:
+        """``(num_envs,)`` int64, read-only: the flock that owns each slot."""
+        return self._slot_flock
+
     def flock_of(self, slot: int) -> int:
         """Index of the flock that owns ``slot`` (``0 <= slot < num_envs``)."""
         if not 0 <= int(slot) < self.num_envs:

@@ -181,7 +181,7 @@ def _sde_model(n_flocks=3):
 def test_noise_groups_share_one_exploration_matrix_per_flock():
     model, venv = _sde_model()
     policy = model.policy
-    groups = torch.as_tensor(np.repeat(np.arange(3), venv.flock_sizes))
+    groups = torch.tensor(venv.slot_flocks)
     policy.noise_groups = groups
     policy.reset_noise(venv.num_envs)
     mats = policy.action_dist.exploration_matrices

@@ -57,6 +57,9 @@ def test_slot_layout_and_rows_match_standalone_envs():
     assert venv.flock_sizes == (8, 12)
     assert venv.slices == (slice(0, 8), slice(8, 20))
     assert [venv.flock_of(i) for i in (0, 7, 8, 19)] == [0, 0, 1, 1]
+    assert venv.slot_flocks.tolist() == [venv.flock_of(i) for i in range(venv.num_envs)]
+    with pytest.raises(ValueError):  # read-only: a caller cannot remap the slots
+        venv.slot_flocks[0] = 1
     assert venv.observation_space.shape == (5,)
     assert venv.action_space.shape == (1,)
     obs = venv.reset()
