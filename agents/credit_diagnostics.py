@@ -159,10 +159,43 @@ def kick_response(
     ]
 
 
+def _reset(env: Any, seed: int, start_speed: float | None = None) -> np.ndarray:
+    """Reset ``env`` with ``seed``; with ``start_speed``, at that group speed.
+
+    ``start_speed`` (units of the mean ``v0``) multiplies every velocity of the warm-start
+    snapshot by one factor, so that the group speed ``s`` starts at ``start_speed * v0``:
+    a flock that is fast (``> 1``) or slow (``< 1``) by construction, whatever speed the
+    snapshot itself has (at ``N = 27`` a thermalised marginal flock may sit anywhere from
+    0.6 to 1.0 ``v0``). Positions, directions, the birds' relative speeds and the noise
+    stream are the snapshot's: it is a second reset from the first one's state, so the
+    same seed gives the same episode. Returns the observations.
+
+    Raises:
+        ValueError: ``start_speed`` not finite and positive.
+    """
+    obs, _ = env.reset_array(seed=int(seed))
+    if start_speed is not None:
+        if not (math.isfinite(start_speed) and start_speed > 0):
+            raise ValueError(f"start_speed: must be finite and > 0, got {start_speed}")
+        state = env.sim.get_state()
+        s = float(np.linalg.norm(state.vel, axis=1).mean())
+        state.vel[:] *= start_speed * float(np.mean(state.v0)) / s
+        obs, _ = env.reset_array(seed=int(seed), options={"state": state})
+    return obs
+
+
 def _credit_parts(
-    kw: dict[str, Any], seed: int, lam: float, decisions: int, every: int
+    kw: dict[str, Any],
+    seed: int,
+    lam: float,
+    decisions: int,
+    every: int,
+    start_speed: float | None = None,
 ) -> tuple[Any, np.ndarray, np.ndarray]:
     """One flock_v1 episode under marginal control ``lam``: the per-bird credit parts.
+
+    The start is the warm-start snapshot, at group speed ``start_speed * v0`` if given
+    (:func:`_reset`).
 
     Returns:
         ``(env, corr, drift)``: the env, and ``credit_corr`` / ``credit_drift`` of its
@@ -172,7 +205,7 @@ def _credit_parts(
     from flockenv import flock_v1
 
     env = flock_v1.parallel_env(**kw)
-    obs, _ = env.reset_array(seed=int(seed))
+    obs = _reset(env, seed, start_speed)
     pol = MarginalController(lam, v0=env.config.v0)
     corr, drift = [], []
     for t in range(decisions):
@@ -190,6 +223,7 @@ def credit_spread(
     steps: int = 100,
     lam: float = 0.01,
     env_kwargs: dict[str, Any] | None = None,
+    start_speed: float | None = None,
 ) -> dict[str, float]:
     """Bird-to-bird spread of the two parts of the per-bird reward under ``credit``.
 
@@ -203,6 +237,9 @@ def credit_spread(
         steps: env steps per seed.
         lam: the marginal controller's amplitude (1/time).
         env_kwargs: overrides of :data:`ENV_DEFAULTS`.
+        start_speed: the group speed to start from, units of ``v0`` (every velocity of
+            the warm-start snapshot scaled by one factor: :func:`_reset`; ``None``: the
+            snapshot as it is).
 
     Returns:
         ``corr_sd, drift_sd`` (mean over steps and seeds of the standard deviation over
@@ -222,7 +259,7 @@ def credit_spread(
     corr_sd, drift_sd, corr_m, drift_m = [], [], [], []
     n = 0
     for seed in seeds:
-        env, corr, drift = _credit_parts(kw, seed, lam, steps, every=1)
+        env, corr, drift = _credit_parts(kw, seed, lam, steps, 1, start_speed)
         n = env.n_birds
         for c, d in zip(corr, drift, strict=True):
             corr_sd.append(c.std())
@@ -350,6 +387,7 @@ def _episode(
     eps: np.ndarray,
     base_lam: float | None,
     shift: tuple[float, float],
+    start_speed: float | None = None,
 ) -> dict[str, np.ndarray]:
     # One episode: forces base(obs) + eps[t] + b + c (u - 1); per-decision rewards (T, N),
     # own speeds u (T, N) at decision time, team rewards (T,), s_avg / v0 - 1 at the reset.
@@ -359,7 +397,7 @@ def _episode(
     env = flock_v1.parallel_env(**kw)
     v0 = env.config.v0
     base = ZeroController() if base_lam is None else MarginalController(base_lam, v0=v0)
-    obs, _ = env.reset_array(seed=int(seed))
+    obs = _reset(env, seed, start_speed)
     start = float(env._speed_avg.mean() / env._v0_bar - 1.0)
     b, c = shift
     t_n, n = eps.shape
@@ -385,6 +423,7 @@ def gradient_check(
     fd_slope: float = 2.0e-3,
     base_lam: float | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    start_speed: float | None = None,
 ) -> list[dict[str, Any]]:
     """Score-function gradients of each credit against the team objective's (module docstring).
 
@@ -403,6 +442,9 @@ def gradient_check(
         base_lam: the base controller: marginal ``lam`` (``None``: zero force, the
             untrained policy's mean).
         env_kwargs: overrides of :data:`GRADIENT_ENV` (e.g. ``{"w_corr": 0.0}``).
+        start_speed: every episode starts from its warm-start snapshot with all
+            velocities scaled to this group speed (units of ``v0``; :func:`_reset`;
+            ``None``: the snapshot as it is).
 
     Returns:
         One row per credit: ``credit, N, episodes``, ``g_bias, g_bias_se, g_slope,
@@ -428,11 +470,13 @@ def gradient_check(
     for seed in seeds:
         eps = np.random.default_rng([int(seed), 7]).normal(0.0, sigma, (decisions, n_birds))
         for credit in credits:
-            ep = _episode({**kw, "credit": credit}, seed, eps, base_lam, (0.0, 0.0))
+            ep = _episode({**kw, "credit": credit}, seed, eps, base_lam, (0.0, 0.0), start_speed)
             # The baseline: the same episode without exploration (same env noise). It
             # does not depend on eps, so subtracting it leaves the estimates unbiased
             # and removes what is common to both runs (the snapshot, the env noise).
-            shadow = _episode({**kw, "credit": credit}, seed, 0.0 * eps, base_lam, (0.0, 0.0))
+            shadow = _episode(
+                {**kw, "credit": credit}, seed, 0.0 * eps, base_lam, (0.0, 0.0), start_speed
+            )
             row = []
             for g in (gamma, 1.0):
                 ret = _discounted(ep["rew"], g) - _discounted(shadow["rew"], g)
@@ -444,7 +488,7 @@ def gradient_check(
         start.append(float(ep["start"]))
         team = {"credit": "team"}
         j = {
-            key: _episode({**kw, **team}, seed, eps, base_lam, shift)["team"].mean()
+            key: _episode({**kw, **team}, seed, eps, base_lam, shift, start_speed)["team"].mean()
             for key, shift in (
                 ("b+", (fd_bias, 0.0)),
                 ("b-", (-fd_bias, 0.0)),

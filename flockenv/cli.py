@@ -28,6 +28,7 @@ DELEGATED = {
     "analyze": "agents.analyze",
     "frontier": "agents.frontier",
     "experiment": "agents.experiment",
+    "cache": "flockenv.cache",
 }
 
 #: Optional packages (top-level import name) -> the extra of ``pyproject.toml`` with them.
@@ -209,6 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser(
         "experiment",
         help="train PPO + search laws + analyse both: flockenv experiment [CONFIG]",
+    )
+    sub.add_parser(
+        "cache",
+        help="list what flockenv has cached (stale entries marked): flockenv cache [clear]",
     )
     return parser
 

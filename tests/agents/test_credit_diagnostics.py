@@ -36,15 +36,46 @@ def test_bad_arguments_raise(kw):
 
 
 def test_credit_spread_difference_vs_impulse():
-    d = credit_spread((3, 3, 3), seeds=[0], credit="difference", steps=5)
-    i = credit_spread((3, 3, 3), seeds=[0], credit="impulse", steps=5)
+    # A flock made 20 % fast (the snapshot's velocities scaled): s and every s_-i =
+    # (N s - |v_i|) / (N - 1) lie above v0 (|s - s_-i| = ||v_i| - s| / 26 < 0.02 v0 for
+    # speeds within 0.5 v0 of s, and 5 decisions of marginal control move s by < 0.1 %).
+    kw = dict(seeds=[0], steps=5, start_speed=1.2)
+    d = credit_spread((3, 3, 3), credit="difference", **kw)
+    i = credit_spread((3, 3, 3), credit="impulse", **kw)
     assert d["N"] == i["N"] == 27
     # The same correlation part (removal) under both credits, to the bit.
     assert d["corr_sd"] == i["corr_sd"] and d["corr_mean"] == i["corr_mean"]
-    # Removal drift parts sum to ~0 over birds (power 1, s_-i on the side of s): a mean
-    # of zero to rounding; the spread is positive for both.
+    # Then the power-1 penalty |s - v0| is linear across all the counterfactuals, and the
+    # removal drift parts, N w (|s_-i - v0| - |s - v0|) / v0, sum to w (sum_i s_-i - N s)
+    # / v0 = 0 over birds: a mean of zero to rounding. The spread is positive for both.
     assert abs(d["drift_mean"]) < 1e-9
     assert d["drift_sd"] > 0 and i["drift_sd"] > 0
+
+
+def test_credit_spread_of_a_flock_at_v0_is_not_zero_mean():
+    # The identity above needs s away from v0: a flock started at v0 has birds whose
+    # removal moves s_-i across v0, and then the drift parts no longer cancel (the
+    # case a cached snapshot near v0 gives; what made the test depend on the cache).
+    d = credit_spread((3, 3, 3), seeds=[0], credit="difference", steps=5, start_speed=1.0)
+    assert abs(d["drift_mean"]) > 1e-3
+
+
+def test_start_speed_sets_the_group_speed_and_keeps_the_rest():
+    from agents.credit_diagnostics import ENV_DEFAULTS, _reset
+    from flockenv import flock_v1
+
+    env = flock_v1.parallel_env(**{**ENV_DEFAULTS, "box": (3, 3, 3)})
+    _reset(env, 0)
+    plain = env.sim.get_state()
+    _reset(env, 0, start_speed=1.3)
+    fast = env.sim.get_state()
+    speed = np.linalg.norm(fast.vel, axis=1)
+    assert speed.mean() == pytest.approx(1.3 * env.config.v0, rel=1e-12)
+    k = speed.mean() / np.linalg.norm(plain.vel, axis=1).mean()
+    np.testing.assert_allclose(fast.vel, k * plain.vel, rtol=1e-12)
+    np.testing.assert_array_equal(fast.pos, plain.pos)
+    with pytest.raises(ValueError, match="start_speed"):
+        _reset(env, 0, start_speed=0.0)
 
 
 def test_credit_spread_rejects_team_credit():
@@ -68,26 +99,40 @@ def test_discounted_returns_match_the_definition():
         assert np.allclose(_discounted(r, gamma), want, rtol=1e-13, atol=1e-13)
 
 
-def test_finite_difference_of_the_drift_term_is_the_uniform_mode_response():
-    # Drift term only (w_corr = 0), power 1, snapshots faster than v0 that stay faster for
-    # 2 time units: J(b) = -w mean_t (s_avg,t - v0)/v0, and a shared force b along every
-    # v_hat raises every speed by b per unit time (exactly so for a polarised flock:
-    # alignment conserves sum_j v_j), so dJ/db = -(w/v0) mean_t EMA_t(t_elapsed).
-    from agents.credit_diagnostics import GRADIENT_ENV, gradient_check
+def _uniform_mode_fd_bias(decisions):
+    # -(w/v0) mean_t EMA_t(t_elapsed): the drift term's response to a shared force bias
+    # in the gradient check's env, for a flock above v0 throughout.
+    from agents.credit_diagnostics import GRADIENT_ENV
     from flockenv import flock_v1
 
-    rows = gradient_check(
-        (3, 3, 3), [0, 1], credits=("team",), decisions=20, env_kwargs={"w_corr": 0.0}
-    )
-    (row,) = rows
-    assert row["start_drift"] > 0.1  # both snapshots start >= 12 % fast
     env = flock_v1.parallel_env(**{**GRADIENT_ENV, "box": (3, 3, 3), "w_corr": 0.0})
     c = env.config
     h, ema, total = c.substeps * c.dt, 0.0, 0.0
-    for t in range(20):
+    for t in range(decisions):
         ema += env._avg_rate * ((t + 1) * h - ema)
         total += ema
-    want = -c.w_drift / c.v0 * total / 20
+    return -c.w_drift / c.v0 * total / decisions
+
+
+def test_finite_difference_of_the_drift_term_is_the_uniform_mode_response():
+    # Drift term only (w_corr = 0), power 1, flocks started 15 % faster than v0 (the
+    # snapshots' velocities scaled), which stay faster for 2 time units under zero force:
+    # J(b) = -w mean_t (s_avg,t - v0)/v0, and a shared force b along every v_hat raises
+    # every speed by b per unit time (exactly so for a polarised flock: alignment
+    # conserves sum_j v_j), so dJ/db = -(w/v0) mean_t EMA_t(t_elapsed).
+    rows = gradient_check(
+        (3, 3, 3),
+        [0, 1],
+        credits=("team",),
+        decisions=20,
+        env_kwargs={"w_corr": 0.0},
+        start_speed=1.15,
+    )
+    (row,) = rows
+    # s_avg starts at s: 15 % fast, for both seeds (the standard error is rounding).
+    assert row["start_drift"] == pytest.approx(0.15, abs=1e-12)
+    assert row["start_drift_se"] < 1e-12
+    want = _uniform_mode_fd_bias(20)
     # Misalignment (1 - Phi ~ 1-2 % here) makes the response slightly sub-linear.
     assert row["fd_bias"] == pytest.approx(want, rel=0.03)
     # Stiffer (c < 0: restoring) is better for a flock that is too fast.
@@ -97,15 +142,19 @@ def test_finite_difference_of_the_drift_term_is_the_uniform_mode_response():
 def test_impulse_credit_gradient_points_where_the_team_gradient_points():
     # Impulse credit is factored to first order: its score-function estimate of the
     # shared-bias gradient (gamma = 1) estimates the team finite difference itself.
+    # Flocks started 15 % fast (zero force keeps them fast for the 6 time units).
     rows = gradient_check(
         (3, 3, 3),
         [0, 1, 2, 3],
         credits=("impulse",),
         decisions=60,
         env_kwargs={"w_corr": 0.0},
+        start_speed=1.15,
     )
     (row,) = rows
-    assert row["fd_bias"] < 0  # these snapshots are fast: slowing down is better
+    # Slowing down is better for a fast flock: dJ/db < 0, the uniform-mode response of
+    # the test above (-3.0 for 60 decisions).
+    assert row["fd_bias"] == pytest.approx(_uniform_mode_fd_bias(60), rel=0.03)
     err = math.hypot(row["g_bias_1_se"], row["fd_bias_se"])
     assert abs(row["g_bias_1"] - row["fd_bias"]) < 4 * err
     assert row["g_bias_1"] < 0 and abs(row["g_bias_1"]) > 2 * row["g_bias_1_se"]
