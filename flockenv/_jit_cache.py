@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
 
 #: Name of the file, in each cache folder, that records the kernel sources' hash.
@@ -45,9 +46,33 @@ def _kernel_modules(package_dir: Path) -> dict[Path, bytes]:
     return out
 
 
+_FROM_IMPORT = re.compile(rb"^\s*from\s+(flockenv(?:\.\w+)*)\s+import", re.MULTILINE)
+
+
+def _imported_sources(package_dir: Path, modules: dict[Path, bytes]) -> dict[Path, bytes]:
+    """The package modules that kernel modules import from (``from flockenv.x import``).
+
+    A kernel compiles in the *values* of the globals it reads, such as a constant imported
+    from a module that defines no kernel (``flockenv.env.spaces.NBR_COUNT_CAP`` in the
+    feature kernel): an edit there must purge the kernels too, so those sources enter the
+    hash beside the kernel modules' own.
+    """
+    out: dict[Path, bytes] = {}
+    for src in modules.values():
+        for name in _FROM_IMPORT.findall(src):
+            parts = name.decode().split(".")[1:]
+            base = package_dir.joinpath(*parts)
+            for path in (base.with_suffix(".py"), base / "__init__.py"):
+                if path.is_file() and path not in modules and path not in out:
+                    out[path] = path.read_bytes()
+                    break
+    return out
+
+
 def _sources_hash(package_dir: Path, modules: dict[Path, bytes]) -> str:
     h = hashlib.sha256()
-    for path, src in modules.items():
+    everything = {**modules, **_imported_sources(package_dir, modules)}
+    for path, src in sorted(everything.items()):
         h.update(str(path.relative_to(package_dir)).encode())
         h.update(b"\0")
         h.update(src)
@@ -75,6 +100,49 @@ def _cache_dir(source: Path) -> Path | None:
     return None
 
 
+def _cache_folders(package_dir: Path) -> tuple[str, dict[Path, set[str]]]:
+    # The sources' digest, and each cache folder with the kernel modules cached in it.
+    modules = _kernel_modules(package_dir)
+    digest = _sources_hash(package_dir, modules) if modules else ""
+    by_dir: dict[Path, set[str]] = {}
+    for path in modules:
+        folder = _cache_dir(path)
+        if folder is not None:
+            by_dir.setdefault(folder, set()).add(path.stem)
+    return digest, by_dir
+
+
+def _is_kernel_file(entry: Path, stems: set[str]) -> bool:
+    # Numba names cache files "<module>.<qualname>-<line>.py<ver>.{nbi,nbc}".
+    return entry.suffix in (".nbi", ".nbc") and entry.name.split(".", 1)[0] in stems
+
+
+def kernel_cache_files(package_dir: Path | None = None) -> dict[Path, tuple[list[Path], bool]]:
+    """numba's cache files of the package's kernel modules, by cache folder.
+
+    Args:
+        package_dir: the package folder (default: ``flockenv``'s).
+
+    Returns:
+        ``{folder: (files, current)}`` for every folder that exists; ``current`` is
+        whether the folder's stamp records the present kernel sources (after
+        :func:`purge_stale_caches`, which runs at import, every folder is current).
+    """
+    package_dir = Path(package_dir or Path(__file__).resolve().parent)
+    digest, by_dir = _cache_folders(package_dir)
+    out: dict[Path, tuple[list[Path], bool]] = {}
+    for folder, stems in by_dir.items():
+        if not folder.is_dir():
+            continue
+        try:
+            current = (folder / STAMP_NAME).read_text(encoding="ascii").strip() == digest
+        except OSError:
+            current = False
+        files = sorted(e for e in folder.iterdir() if _is_kernel_file(e, stems))
+        out[folder] = (files, current)
+    return out
+
+
 def purge_stale_caches(package_dir: Path | None = None) -> list[Path]:
     """Delete cached kernels compiled from kernel sources other than the present ones.
 
@@ -87,15 +155,9 @@ def purge_stale_caches(package_dir: Path | None = None) -> list[Path]:
     if os.environ.get("NUMBA_DISABLE_JIT") == "1":
         return []
     package_dir = Path(package_dir or Path(__file__).resolve().parent)
-    modules = _kernel_modules(package_dir)
-    if not modules:
+    digest, by_dir = _cache_folders(package_dir)
+    if not by_dir:
         return []
-    digest = _sources_hash(package_dir, modules)
-    by_dir: dict[Path, set[str]] = {}
-    for path in modules:
-        folder = _cache_dir(path)
-        if folder is not None:
-            by_dir.setdefault(folder, set()).add(path.stem)
     removed: list[Path] = []
     for folder, stems in by_dir.items():
         stamp = folder / STAMP_NAME
@@ -107,8 +169,7 @@ def purge_stale_caches(package_dir: Path | None = None) -> list[Path]:
         if not folder.is_dir():
             continue
         for entry in folder.iterdir():
-            # Numba names cache files "<module>.<qualname>-<line>.py<ver>.{nbi,nbc}".
-            if entry.suffix in (".nbi", ".nbc") and entry.name.split(".", 1)[0] in stems:
+            if _is_kernel_file(entry, stems):
                 try:
                     entry.unlink()
                     removed.append(entry)

@@ -19,8 +19,9 @@ Output: one ``.npz`` file (``RunConfig.output``) that describes itself. Without 
 ``make demo`` runs), ``runs/<12 hex digits of the SHA-256 of the sim+run config>.npz``
 for any other (:func:`default_output`), so runs of different configs never collide. Its
 ``meta`` entry is a JSON string with the format name, both configs, the code
-version (package version and git commit) and a description with units of every
-array; the arrays are the time series sampled every ``sample_every`` steps
+version (package version and git commit), the code key (``code``:
+:func:`flockenv.provenance.code_key` ``("simulate")``, a digest of the engine's and
+observables' sources) and a description with units of every array; the arrays are the time series sampled every ``sample_every`` steps
 (``t, s, phi, xi, r0, nn_mean, nn_hist, speed_std``), ``C(r)`` and the
 single-bird speed histogram every ``corr_every`` steps, and the final ``pos``,
 ``vel`` and ``box`` (so the file can seed ``init=snapshot`` runs). Read it with
@@ -31,7 +32,10 @@ Checkpoints (``<output>.ckpt.npz``, written atomically every
 the series so far. Rerunning the same command resumes from the checkpoint and
 produces arrays identical to an uninterrupted run: the noise is a function of
 the step counter (:mod:`flockenv.sim.rng`) and neighbour lists do not change
-the arithmetic. A finished output is never recomputed unless ``overwrite``.
+the arithmetic. A finished output is not recomputed unless ``overwrite``, or unless
+it was computed by other code (its ``code`` is not the present one): such an output,
+or a checkpoint of such a run, is never served or continued; the run is computed
+afresh (a line on stderr says so) and replaces it.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ import hashlib
 import json
 import math
 import signal
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -59,7 +64,7 @@ from flockenv.io import (
 )
 from flockenv.observables.correlation import SpeedCorrelation
 from flockenv.observables.order import neighbour_count_distribution, polarization
-from flockenv.provenance import code_version
+from flockenv.provenance import code_key, code_version
 from flockenv.sim import SimConfig, SimState, Simulation
 
 FORMAT = "flockenv-simulate/1"
@@ -411,6 +416,7 @@ def simulate(
     out = Path(run_cfg.output)
     ckpt = checkpoint_path(out)
     ident = _identity(sim_cfg, run_cfg)
+    code = code_key("simulate")
     if out.is_dir():  # not an output to skip: the message of check_writable_file
         check_writable_file(out, _OUTPUT_WHAT)
     if out.exists() and not overwrite:
@@ -420,12 +426,21 @@ def simulate(
                 f"output={out} exists from a run with other parameters; choose another "
                 "run.output or pass overwrite (--overwrite)"
             )
-        return out
+        if meta.get("code") == code:
+            return out
+        # Same parameters, other code (another engine version, or a file from before
+        # outputs recorded their code): never served; recomputed and replaced.
+        print(
+            f"flockenv simulate: {out} was computed by other code "
+            f"({meta.get('code', 'unrecorded')}, now {code}); recomputing it",
+            file=sys.stderr,
+        )
     # Found now, not after hours of computing (the checkpoints go beside the output).
     check_writable_file(out, _OUTPUT_WHAT)
     total = run_cfg.thermalize + run_cfg.steps
     sim: Simulation
     rec: _Recorder
+    resumed = False
     if resume and not overwrite and ckpt.exists():
         with np.load(ckpt) as data:
             meta = json.loads(str(data["meta"]))
@@ -434,10 +449,19 @@ def simulate(
                     f"checkpoint {ckpt} belongs to a run with other parameters; delete it or "
                     "pass --no-resume / --overwrite"
                 )
-            sim = Simulation(sim_cfg, state=SimState.from_arrays(data, prefix="state_"))
-            rec = _Recorder(sim, run_cfg)
-            rec.load(data)
-    else:
+            if meta.get("code") == code:
+                sim = Simulation(sim_cfg, state=SimState.from_arrays(data, prefix="state_"))
+                rec = _Recorder(sim, run_cfg)
+                rec.load(data)
+                resumed = True
+            else:
+                # Continuing it would join two codes' trajectories in one result.
+                print(
+                    f"flockenv simulate: checkpoint {ckpt} was written by other code "
+                    f"({meta.get('code', 'unrecorded')}, now {code}); starting the run afresh",
+                    file=sys.stderr,
+                )
+    if not resumed:
         if sim_cfg.init == "snapshot" and sim_cfg.init_file:
             check_readable_file(sim_cfg.init_file, "sim.init_file (the initial snapshot)")
         sim = Simulation(sim_cfg, seed=run_cfg.seed)
@@ -447,6 +471,7 @@ def simulate(
         "sim": sim_cfg.to_dict(),
         "run": asdict(run_cfg),
         "identity": ident,
+        "code": code,
         "version": code_version(),
     }
 

@@ -1,3 +1,25 @@
+import os
+import shutil
+import tempfile
+
+import numpy as np
+import pytest
+
+# The test session's own empty cache: a test run never reads what this machine has cached
+# (snapshots computed by other code, or by this code under other seeds) and never writes
+# into the user's cache. Set at import, before any test module imports flockenv, and
+# inherited by the subprocesses that tests start. FLOCKENV_TEST_CACHE names a folder to
+# reuse instead (e.g. across reruns while developing); it is then kept.
+_OWN = "FLOCKENV_TEST_CACHE" not in os.environ
+_CACHE = os.environ.get("FLOCKENV_TEST_CACHE") or tempfile.mkdtemp(prefix="flockenv-test-cache-")
+os.environ["FLOCKENV_CACHE"] = _CACHE
+
+
+def pytest_unconfigure(config):
+    if _OWN:
+        shutil.rmtree(_CACHE, ignore_errors=True)
+
+
 import numpy as np
 import pytest
 

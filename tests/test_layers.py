@@ -18,6 +18,8 @@ LAYERS = (
     ("flockenv.provenance", "base", 0),
     ("flockenv.io", "base", 0),
     ("flockenv.parallel", "base", 0),
+    ("flockenv.cache", "base", 0),  # reads cache files; its command lists and clears them
+    ("flockenv._jit_cache", "base", 0),
     ("flockenv.sim", "sim", 1),
     ("flockenv.observables", "observables", 2),
     ("flockenv.theory", "theory", 2.5),  # pure theory over the observables (eq. 17 code path)
@@ -25,6 +27,7 @@ LAYERS = (
     ("flockenv.env", "env", 3),
     ("flockenv.flock_v0", "env", 3),
     ("flockenv.flock_v1", "env", 3),
+    ("flockenv.flock_v2", "env", 3),
     ("flockenv.rollout", "rollout", 4),
     ("flockenv.wrappers", "wrappers", 5),
     ("flockenv.sweep", "sweep", 4),

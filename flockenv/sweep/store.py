@@ -17,6 +17,13 @@ truncated last line, which :meth:`Store.entries` ignores. Reading deduplicates b
 ``run_id`` (first complete line wins) and the driver never appends a run that is already
 indexed, so no run is ever recorded twice. :meth:`Store.rebuild_index` rewrites the index
 atomically from the result files alone.
+
+Code identity: every result file and index line records the code key of what computed
+it (:func:`flockenv.provenance.code_key` ``("simulate")``). An entry computed by other
+code (another engine version, or a line from before entries recorded it) is *stale*:
+:meth:`Store.entries` and :meth:`Store.is_finished` do not see it, so a sweep reruns the
+point (``simulate`` then recomputes and replaces its result file) and appends a current
+line; the stale line stays in the file as history (:meth:`Store.stale_entries`).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from flockenv.io import write_atomic
+from flockenv.provenance import code_key
 from flockenv.simulate import checkpoint_path, read_meta
 
 INDEX_NAME = "index.jsonl"
@@ -79,10 +87,25 @@ class Store:
                 yield entry
 
     def entries(self) -> dict[str, dict[str, Any]]:
-        """Index entries by run id (deduplicated; the first complete line of a run wins)."""
+        """Index entries of the present code by run id (deduplicated: its first line wins).
+
+        Lines computed by other code are left out (module docstring: code identity).
+        """
+        code = code_key("simulate")
         out: dict[str, dict[str, Any]] = {}
         for entry in self._raw_lines():
-            out.setdefault(entry["run_id"], entry)
+            if entry.get("code") == code:
+                out.setdefault(entry["run_id"], entry)
+        return out
+
+    def stale_entries(self) -> dict[str, dict[str, Any]]:
+        """Index lines computed by other code whose run has no present-code line yet."""
+        current = self.entries()
+        code = code_key("simulate")
+        out: dict[str, dict[str, Any]] = {}
+        for entry in self._raw_lines():
+            if entry.get("code") != code and entry["run_id"] not in current:
+                out.setdefault(entry["run_id"], entry)
         return out
 
     def append(self, entry: dict[str, Any]) -> bool:
@@ -115,14 +138,15 @@ class Store:
         return True
 
     def is_finished(self, run_id: str, identity: str) -> bool:
-        """Whether a result file of this run exists with a matching identity."""
+        """Whether a result file of this run exists with a matching identity and code."""
         path = self.result_path(run_id)
         if not path.exists():
             return False
         try:
-            return read_meta(path).get("identity") == identity
+            meta = read_meta(path)
         except Exception:  # noqa: BLE001 - an unreadable file counts as not finished
             return False
+        return meta.get("identity") == identity and meta.get("code") == code_key("simulate")
 
     def rebuild_index(self) -> int:
         """Rewrite ``index.jsonl`` atomically from the result files (keeps known entries).
@@ -180,4 +204,5 @@ def make_entry(
         "wall_s": wall_s,
         "indexed": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "version": meta.get("version", {}),
+        "code": meta.get("code"),
     }

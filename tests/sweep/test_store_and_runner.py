@@ -36,16 +36,50 @@ def _raw_ids(store):
 
 
 def test_store_ignores_a_truncated_line_and_never_appends_twice(tmp_path):
+    from flockenv.provenance import code_key
+
+    code = code_key("simulate")
     st = Store(tmp_path)
-    assert st.append({"run_id": "a", "x": 1})
-    assert not st.append({"run_id": "a", "x": 2})  # already indexed
+    assert st.append({"run_id": "a", "x": 1, "code": code})
+    assert not st.append({"run_id": "a", "x": 2, "code": code})  # already indexed
     with open(st.index_path, "a") as fh:
         fh.write('{"run_id": "b", "x"')  # kill -9 mid-write
     assert set(st.entries()) == {"a"}
-    assert st.append({"run_id": "b", "x": 3})
+    assert st.append({"run_id": "b", "x": 3, "code": code})
     assert st.entries()["b"]["x"] == 3
     assert st.entries()["a"]["x"] == 1
     assert _raw_ids(tmp_path) == ["a", "b"]
+
+
+def test_a_store_computed_by_other_code_is_rerun(tmp_path, make_tiny):
+    # Rewrite every result and index line as if another engine version had computed
+    # them (its code key recorded): the sweep sees nothing finished, reruns every point,
+    # replaces the result files and indexes current lines; the stale lines stay as history.
+    from flockenv.provenance import code_key
+
+    spec = sweep_from_dict(make_tiny(tmp_path / "s"))
+    assert run_sweep(spec, workers=0, progress=False).ran == 4
+    st = Store(spec.store)
+    good = {p.run_id: load_result(st.result_path(p.run_id)) for p in spec.points}
+    foreign = "0" * 24
+    for p in spec.points:
+        data = dict(np.load(st.result_path(p.run_id)))
+        meta = json.loads(str(data["meta"]))
+        data["meta"] = np.array(json.dumps({**meta, "code": foreign}))
+        data["s"] = data["s"] * 0  # what other code computed: not what this code gives
+        np.savez(st.result_path(p.run_id), **data)
+    lines = [json.loads(x) for x in st.index_path.read_text().splitlines()]
+    st.index_path.write_text("".join(json.dumps({**e, "code": foreign}) + "\n" for e in lines))
+    assert st.entries() == {} and len(st.stale_entries()) == 4
+    assert not any(st.is_finished(p.run_id, json.dumps(None)) for p in spec.points)
+    r = run_sweep(spec, workers=0, progress=False)
+    assert (r.ran, r.skipped, r.reindexed) == (4, 0, 0)
+    assert set(st.entries()) == {p.run_id for p in spec.points} and st.stale_entries() == {}
+    for p in spec.points:
+        res = load_result(st.result_path(p.run_id))
+        assert res["meta"]["code"] == code_key("simulate")
+        np.testing.assert_array_equal(res["s"], good[p.run_id]["s"])
+    assert len(_raw_ids(spec.store)) == 8  # 4 stale lines kept, 4 current appended
 
 
 def test_sweep_is_idempotent(tmp_path, make_tiny):

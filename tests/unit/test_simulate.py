@@ -200,3 +200,48 @@ def test_output_without_run_output_is_named_after_the_config(tmp_path):
     a = load_run_configs(write_cfg(tmp_path))[1].output
     b = load_run_configs(write_cfg(tmp_path), ["T=0.2"])[1].output
     assert a != b and a.startswith("runs/") and a != "runs/default.npz"
+
+
+def test_an_output_or_checkpoint_of_other_code_is_recomputed(tmp_path, capsys):
+    # Same parameters, another code key recorded (another engine version): the output is
+    # not served but recomputed and replaced; a checkpoint of such a run is not continued.
+    import json
+
+    import numpy as np
+
+    from flockenv.provenance import code_key
+    from flockenv.simulate import RunConfig, checkpoint_path, load_result, simulate
+    from flockenv.sim import SimConfig
+
+    sim = SimConfig(L=3, T=0.01, dt=0.01)
+    run = RunConfig(steps=40, thermalize=0, sample_every=10, corr_every=20,
+                    checkpoint_every=20, output=str(tmp_path / "r.npz"), seed=3)
+    path = simulate(sim, run, progress=False)
+    want = load_result(path)
+    assert want["meta"]["code"] == code_key("simulate")
+
+    def forge(p):
+        data = dict(np.load(p))
+        meta = json.loads(str(data["meta"]))
+        data["meta"] = np.array(json.dumps({**meta, "code": "0" * 24}))
+        data["s"] = np.zeros_like(data["s"])
+        np.savez(p, **data)
+
+    forge(path)
+    simulate(sim, run, progress=False)
+    assert "computed by other code" in capsys.readouterr().err
+    got = load_result(path)
+    np.testing.assert_array_equal(got["s"], want["s"])
+    assert got["meta"]["code"] == code_key("simulate")
+    # An up-to-date output is returned untouched.
+    mtime = path.stat().st_mtime_ns
+    simulate(sim, run, progress=False)
+    assert path.stat().st_mtime_ns == mtime
+    # A foreign checkpoint: the run starts afresh and ends where an uninterrupted one does.
+    path.rename(tmp_path / "keep.npz")
+    ckpt = checkpoint_path(path)
+    (tmp_path / "keep.npz").rename(ckpt)
+    forge(ckpt)
+    simulate(sim, run, progress=False)
+    assert "starting the run afresh" in capsys.readouterr().err
+    np.testing.assert_array_equal(load_result(path)["s"], want["s"])
