@@ -46,9 +46,6 @@ def _kernel_modules(package_dir: Path) -> dict[Path, bytes]:
     return out
 
 
-_FROM_IMPORT = re.compile(rb"^\s*from\s+(flockenv(?:\.\w+)*)\s+import", re.MULTILINE)
-
-
 def _imported_sources(package_dir: Path, modules: dict[Path, bytes]) -> dict[Path, bytes]:
     """The package modules that kernel modules import from (``from flockenv.x import``).
 
@@ -57,9 +54,11 @@ def _imported_sources(package_dir: Path, modules: dict[Path, bytes]) -> dict[Pat
     feature kernel): an edit there must purge the kernels too, so those sources enter the
     hash beside the kernel modules' own.
     """
+    pkg = re.escape(package_dir.name.encode())
+    from_import = re.compile(rb"^\s*from\s+(" + pkg + rb"(?:\.\w+)*)\s+import", re.MULTILINE)
     out: dict[Path, bytes] = {}
     for src in modules.values():
-        for name in _FROM_IMPORT.findall(src):
+        for name in from_import.findall(src):
             parts = name.decode().split(".")[1:]
             base = package_dir.joinpath(*parts)
             for path in (base.with_suffix(".py"), base / "__init__.py"):
@@ -118,7 +117,7 @@ def _is_kernel_file(entry: Path, stems: set[str]) -> bool:
 
 
 def kernel_cache_files(package_dir: Path | None = None) -> dict[Path, tuple[list[Path], bool]]:
-    """numba's cache files of the package's kernel modules, by cache folder.
+    """Numba's cache files of the package's kernel modules, by cache folder.
 
     Args:
         package_dir: the package folder (default: ``flockenv``'s).

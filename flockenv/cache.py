@@ -125,7 +125,7 @@ def list_snapshots(folder: Path | None = None) -> CacheListing:
 
 
 def list_kernels() -> CacheListing:
-    """numba's cached kernels of the package's kernel modules (stale: none after import)."""
+    """Numba's cached kernels of the package's kernel modules (stale: none after import)."""
     from flockenv._jit_cache import kernel_cache_files
 
     by_folder = kernel_cache_files()
@@ -187,9 +187,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("action", nargs="?", choices=("list", "clear"), default="list")
     p.add_argument("--stale", action="store_true", help="clear: only stale entries")
-    p.add_argument(
-        "--only", choices=("snapshots", "kernels"), help="one cache instead of both"
-    )
+    p.add_argument("--only", choices=("snapshots", "kernels"), help="one cache instead of both")
     p.add_argument("--json", action="store_true", help="list: machine-readable output")
     args = p.parse_args(argv)
     kinds = (args.only,) if args.only else ("snapshots", "kernels")

@@ -23,7 +23,7 @@ import importlib.util
 import subprocess
 import sys
 from collections.abc import Iterable
-from functools import lru_cache
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 
@@ -113,8 +113,10 @@ def module_sources(modules: Iterable[str]) -> list[Path]:
 
 
 def source_digest(files: Iterable[Path], root: Path | None = None) -> str:
-    """SHA-256 of the files' contents and their paths relative to ``root``, with the
-    versions of :data:`COMPILED_LIBRARIES` and the Python version.
+    """SHA-256 of the files' contents and paths, and of the compiled libraries' versions.
+
+    The paths enter relative to ``root``; the versions are those of
+    :data:`COMPILED_LIBRARIES` and of Python.
 
     Args:
         files: source files (order does not matter: they are sorted).
@@ -143,7 +145,7 @@ def source_digest(files: Iterable[Path], root: Path | None = None) -> str:
     return h.hexdigest()[:24]
 
 
-@lru_cache(maxsize=None)
+@cache
 def code_key(scope: str) -> str:
     """Digest of the code that computes results of ``scope`` (module docstring).
 

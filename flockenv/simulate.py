@@ -21,7 +21,8 @@ for any other (:func:`default_output`), so runs of different configs never colli
 ``meta`` entry is a JSON string with the format name, both configs, the code
 version (package version and git commit), the code key (``code``:
 :func:`flockenv.provenance.code_key` ``("simulate")``, a digest of the engine's and
-observables' sources) and a description with units of every array; the arrays are the time series sampled every ``sample_every`` steps
+observables' sources) and a description with units of every array; the arrays are
+the time series sampled every ``sample_every`` steps
 (``t, s, phi, xi, r0, nn_mean, nn_hist, speed_std``), ``C(r)`` and the
 single-bird speed histogram every ``corr_every`` steps, and the final ``pos``,
 ``vel`` and ``box`` (so the file can seed ``init=snapshot`` runs). Read it with

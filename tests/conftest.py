@@ -20,10 +20,6 @@ def pytest_unconfigure(config):
         shutil.rmtree(_CACHE, ignore_errors=True)
 
 
-import numpy as np
-import pytest
-
-
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

@@ -84,3 +84,24 @@ def test_only_the_packages_kernel_files_are_removed(tmp_path):
     assert removed and all(p.name.split(".", 1)[0] in {"a", "b"} for p in removed)
     assert other.exists()
     assert not list(cache.glob("a.*.nb?"))
+
+
+def test_edit_of_a_constant_module_a_kernel_imports_recompiles_it(tmp_path):
+    # A kernel compiles in the value of a global imported from a module with no kernel
+    # of its own (as the feature kernel reads flockenv.env.spaces.NBR_COUNT_CAP): an edit
+    # of that module must purge the cached kernel too.
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(
+        "from pathlib import Path\nfrom flockenv._jit_cache import purge_stale_caches\n"
+        "purge_stale_caches(Path(__file__).parent)\n"
+    )
+    (pkg / "a.py").write_text(
+        "from numba import njit\nfrom pkg.c import K\n\n"
+        "@njit(cache=True)\ndef k(x):\n    return x * K\n"
+    )
+    (pkg / "c.py").write_text("K = 2.0\n")
+    assert _run(tmp_path) == 6.0
+    assert _run(tmp_path) == 6.0  # from the cache
+    (pkg / "c.py").write_text("K = 5.0\n")
+    assert _run(tmp_path) == 15.0

@@ -210,12 +210,19 @@ def test_an_output_or_checkpoint_of_other_code_is_recomputed(tmp_path, capsys):
     import numpy as np
 
     from flockenv.provenance import code_key
-    from flockenv.simulate import RunConfig, checkpoint_path, load_result, simulate
     from flockenv.sim import SimConfig
+    from flockenv.simulate import RunConfig, checkpoint_path, load_result, simulate
 
     sim = SimConfig(L=3, T=0.01, dt=0.01)
-    run = RunConfig(steps=40, thermalize=0, sample_every=10, corr_every=20,
-                    checkpoint_every=20, output=str(tmp_path / "r.npz"), seed=3)
+    run = RunConfig(
+        steps=40,
+        thermalize=0,
+        sample_every=10,
+        corr_every=20,
+        checkpoint_every=20,
+        output=str(tmp_path / "r.npz"),
+        seed=3,
+    )
     path = simulate(sim, run, progress=False)
     want = load_result(path)
     assert want["meta"]["code"] == code_key("simulate")
