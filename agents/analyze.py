@@ -223,8 +223,14 @@ def run(
     return AnalysisRun(results=results, paths=paths, report=report, wall_s=wall)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``flockenv analyze SPEC [SPEC ...] [options]``; returns the exit status."""
+#: The default config as the docs name it (:func:`~flockenv.config.resolve_config`).
+DEFAULT_CONFIG_NAME = "configs/analyze/default.yaml"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``flockenv analyze``."""
+    from flockenv.config import add_deprecated_aliases
+
     parser = argparse.ArgumentParser(
         prog="flockenv analyze",
         description="Is a speed controller marginal? Probe, classify and evaluate its force law.",
@@ -235,13 +241,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="controllers: PPO run dir / model.zip, law .json, baseline:linear:g=0.01, ... "
         "(key=value items are config overrides)",
     )
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="analysis YAML")
+    parser.add_argument(
+        "--config",
+        default=DEFAULT_CONFIG_NAME,
+        help=f"analysis YAML (default {DEFAULT_CONFIG_NAME})",
+    )
     parser.add_argument("--json", help="JSON output path (default OUT/analysis.json)")
     parser.add_argument("--plot", help="force-law figure path (default OUT/force.png)")
     parser.add_argument("--out", help="output folder (default: the config's output)")
     parser.add_argument("--no-eval", action="store_true", help="shape analysis only")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or report")
-    args = parser.parse_intermixed_args(argv)
+    add_deprecated_aliases(parser)  # --output
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv analyze SPEC [SPEC ...] [options]``; returns the exit status."""
+    from flockenv.config import resolve_config
+
+    args = build_parser().parse_intermixed_args(argv)
     # key=value items are overrides unless they name a baseline or an existing path.
     is_override = [
         "=" in s and not s.startswith("baseline:") and not Path(s).exists() for s in args.specs
@@ -252,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("flockenv analyze: give at least one controller spec", file=sys.stderr)
         return 2
     try:
-        cfg = load_config(args.config, overrides)
+        cfg = load_config(resolve_config(args.config), overrides)
     except (ConfigError, OSError) as exc:
         print(f"flockenv analyze: configuration error: {exc}", file=sys.stderr)
         return 2
@@ -280,6 +298,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 __all__ = [
     "DEFAULT_CONFIG",
+    "DEFAULT_CONFIG_NAME",
     "FORMAT",
     "MODELS",
     "OBS_ONLY_KEYS",

@@ -519,12 +519,8 @@ def gradient_check(
     return rows
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m agents.credit_diagnostics [--out DIR] [--only ...]``: the four measurements.
-
-    Each writes its CSV (``kick_response.csv``, ``credit_spread.csv``,
-    ``credit_autocorr.csv``, ``gradient_check.csv``) for both ``flock_v1`` sizes.
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m agents.credit_diagnostics``."""
     p = argparse.ArgumentParser(
         prog="python -m agents.credit_diagnostics", description=__doc__.split("\n")[0]
     )
@@ -569,7 +565,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=("kick", "spread", "autocorr", "gradient"),
         help="the measurements to run",
     )
-    args = p.parse_args(argv)
+    from flockenv.config import add_deprecated_aliases
+
+    add_deprecated_aliases(p)  # --output
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.credit_diagnostics [--out DIR] [--only ...]``: the four measurements.
+
+    Each writes its CSV (``kick_response.csv``, ``credit_spread.csv``,
+    ``credit_autocorr.csv``, ``gradient_check.csv``) for both ``flock_v1`` sizes.
+    """
+    args = build_parser().parse_args(argv)
     if "kick" in args.only:
         _kick_csv(args)
     if "spread" in args.only:

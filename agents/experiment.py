@@ -37,12 +37,22 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flockenv.config import ConfigError, dataclass_from_dict, load_yaml_mapping, parse_overrides
+from flockenv.config import (
+    ConfigError,
+    add_deprecated_aliases,
+    dataclass_from_dict,
+    load_yaml_mapping,
+    parse_overrides,
+    resolve_config,
+)
 from flockenv.io import check_writable_dir, json_safe, write_atomic
 from flockenv.provenance import code_version
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_CONFIG = ROOT / "configs" / "experiment" / "default.yaml"
+#: The default config as the docs name it (:func:`~flockenv.config.resolve_config`).
+DEFAULT_CONFIG_NAME = "configs/experiment/default.yaml"
+#: The checkout's copy (absent in a wheel install: load through ``resolve_config``).
+DEFAULT_CONFIG = ROOT / DEFAULT_CONFIG_NAME
 STAGES = ("train", "search", "analyze")
 
 
@@ -100,17 +110,19 @@ class ExperimentConfig:
 def load_config(
     path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
 ) -> ExperimentConfig:
-    """Read the experiment YAML (top-level ``key=value`` overrides: ``output=...``)."""
-    data = load_yaml_mapping(path if path is not None else DEFAULT_CONFIG)
+    """Read the experiment YAML (top-level ``key=value`` overrides: ``output=...``).
+
+    ``path`` goes through :func:`~flockenv.config.resolve_config` (``None``:
+    :data:`DEFAULT_CONFIG_NAME`), as do the stages' config paths when they run.
+    """
+    data = load_yaml_mapping(resolve_config(DEFAULT_CONFIG_NAME if path is None else path))
     data.update(parse_overrides(overrides))
     return ExperimentConfig.from_dict(data)
 
 
-def _resolve(path: str | None) -> str | None:
-    if path is None:
-        return None
-    p = Path(path)
-    return str(p if p.is_absolute() or p.exists() else ROOT / p)
+def _resolve(path: str | Path | None) -> str | None:
+    """A stage's config path (``configs/train/default.yaml``) through ``resolve_config``."""
+    return None if path is None else str(resolve_config(path))
 
 
 @contextlib.contextmanager
@@ -179,7 +191,7 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
             t0 = time.perf_counter()
             with _stage_errors(f"search:{spec.name}", (ConfigError, OSError)):
                 scfg = search_law.load_config(
-                    _resolve(spec.config) or search_law.DEFAULT_CONFIG,
+                    _resolve(spec.config or search_law.DEFAULT_CONFIG),
                     [*spec.overrides, f"output={sdir}"],
                 )
                 summary = search_law.run_search(scfg, progress=progress)
@@ -197,7 +209,7 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
             raise RuntimeError("experiment: nothing to analyse (no model.zip, no best_law.json)")
         with _stage_errors("analyze", (ConfigError, OSError, ValueError)):
             acfg = analyze.load_config(
-                _resolve(cfg.analyze.config) or analyze.DEFAULT_CONFIG, cfg.analyze.overrides
+                _resolve(cfg.analyze.config or analyze.DEFAULT_CONFIG), cfg.analyze.overrides
             )
             result = analyze.run(
                 specs,
@@ -213,15 +225,29 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
     return adir / "analysis.json"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``flockenv experiment [CONFIG] [output=DIR] [--stages train,search,analyze] [--quiet]``."""
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``flockenv experiment``."""
     p = argparse.ArgumentParser(prog="flockenv experiment", description=__doc__.split("\n\n")[0])
-    p.add_argument("config", nargs="?", default=None, help=f"YAML (default {DEFAULT_CONFIG})")
+    p.add_argument("config", nargs="?", default=None, help=f"YAML (default {DEFAULT_CONFIG_NAME})")
     p.add_argument("overrides", nargs="*", help="top-level key=value (output=runs/x)")
+    p.add_argument("--out", help="output folder (overrides output=)")
     p.add_argument("--stages", default=",".join(STAGES), help="comma list of stages to run")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    args = p.parse_args(argv)
-    if args.config is not None and "=" in args.config:
+    add_deprecated_aliases(p)  # --output
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv experiment [CONFIG] [output=DIR] [--out DIR] [--stages ...] [--quiet]``.
+
+    Returns:
+        0 when the stages ran, 1 when one failed, 2 for a bad config, 130 when SIGINT or
+        SIGTERM stopped the training stage (after its checkpoint: rerun to resume).
+    """
+    from agents.train_ppo import EXIT_INTERRUPTED, TrainInterrupted
+
+    args = build_parser().parse_args(argv)
+    if args.config is not None and "=" in args.config and not Path(args.config).exists():
         args.overrides.insert(0, args.config)
         args.config = None
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
@@ -230,12 +256,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"flockenv experiment: unknown stage(s) {bad}; choose from {STAGES}", file=sys.stderr)
         return 2
     try:
-        cfg = load_config(args.config, args.overrides)
+        overrides = list(args.overrides) + ([f"output={args.out}"] if args.out else [])
+        cfg = load_config(args.config, overrides)
         check_writable_dir(cfg.output, "output (the experiment folder)")
         path = run(cfg, stages, quiet=args.quiet)
     except ConfigError as exc:
         print(f"flockenv experiment: configuration error: {exc}", file=sys.stderr)
         return 2
+    except TrainInterrupted as exc:
+        print(f"flockenv experiment: stage 'train' {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except RuntimeError as exc:  # a stage failed (the message names it): exit 1
         print(f"flockenv experiment: {exc}", file=sys.stderr)
         return 1

@@ -200,25 +200,56 @@ def run(
     )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``flockenv frontier CONFIG [options] [key=value ...]``; returns the exit status."""
+#: A frontier config as the docs name it (``flockenv frontier`` has no default).
+EXAMPLE_CONFIG = "configs/frontier/quick.yaml"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``flockenv frontier`` (``CONFIG`` is checked by :func:`main`).
+
+    ``CONFIG`` is optional to argparse only: ``parse_intermixed_args`` would otherwise
+    report the optional ``overrides`` as missing too; :func:`main` names ``CONFIG``.
+    """
+    from flockenv.config import add_deprecated_aliases
+
     parser = argparse.ArgumentParser(
         prog="flockenv frontier",
+        usage="%(prog)s CONFIG [key=value ...] [--out OUT] [--workers N] "
+        "[--backend {local,ray}] [--address ADDRESS] [--quiet]",
         description="Correlation vs control: do marginal laws drift less at equal correlation?",
     )
-    parser.add_argument("config", help="frontier YAML (configs/frontier/quick.yaml)")
+    parser.add_argument(
+        "config", nargs="?", metavar="CONFIG", help=f"frontier YAML (e.g. {EXAMPLE_CONFIG})"
+    )
     parser.add_argument("overrides", nargs="*", help="key=value overrides (dotted: seeds=[0])")
     parser.add_argument("--out", help="output folder (default: the config's out)")
     parser.add_argument("--workers", type=int, help="processes (default: the config's workers)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument("--address", help="Ray cluster address to join (ray backend)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or report")
+    add_deprecated_aliases(parser)  # --output
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv frontier CONFIG [options] [key=value ...]``; returns the exit status."""
+    from flockenv.config import resolve_config
+
+    parser = build_parser()
     args = parser.parse_intermixed_args(argv)
+    if args.config is not None and "=" in args.config and not Path(args.config).exists():
+        args.overrides.insert(0, args.config)
+        args.config = None
+    if args.config is None:
+        parser.error(
+            f"the following argument is required: CONFIG (a frontier YAML, e.g. "
+            f"flockenv frontier {EXAMPLE_CONFIG})"
+        )
     if args.workers is not None and args.workers < 1:
         print("flockenv frontier: configuration error: --workers must be >= 1", file=sys.stderr)
         return 2
     try:
-        cfg = load_config(args.config, args.overrides)
+        cfg = load_config(resolve_config(args.config), args.overrides)
         res = run(
             cfg,
             out=args.out,
@@ -241,9 +272,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = [
+    "EXAMPLE_CONFIG",
     "EXIT_INTERRUPTED",
     "FrontierRun",
     "FrontierStopped",
+    "build_parser",
     "check_outputs",
     "main",
     "run",

@@ -61,6 +61,17 @@ class LoadedPolicy:
         """Forces ``(N, 1)`` for observations ``(N, k)``."""
         return self.policy(obs)
 
+    def check_env(self, env: Any) -> None:
+        """The wrapped policy's ``check_env(env)``, if it has one (a baseline controller).
+
+        Raises:
+            ValueError: the controller acts for another ``v0`` than ``env``
+                (``baselines.check_controller``).
+        """
+        check = getattr(self.policy, "check_env", None)
+        if callable(check):
+            check(env)
+
 
 def parse_baseline(spec: str) -> dict[str, Any]:
     """``"baseline:linear:g=0.001"`` -> ``{"name": "linear", "g": 0.001}``.

@@ -118,12 +118,15 @@ from agents.search_config import (
 )
 from agents.search_eval import Evaluator, evaluate_candidates, law_policy
 from agents.search_report import HISTORY_FIELDS, OUTPUT_FILES, format_report
-from flockenv.config import ConfigError
+from flockenv.config import ConfigError, add_deprecated_aliases, resolve_config
 from flockenv.io import check_writable_dir
 
+#: The default config as the docs name it (:func:`~flockenv.config.resolve_config`).
+DEFAULT_CONFIG_NAME = "configs/search/default.yaml"
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``flockenv search-law [CONFIG] [key=value ...]``; returns the exit status."""
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``flockenv search-law``."""
     parser = argparse.ArgumentParser(
         prog="flockenv search-law",
         description="CMA-ES search of a parametric speed-control law (agents/search_law.py).",
@@ -131,8 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "config",
         nargs="?",
-        default=str(DEFAULT_CONFIG),
-        help="search YAML (default: configs/search/default.yaml)",
+        default=DEFAULT_CONFIG_NAME,
+        help=f"search YAML (default: {DEFAULT_CONFIG_NAME})",
     )
     parser.add_argument(
         "overrides", nargs="*", help="key=value overrides, dotted for sections (cma.popsize=8)"
@@ -143,17 +146,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--restart", action="store_true", help="discard an earlier run in the output folder"
     )
-    args = parser.parse_intermixed_args(argv)
+    add_deprecated_aliases(parser)  # --output, --no-resume
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv search-law [CONFIG] [key=value ...]``; returns the exit status."""
+    args = build_parser().parse_intermixed_args(argv)
     if args.config is not None and "=" in args.config and not Path(args.config).exists():
         args.overrides.insert(0, args.config)
-        args.config = str(DEFAULT_CONFIG)
+        args.config = DEFAULT_CONFIG_NAME
     try:
         overrides = list(args.overrides)
         if args.out:
             overrides.append(f"output={args.out}")
         if args.workers is not None:
             overrides.append(f"workers={args.workers}")
-        cfg = load_config(args.config, overrides)
+        cfg = load_config(resolve_config(args.config), overrides)
         check_writable_dir(cfg.output, "output (the search folder)")
         summary = run_search(cfg, progress=not args.quiet, restart=args.restart)
     except (ConfigError, OSError) as exc:
@@ -169,6 +178,7 @@ __all__ = [
     "BAD_OBJECTIVE",
     "CHECKPOINT_FORMAT",
     "DEFAULT_CONFIG",
+    "DEFAULT_CONFIG_NAME",
     "DEFAULT_ENV",
     "DEFAULT_REFERENCES",
     "HISTORY_FIELDS",

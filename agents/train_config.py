@@ -25,11 +25,16 @@ from flockenv.config import (
     apply_overrides,
     dataclass_from_dict,
     load_yaml_mapping,
+    resolve_config,
 )
 from flockenv.env.config import FlockEnvConfig, with_task
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_CONFIG = ROOT / "configs" / "train" / "default.yaml"
+#: The default config as the docs name it (:func:`~flockenv.config.resolve_config`: the
+#: file in the working directory, else the copy shipped with flockenv).
+DEFAULT_CONFIG_NAME = "configs/train/default.yaml"
+#: The checkout's copy (absent in a wheel install: load through ``resolve_config``).
+DEFAULT_CONFIG = ROOT / DEFAULT_CONFIG_NAME
 
 #: PPO defaults of this project (anything else of ``stable_baselines3.PPO`` may be set).
 PPO_DEFAULTS: dict[str, Any] = {
@@ -261,6 +266,72 @@ def validate_ppo(ppo: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: The checks of :class:`TrainConfig`'s scalar keys (:func:`check_value`): key, kind, condition.
+_SCALAR_SPECS: tuple[tuple[str, str, str], ...] = (
+    ("seed", "int", ">= 0"),
+    ("total_timesteps", "float", ">= 1"),
+    ("checkpoint_every", "float", ">= 1"),
+    ("action_scale", "float", "> 0"),
+    ("torch_threads", "int", ">= 1"),
+    ("numba_threads", "int", ">= 1"),
+)
+
+_SIZES_FORM = (
+    "must be a list of training flock sizes, each a cube side L (N = L^3) or a box "
+    "[L1, L2, L3], e.g. sizes=[3] or sizes=[4,6,8] or sizes=[3,[64,4,4]]"
+)
+
+
+def parse_sizes(value: Any) -> tuple:
+    """The ``sizes`` key as a tuple of cube sides (``int``) and boxes (3-tuples of ``int``).
+
+    Args:
+        value: the YAML value (a list; its items integers or lists of three integers).
+
+    Returns:
+        The sizes as a tuple (boxes as tuples).
+
+    Raises:
+        ConfigError: not a list (``sizes=3``: ``must be a list of training flock sizes
+            ... e.g. sizes=[3]``), or an item that is neither an integer nor a list of
+            three integers; the message names the item (``sizes[1]``).
+    """
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"sizes={value!r}: {_SIZES_FORM}")
+    out: list[Any] = []
+    for i, size in enumerate(value):
+        name = f"sizes[{i}]"
+        if isinstance(size, list | tuple):
+            if len(size) != 3:
+                raise ConfigError(
+                    f"{name}={list(size)!r}: a box is a list of three sides [L1, L2, L3]"
+                )
+            out.append(
+                tuple(check_value(f"{name}[{j}]", x, "int", "> 0") for j, x in enumerate(size))
+            )
+        else:
+            try:
+                out.append(check_value(name, size, "int", "> 0"))
+            except ConfigError:
+                raise ConfigError(
+                    f"{name}={size!r}: a flock size is a cube side L (an integer) or a box "
+                    "[L1, L2, L3]"
+                ) from None
+    return tuple(out)
+
+
+def _feature_names(key: str, value: Any) -> tuple | None:
+    """``actor_features`` / ``critic_features``: ``None`` or a tuple of feature names."""
+    if value is None:
+        return None
+    if not isinstance(value, list | tuple) or not all(isinstance(f, str) for f in value):
+        raise ConfigError(
+            f"{key}={value!r}: must be a list of feature names (e.g. {key}=[speed, "
+            "nbr_speed]) or null"
+        )
+    return tuple(value)
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Validated training config (see the module docstring for the keys)."""
@@ -288,12 +359,23 @@ class TrainConfig:
     exploration: str = "bird"
 
     def __post_init__(self) -> None:
-        if int(self.total_timesteps) < 1:
-            raise ConfigError(f"total_timesteps={self.total_timesteps}: must be >= 1")
-        if int(self.checkpoint_every) < 1:
-            raise ConfigError(f"checkpoint_every={self.checkpoint_every}: must be >= 1")
-        if not (math.isfinite(float(self.action_scale)) and float(self.action_scale) > 0):
-            raise ConfigError(f"action_scale={self.action_scale}: must be a finite number > 0")
+        # Typed scalars first: a list or a word where a number belongs names the key
+        # (``numba_threads=[1]: must be an integer >= 1``), never a TypeError.
+        for key, kind, cond in _SCALAR_SPECS:
+            object.__setattr__(self, key, check_value(key, getattr(self, key), kind, cond))
+        for key in ("output", "init_policy"):
+            value = getattr(self, key)
+            if key == "init_policy" and value is None:
+                continue
+            if not (isinstance(value, str) and value):
+                null = " or null" if key == "init_policy" else ""
+                raise ConfigError(
+                    f"{key}={value!r}: must be a path (a non-empty string){null}; quote a path "
+                    f"that YAML reads as a number: {key}='2024'"
+                )
+        object.__setattr__(self, "sizes", parse_sizes(self.sizes))
+        for key in ("actor_features", "critic_features"):
+            object.__setattr__(self, key, _feature_names(key, getattr(self, key)))
         if self.obs_norm not in OBS_NORM:
             raise ConfigError(
                 f"obs_norm={self.obs_norm!r}: must be one of {list(OBS_NORM)} ('snapshots': "
@@ -349,13 +431,10 @@ class TrainConfig:
         """Build from a mapping (YAML); unknown keys raise ConfigError."""
         data = dict(data)
         if "sizes" in data:
-            data["sizes"] = tuple(
-                tuple(int(x) for x in s) if isinstance(s, (list, tuple)) else int(s)
-                for s in data["sizes"]
-            )
+            data["sizes"] = parse_sizes(data["sizes"])
         for key in ("actor_features", "critic_features"):
-            if data.get(key) is not None:
-                data[key] = tuple(str(f) for f in data[key])
+            if key in data:
+                data[key] = _feature_names(key, data[key])
         for key in ("env", "ppo"):
             if key in data:
                 value = data[key] or {}
@@ -407,7 +486,17 @@ class TrainConfig:
 def load_config(
     path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
 ) -> TrainConfig:
-    """Read a training YAML plus ``key=value`` overrides (``ppo.n_steps=32``, ``env.T=0.02``)."""
-    data = load_yaml_mapping(path) if path is not None else load_yaml_mapping(DEFAULT_CONFIG)
+    """Read a training YAML plus ``key=value`` overrides (``ppo.n_steps=32``, ``env.T=0.02``).
+
+    Args:
+        path: the YAML (:func:`~flockenv.config.resolve_config`: a path as the docs write
+            it, ``configs/train/smoke.yaml``, also works outside a checkout); ``None``:
+            :data:`DEFAULT_CONFIG_NAME`.
+        overrides: ``key=value`` strings or a mapping (dotted keys, list indices).
+
+    Raises:
+        ConfigError: a bad key or value (naming it), or no such file.
+    """
+    data = load_yaml_mapping(resolve_config(DEFAULT_CONFIG_NAME if path is None else path))
     apply_overrides(data, overrides)
     return TrainConfig.from_dict(data)

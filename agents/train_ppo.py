@@ -70,12 +70,19 @@ Outputs in ``output/``:
     ``size_N/s_over_v0``, ``size_N/polarization``, ``size_N/xi_over_L``.
 
 **Resume.** Rerunning the same command continues from the newest checkpoint
-(``--no-resume`` starts over; a changed config raises, naming the differing key).
+(``--restart`` starts over; a changed config raises, naming the differing key).
 The flocks restart fresh episodes at the resume point, so a resumed run is not
 bitwise the uninterrupted one, but no finished work is lost: at most
 ``checkpoint_every`` agent-steps are redone. A run that has reached
 ``total_timesteps`` returns at once; a folder without a checkpoint (or a run stopped
 before its first one) starts over whatever its ``run.json`` says.
+
+**Interruption.** Ctrl-C or SIGTERM stops training at the next env step: the model as
+of its last PPO update is saved as a checkpoint (``checkpoints/ckpt_<timesteps>.zip``;
+the steps of the unfinished rollout are not counted) and ``run.json`` is updated; one
+line says ``interrupted at N agent-steps; checkpoint ... written; rerun the same
+command to resume`` and the exit status is 130 (:class:`TrainInterrupted`). A second
+Ctrl-C stops at once, without a checkpoint.
 
 **Validation.** The config (:mod:`agents.train_config`, re-exported here), every
 ``ppo:`` value included, is checked when it is loaded (:class:`TrainConfig`), before
@@ -113,9 +120,11 @@ stays one file and one function of the observation.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import shutil
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -124,6 +133,7 @@ from typing import Any
 
 from agents.train_config import (  # noqa: F401 - re-exported: the config lives there
     DEFAULT_CONFIG,
+    DEFAULT_CONFIG_NAME,
     POLICY_KWARGS_SPECS,
     PPO_DEFAULTS,
     PPO_RESERVED,
@@ -134,7 +144,7 @@ from agents.train_config import (  # noqa: F401 - re-exported: the config lives 
     load_config,
     validate_ppo,
 )
-from flockenv.config import ConfigError
+from flockenv.config import ConfigError, add_deprecated_aliases
 from flockenv.io import check_writable_dir, progress_enabled, write_atomic
 from flockenv.rollout import summarize_by
 
@@ -156,16 +166,81 @@ EPISODE_FIELDS = (
 )
 
 
+#: Exit status of a training run stopped by SIGINT or SIGTERM (as ``flockenv simulate``).
+EXIT_INTERRUPTED = 130
+
+
+class TrainInterrupted(RuntimeError):
+    """Training was stopped by SIGINT/SIGTERM after writing a checkpoint; rerun to resume.
+
+    Attributes:
+        timesteps: agent-steps the checkpoint holds.
+        checkpoint: the checkpoint written.
+    """
+
+    def __init__(self, timesteps: int, checkpoint: Path) -> None:
+        self.timesteps = int(timesteps)
+        self.checkpoint = Path(checkpoint)
+        super().__init__(
+            f"interrupted at {self.timesteps} agent-steps; checkpoint {self.checkpoint} "
+            "written; rerun the same command to resume"
+        )
+
+
+class StopFlag:
+    """SIGINT/SIGTERM -> a flag that the training callback checks at every env step.
+
+    Used as a context manager around the learn loop (the handlers are restored on exit;
+    outside the main thread, where signals cannot be caught, it only holds the flag). The
+    first signal sets :attr:`hit`; a second one raises ``KeyboardInterrupt`` (stop now,
+    no checkpoint).
+    """
+
+    def __init__(self) -> None:
+        self.hit = False
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> StopFlag:
+        try:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        except ValueError:  # not in the main thread: keep the default handlers
+            self._old.clear()
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.hit:
+            raise KeyboardInterrupt
+        self.hit = True
+        print(
+            f"flockenv train: {signal.Signals(signum).name}: stopping at the next env step to "
+            "write a checkpoint (again to stop at once, without one)",
+            file=sys.stderr,
+        )
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+
 # ------------------------------------------------------------------- callbacks
-def _make_callback(vec: Any, out: Path, total: int, progress: bool):
+def _make_callback(vec: Any, out: Path, total: int, progress: bool, stop: StopFlag | None = None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class FlockLogger(BaseCallback):
-        """Per-size episode physics to tensorboard and episodes.csv; checkpoints; progress."""
+        """Per-size episode physics to tensorboard and episodes.csv; progress; the stop flag.
+
+        When ``stop`` is hit, :meth:`_on_step` ends ``learn()`` (SB3 stops when a callback
+        returns ``False``) and sets the model's step count back to the start of the
+        unfinished rollout, which is discarded: the count is then what the policy was
+        trained on, and the checkpoint the trainer writes next resumes from there.
+        """
 
         def __init__(self) -> None:
             super().__init__()
             self.bar = None
+            self.rollout_start = 0
 
         def _on_training_start(self) -> None:
             if progress_enabled(progress):
@@ -194,8 +269,12 @@ def _make_callback(vec: Any, out: Path, total: int, progress: bool):
 
         def _on_rollout_start(self) -> None:
             self._flush_update()
+            self.rollout_start = self.model.num_timesteps
 
         def _on_step(self) -> bool:
+            if stop is not None and stop.hit:
+                self.model.num_timesteps = self.rollout_start
+                return False
             if self.bar is not None:
                 self.bar.update(self.model.num_timesteps - self.bar.n)
             return True
@@ -336,7 +415,9 @@ def load_policy_weights(model: Any, source: str | Path) -> None:
     dst.load_state_dict({k: ours[k] if k in fresh else v for k, v in theirs.items()})
 
 
-def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
+def train(
+    cfg: TrainConfig, progress: bool = True, resume: bool = True, handle_signals: bool = True
+) -> Path:
     """Train (or resume) and return the path of ``model.zip`` (``flockenv train`` minus the CLI).
 
     Args:
@@ -344,9 +425,14 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
         progress: a progress bar on stderr.
         resume: continue from the newest checkpoint (``False``: start over, deleting the
             old checkpoints, ``episodes.csv`` and ``model.zip``).
+        handle_signals: during training, SIGINT/SIGTERM stop at the next env step and
+            write a checkpoint (:class:`StopFlag`; only in the main thread), then raise
+            :class:`TrainInterrupted`. ``False``: the default handlers
+            (``KeyboardInterrupt``, no checkpoint).
 
     Raises:
         ConfigError: ``cfg.output`` holds a run with a different config.
+        TrainInterrupted: SIGINT/SIGTERM arrived; a checkpoint was written first.
     """
     import torch
     from stable_baselines3 import PPO
@@ -376,14 +462,14 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
         if diff:
             raise ConfigError(
                 f"{out}: holds a run with a different config (keys {diff}); use another "
-                "output, or --no-resume to start over"
+                "output, or --restart to start over"
             )
         if old.get("timesteps_done", 0) >= total and finished:
             return out / "model.zip"
         if ckpts:
             wall0 = float(old.get("wall_time", 0.0))
     if not ckpts:
-        # Nothing to continue from (a new folder, --no-resume, or a run stopped before
+        # Nothing to continue from (a new folder, --restart, or a run stopped before
         # its first checkpoint): start over, so no stale output (or a stale run.json
         # whose config differs) survives.
         _clear_run(out)
@@ -449,23 +535,28 @@ def train(cfg: TrainConfig, progress: bool = True, resume: bool = True) -> Path:
         write_atomic(run_json, json.dumps(meta, indent=2) + "\n")
 
     write_meta(model.num_timesteps)
-    callback = _make_callback(vec, out, total, progress)
+    stop = StopFlag() if handle_signals else None
+    callback = _make_callback(vec, out, total, progress, stop)
     every = int(cfg.checkpoint_every)
     (out / "checkpoints").mkdir(exist_ok=True)
     try:
-        while model.num_timesteps < total:
-            # Learn in chunks that end on a checkpoint; PPO rounds each chunk up to
-            # whole rollouts (n_steps * num_envs agent-steps).
-            target = min(total, (model.num_timesteps // every + 1) * every)
-            model.learn(
-                total_timesteps=target - model.num_timesteps,
-                callback=callback,
-                reset_num_timesteps=False,
-                tb_log_name="ppo",
-            )
-            ckpt = out / "checkpoints" / f"ckpt_{model.num_timesteps}.zip"
-            model.save(ckpt)
-            write_meta(model.num_timesteps)
+        with stop if stop is not None else contextlib.nullcontext():
+            while model.num_timesteps < total:
+                # Learn in chunks that end on a checkpoint; PPO rounds each chunk up to
+                # whole rollouts (n_steps * num_envs agent-steps).
+                target = min(total, (model.num_timesteps // every + 1) * every)
+                model.learn(
+                    total_timesteps=target - model.num_timesteps,
+                    callback=callback,
+                    reset_num_timesteps=False,
+                    tb_log_name="ppo",
+                )
+                # The periodic checkpoint, or (stopped by a signal) the one to resume from.
+                ckpt = out / "checkpoints" / f"ckpt_{model.num_timesteps}.zip"
+                model.save(ckpt)
+                write_meta(model.num_timesteps)
+                if stop is not None and stop.hit and model.num_timesteps < total:
+                    raise TrainInterrupted(model.num_timesteps, ckpt)
     finally:
         model.logger.dump(model.num_timesteps)  # anything still pending (normally nothing)
         model.logger.close()
@@ -484,26 +575,42 @@ def report(model_path: Path) -> str:
     )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``flockenv train [CONFIG] [key=value ...] [--out DIR] [--no-resume] [--quiet]``."""
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``flockenv train`` (deprecated spellings: :mod:`flockenv.config`)."""
     p = argparse.ArgumentParser(prog="flockenv train", description=__doc__.split("\n\n")[0])
-    p.add_argument("config", nargs="?", default=None, help=f"YAML (default {DEFAULT_CONFIG})")
+    p.add_argument("config", nargs="?", default=None, help=f"YAML (default {DEFAULT_CONFIG_NAME})")
     p.add_argument("overrides", nargs="*", help="key=value (ppo.n_steps=32, env.T=0.02)")
     p.add_argument("--out", help="output directory (overrides output=)")
-    p.add_argument("--no-resume", action="store_true", help="start over, discarding checkpoints")
+    p.add_argument(
+        "--restart", action="store_true", help="start over, discarding checkpoints and outputs"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = p.parse_args(argv)
-    if args.config is not None and "=" in args.config:
+    add_deprecated_aliases(p)  # --output, --no-resume
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``flockenv train [CONFIG] [key=value ...] [--out DIR] [--restart] [--quiet]``.
+
+    Returns:
+        0 when the run is finished, 2 for a bad config (one line naming the key), 130 when
+        SIGINT/SIGTERM stopped it (after writing a checkpoint: rerun to resume).
+    """
+    args = build_parser().parse_args(argv)
+    if args.config is not None and "=" in args.config and not Path(args.config).exists():
         args.overrides.insert(0, args.config)
         args.config = None
     try:
         overrides = list(args.overrides) + ([f"output={args.out}"] if args.out else [])
         cfg = load_config(args.config, overrides)
         check_writable_dir(cfg.output, "output (the training run folder)")
-        path = train(cfg, progress=not args.quiet, resume=not args.no_resume)
+        path = train(cfg, progress=not args.quiet, resume=not args.restart)
     except ConfigError as exc:
         print(f"flockenv train: configuration error: {exc}", file=sys.stderr)
         return 2
+    except TrainInterrupted as exc:
+        print(f"flockenv train: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(report(path))
     return 0
 

@@ -1,6 +1,9 @@
 """Baseline speed controllers (the paper's laws as env policies) and their evaluation.
 
 ``from baselines import LinearController, MarginalController, QuarticController, ZeroController``;
+build them for the env they drive: ``make_controller({"name": "linear", "g": 0.1}, env=env)``
+or ``LinearController.for_env(env, g=0.1)`` (the default ``v0 = 1`` is ``flock_v0``'s;
+``flock_v1`` has ``v0 = 0.1``), and ``check_controller(controller, env)`` refuses a mismatch.
 ``python -m baselines.evaluate configs/eval/baselines.yaml`` ranks them.
 The package is importable from the repository root (``pythonpath = ["."]`` for
 pytest, and it is packaged by ``pyproject.toml``).
@@ -12,7 +15,10 @@ from baselines.controllers import (
     MarginalController,
     Policy,
     QuarticController,
+    SpeedController,
     ZeroController,
+    check_controller,
+    env_v0,
     make_controller,
 )
 
@@ -22,7 +28,10 @@ __all__ = [
     "MarginalController",
     "Policy",
     "QuarticController",
+    "SpeedController",
     "ZeroController",
+    "check_controller",
+    "env_v0",
     "make_controller",
 ]
 

@@ -3,10 +3,16 @@
 * :class:`EpisodeSpec` -- episode length per flock size;
 * :class:`ThermalizeSpec` -- warm-start length per controller (capped by a budget);
 * :class:`SizeSpec` -- one flock size (a cube side or a box, optionally its own seeds);
-* :class:`EvalConfig` -- controllers x sizes x seeds on one env configuration, and the
-  env config of each run (:meth:`EvalConfig.env_config`);
+* :class:`EvalConfig` -- controllers (and policies) x sizes x seeds on one env
+  configuration, and the env config of each run (:meth:`EvalConfig.env_config`,
+  :meth:`EvalConfig.policy_env_config`);
 * :func:`load_config` -- an evaluation YAML (``configs/eval/*.yaml``) plus ``key=value``
-  overrides.
+  overrides (and ``--policy`` specs).
+
+A task with a protocol (:data:`flockenv.env.config.TASK_PROTOCOLS`: ``flock_v2``) supplies
+the ``episode`` and ``thermalize`` sections a config leaves out (a section that is given
+overrides the task's field by field), so an evaluation of ``flock_v2`` and the env's own
+``max_cycles`` share one source.
 
 Running the jobs lives in :mod:`baselines.eval_run`, the reports in
 :mod:`baselines.eval_report`, the command line in :mod:`baselines.evaluate`.
@@ -14,12 +20,14 @@ Running the jobs lives in :mod:`baselines.eval_run`, the reports in
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines.controllers import builtin_law, make_controller
+from baselines.controllers import builtin_law, controller_label, make_controller
+from baselines.policy_spec import PolicySpec, parse_policy
 from flockenv.config import (
     BoxSize,
     ConfigError,
@@ -28,7 +36,7 @@ from flockenv.config import (
     load_yaml_mapping,
 )
 from flockenv.env.batch import BATCH_MAX_N
-from flockenv.env.config import FlockEnvConfig, with_task
+from flockenv.env.config import FlockEnvConfig, episode_steps, task_protocol, with_task
 
 #: The default evaluation (``flockenv evaluate`` without a config).
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "baselines.yaml"
@@ -36,7 +44,10 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "bas
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """Episode length per size: ``clip(particle_steps / N, min_steps, max_steps)`` env steps."""
+    """Episode length per size: ``clip(particle_steps / N, min_steps, max_steps)`` env steps.
+
+    The rule :func:`flockenv.env.config.episode_steps` (``flock_v2``'s ``max_cycles`` too).
+    """
 
     min_steps: int = 3_000
     max_steps: int = 50_000
@@ -44,17 +55,47 @@ class EpisodeSpec:
 
     def steps(self, n: int) -> int:
         """Env steps of an episode for ``n`` birds."""
-        return int(min(self.max_steps, max(self.min_steps, round(self.particle_steps / n))))
+        return episode_steps(n, self.min_steps, self.max_steps, self.particle_steps)
 
 
 @dataclass(frozen=True)
 class ThermalizeSpec:
-    """Warm-start length (time units) per controller, capped by a particle-step budget."""
+    """Warm-start length (time units) per controller, capped by a particle-step budget.
+
+    Attributes:
+        min_time: every built-in law's shortest warm start (never cut by the cap).
+        marginal_time: the marginal law's warm start.
+        relax_factor: linear/quartic laws thermalise for ``max(min_time,
+            relax_factor / (2 g))`` (the uniform speed mode relaxes at rate ``2 g``).
+        max_particle_steps: cap of a warm start, ``N x`` physics steps (capped runs are
+            flagged).
+        policy_time: burn-in of a policy that is not a built-in law, under itself, after
+            the reference controller's warm start (time units; ``None``: the longest
+            built-in warm start without ``g``, ``max(min_time, marginal_time)``), capped
+            like a warm start.
+    """
 
     min_time: float = 30.0
     marginal_time: float = 60.0
     relax_factor: float = 3.0
     max_particle_steps: float = 1.0e7
+    policy_time: float | None = None
+
+    def __post_init__(self) -> None:
+        t = self.policy_time
+        if t is not None and (
+            isinstance(t, bool) or not isinstance(t, int | float) or not t >= 0 or t == math.inf
+        ):
+            raise ConfigError(
+                f"thermalize.policy_time={t!r}: must be a time >= 0 (or null: the longest "
+                "built-in warm start)"
+            )
+
+    def policy_target(self) -> float:
+        """Wanted burn-in of a policy (time units; :attr:`policy_time`)."""
+        if self.policy_time is not None:
+            return float(self.policy_time)
+        return max(float(self.min_time), float(self.marginal_time))
 
     def target(self, spec: Mapping[str, Any]) -> float:
         """Wanted thermalisation time of a controller (time units)."""
@@ -125,8 +166,9 @@ class EvalConfig:
     """An evaluation: controllers x sizes x seeds on one env configuration.
 
     Attributes:
-        task: the env's named defaults (``"flock_v0"`` or ``"flock_v1"``,
-            :data:`flockenv.env.config.TASKS`) under ``env``.
+        task: the env's named defaults (``"flock_v0"``, ``"flock_v1"`` or ``"flock_v2"``,
+            :data:`flockenv.env.config.TASKS`) under ``env``; a task with a protocol
+            (``flock_v2``) also gives the ``episode`` and ``thermalize`` defaults.
         env: :class:`~flockenv.env.config.FlockEnvConfig` overrides shared by all runs
             (``L``, ``max_cycles`` and the warm-start fields are set per run).
         controllers: specs ``{"name": "linear", "g": 0.01}`` etc.
@@ -148,7 +190,14 @@ class EvalConfig:
             bound the other batched paths use).
         output: output folder (``--out`` on the command line overrides it).
         cache_dir: snapshot cache (default: the env's default cache).
-        reference: label of the controller checked against every linear one.
+        reference: label of the controller checked against every linear one; the
+            leaderboard's differences are against it, and policies start from its warm
+            start.
+        policies: policies that are not built-in laws (:mod:`baselines.policy_spec`: PPO
+            run folders, law files, ``module:callable``, Python callables), run on the
+            same sizes and seeds: each starts from the reference controller's warm-start
+            snapshot, burns in under itself (``thermalize.policy_time``, recorded), then
+            runs the measured episode of the same length in time.
     """
 
     task: str = "flock_v0"
@@ -165,6 +214,7 @@ class EvalConfig:
     output: str = "runs/eval/baselines"
     cache_dir: str | None = None
     reference: str = "marginal"
+    policies: tuple = ()
 
     def __post_init__(self) -> None:
         if not self.controllers:
@@ -174,6 +224,23 @@ class EvalConfig:
                 make_controller(spec)
             except ValueError as exc:
                 raise ConfigError(f"controllers: {exc}") from exc
+        if isinstance(self.policies, str | Mapping) or callable(self.policies):
+            raise ConfigError(f"policies={self.policies!r}: must be a list of policy specs")
+        object.__setattr__(
+            self,
+            "policies",
+            tuple(parse_policy(p, f"policies[{i}]") for i, p in enumerate(self.policies)),
+        )
+        labels = [controller_label(c) for c in self.controllers]
+        labels += [p.label for p in self.policies]
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        if dup:
+            raise ConfigError(
+                f"controllers/policies: labels {dup} appear twice; give each policy its own "
+                "label ({policy: SPEC, label: NAME})"
+            )
+        if self.policies:
+            self.reference_spec()  # raises ConfigError early
         if not self.sizes:
             raise ConfigError("sizes: at least one size is needed")
         object.__setattr__(
@@ -198,18 +265,36 @@ class EvalConfig:
             raise ConfigError(f"batch_max_n={n_max!r}: must be an integer >= 1 (birds)")
         for size in self.sizes:
             self.env_config(size, self.controllers[0], 0, 1)  # raises ConfigError early
+        for i, pol in enumerate(self.policies):
+            try:
+                self.policy_env_config(self.sizes[0], 0, 1).replace(**pol.env)
+            except ConfigError as exc:
+                raise ConfigError(f"policies[{i}] ({pol.label}): env: {exc}") from None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EvalConfig:
         """Build from a mapping; unknown keys (also nested) raise :class:`ConfigError`."""
         data = dict(data)
-        if "episode" in data:
-            data["episode"] = dataclass_from_dict(EpisodeSpec, dict(data["episode"] or {}))
-        if "thermalize" in data:
-            data["thermalize"] = dataclass_from_dict(ThermalizeSpec, dict(data["thermalize"] or {}))
+        task = data.get("task", cls.task)
+        proto = task_protocol(task) if isinstance(task, str) else {}
+        for key, section in (("episode", EpisodeSpec), ("thermalize", ThermalizeSpec)):
+            given = data.get(key)
+            if isinstance(given, section):
+                continue
+            if key in data or key in proto:
+                # The task's protocol, field by field under what the config gives.
+                merged = {**proto.get(key, {}), **dict(given or {})}
+                data[key] = dataclass_from_dict(section, merged)
         for key in ("controllers", "sizes", "seeds"):
             if key in data:
                 data[key] = tuple(data[key])
+        if "policies" in data:
+            pols = data["policies"]
+            if pols is None:
+                pols = ()
+            if isinstance(pols, str | Mapping) or callable(pols):
+                raise ConfigError(f"policies={pols!r}: must be a list of policy specs")
+            data["policies"] = tuple(pols)
         data["controllers"] = tuple(dict(c) for c in data.get("controllers", ()))
         if "env" in data:
             data["env"] = dict(data["env"] or {})
@@ -241,16 +326,62 @@ class EvalConfig:
             **builtin_law(spec),
         )
 
+    def reference_spec(self) -> Mapping[str, Any]:
+        """The reference controller's spec (its label, else the first of its name).
+
+        Raises:
+            ConfigError: no controller is the reference (policies need its warm start).
+        """
+        for key in (controller_label, lambda c: c["name"]):
+            for spec in self.controllers:
+                if key(spec) == self.reference:
+                    return spec
+        labels = [controller_label(c) for c in self.controllers]
+        raise ConfigError(
+            f"reference={self.reference!r}: not one of the controllers {labels}; policies start "
+            "from the reference controller's warm start, so name one of them"
+        )
+
+    def policy_env_config(self, size: SizeSpec | int, seed: int, steps: int) -> FlockEnvConfig:
+        """The env of a policy's run before its own arguments: the reference's warm start.
+
+        Every policy starts from the snapshot the reference controller's run of this size
+        and seed starts from (the same law, time and seed: one cached thermalisation).
+        """
+        return self.env_config(size, self.reference_spec(), seed, steps)
+
+    def policy_burn_in(self, size: SizeSpec | int, policy: PolicySpec, dt: float) -> int:
+        """Physics steps of a policy's burn-in at ``size``.
+
+        ``round(target / dt)`` with ``target`` the policy's ``burn_in_time`` or
+        :meth:`ThermalizeSpec.policy_target`, capped like a warm start at
+        ``max(min_time / dt, max_particle_steps / N)``.
+        """
+        if not isinstance(size, SizeSpec):
+            size = SizeSpec.parse(size)
+        target = policy.burn_in_time
+        if target is None:
+            target = self.thermalize.policy_target()
+        floor = int(round(self.thermalize.min_time / dt))
+        cap_steps = max(floor, int(self.thermalize.max_particle_steps // size.N))
+        return min(int(round(target / dt)), cap_steps)
+
 
 def load_config(
-    path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
+    path: str | Path | None = None,
+    overrides: Sequence[str] | Mapping[str, Any] = (),
+    policies: Sequence[Any] = (),
 ) -> EvalConfig:
     """Read an evaluation YAML plus ``key=value`` overrides (dotted keys reach sections).
 
     Example overrides: ``workers=1``, ``seeds=[0]``, ``episode.min_steps=2000``, ``env.T=0.02``.
+    ``policies`` (``--policy`` on the command line) are appended to the config's
+    ``policies:`` list.
     """
     data = load_yaml_mapping(path) if path is not None else {}
     apply_overrides(data, overrides)
+    if policies:
+        data["policies"] = [*(data.get("policies") or ()), *policies]
     return EvalConfig.from_dict(data)
 
 

@@ -10,11 +10,14 @@ From the run records of :func:`baselines.eval_run.run_all`:
   one, with the seed noise of the difference both unpaired and paired by seed (every
   controller runs the same seeds, i.e. the same noise streams); :func:`weight_window` --
   the ``w_drift`` range over which it wins;
+* :func:`leaderboard` -- every controller and policy: reward with its seed noise, per
+  size, and the difference against the reference on the same seeds, paired by seed;
 * :func:`markdown_report`, :func:`plot` and :func:`write_reports`, which writes to the
   config's ``output`` folder:
 
-  - ``baselines.md``: the size-averaged ranking, the check "marginal beats linear at
-    every g" (no verdict without a seed-noise estimate), the per-size tables and the
+  - ``baselines.md``: the size-averaged ranking, the leaderboard, the check "marginal
+    beats linear at every g" (no verdict without a seed-noise estimate), the per-size
+    tables and the
     controller x N table (mean reward and its components, ``s/v0``, ``Phi``, ``xi/L``)
     with equilibration flags;
   - ``baselines.csv``: the controller x N table (means and seed standard deviations);
@@ -100,6 +103,10 @@ def aggregate(
             np.mean([r["xi_second_half"] - r["xi_first_half"] for r in rs])
         )
         row["nn_mean_end"] = float(np.mean([r["nn_mean_end"] for r in rs]))
+        if "burn_in_time" in rs[0]:  # a policy's runs (baselines.eval_run.run_policy)
+            row["kind"] = rs[0]["kind"]
+            row["burn_in_time"] = float(np.mean([r["burn_in_time"] for r in rs]))
+            row["burn_in_capped"] = any(r["burn_in_capped"] for r in rs)
         rows.append(row)
     labels = list(label_order) if label_order is not None else []
     labels += [r["label"] for r in records]
@@ -210,6 +217,59 @@ def reference_checks(
     return checks
 
 
+def leaderboard(
+    records: Sequence[Mapping[str, Any]],
+    rows: Sequence[Mapping[str, Any]],
+    summary: Sequence[Mapping[str, Any]],
+    reference: str,
+) -> list[dict[str, Any]]:
+    """Every controller and policy, best first, against the reference on the same seeds.
+
+    Each entry: ``rank, label, kind`` (``"built-in"`` or the policy's kind),
+    ``is_reference``, ``reward``
+    and ``reward_se`` (:func:`summarize`), ``sizes`` (per size label: ``(reward, se)``
+    with ``se = sd / sqrt(seeds)``, NaN for one seed), ``diff`` (``reward`` minus the
+    reference's), ``se_paired`` and ``pairs`` (the seed noise of ``diff`` paired by seed,
+    :func:`_paired_se`: ``sqrt(sum_z Var(d_z) / n_z) / n_sizes`` with ``d`` the per-seed
+    differences; NaN without matched seeds), ``burn_in_time`` (a policy's mean burn-in,
+    time units; NaN for a built-in law, which thermalises under its engine twin).
+    """
+    ref = _find(summary, reference)
+    out = []
+    for s in sorted(summary, key=lambda x: -x["reward"]):
+        cells = [r for r in rows if r["label"] == s["label"]]
+        item: dict[str, Any] = {
+            "label": s["label"],
+            "kind": cells[0].get("kind", "built-in") if cells else "built-in",
+            "reward": s["reward"],
+            "reward_se": s["reward_se"],
+            "sizes": {
+                r["size"]: (
+                    r["reward"],
+                    r["reward_sd"] / math.sqrt(r["seeds"]) if r["seeds"] > 1 else math.nan,
+                )
+                for r in cells
+            },
+            "diff": math.nan,
+            "se_paired": math.nan,
+            "pairs": 0,
+            "burn_in_time": (
+                float(np.mean([r["burn_in_time"] for r in cells]))
+                if cells and "burn_in_time" in cells[0]
+                else math.nan
+            ),
+        }
+        item["is_reference"] = ref is not None and s["label"] == ref["label"]
+        if ref is not None:
+            item["diff"] = s["reward"] - ref["reward"]
+            if not item["is_reference"]:
+                item["se_paired"], item["pairs"] = _paired_se(records, ref["label"], s["label"])
+        out.append(item)
+    for k, item in enumerate(out, 1):
+        item["rank"] = k
+    return out
+
+
 def weight_window(
     summary: Sequence[Mapping[str, Any]], reference: str, w_corr: float
 ) -> tuple[float, float]:
@@ -268,7 +328,65 @@ def _header(cfg: EvalConfig, env: FlockEnvConfig, wall: float) -> list[str]:
         f"linear/quartic, {cfg.thermalize.marginal_time:g} for marginal, capped at "
         f"{cfg.thermalize.max_particle_steps:.3g} particle-steps). Wall time {wall / 60:.1f} min, "
         f"{cfg.workers} worker(s).",
+    ] + _policy_header(cfg)
+
+
+def _policy_header(cfg: EvalConfig) -> list[str]:
+    if not cfg.policies:
+        return []
+    burns = sorted(
+        {p.burn_in_time if p.burn_in_time is not None else cfg.thermalize.policy_target()
+         for p in cfg.policies}
+    )  # fmt: skip
+    return [
+        "Policies ("
+        + ", ".join(f"{p.label}: {p.kind}" for p in cfg.policies)
+        + f") start from the warm start of the reference ({cfg.reference}), then burn in "
+        f"under themselves for {', '.join(f'{b:g}' for b in burns)} time units (capped at "
+        f"{cfg.thermalize.max_particle_steps:.3g} particle-steps, never below "
+        f"{cfg.thermalize.min_time:g}) before the measured episode.",
     ]
+
+
+def _pm(x: float, se: float, digits: int = 4) -> str:
+    return _fmt(x, digits) + (f" ± {_fmt(se, digits)}" if math.isfinite(se) else "")
+
+
+def leaderboard_markdown(
+    board: Sequence[Mapping[str, Any]], sizes: Sequence[str], reference: str
+) -> list[str]:
+    """The leaderboard (:func:`leaderboard`) as markdown lines."""
+    ref = next((b["label"] for b in board if b.get("is_reference")), reference)
+    lines = [
+        "",
+        "## Leaderboard",
+        "",
+        "Reward: mean over sizes of the mean over seeds ± its seed noise; per size ± the "
+        f"standard error over seeds; `- {ref}`: the difference from the reference on the "
+        "same seeds ± its seed noise paired by seed. Built-in laws start after a warm start "
+        "under their engine twin; policies from the reference's warm start, then a burn-in "
+        "under themselves (`burn-in`, time units).",
+        "",
+        "| rank | controller | kind | reward | " + " | ".join(sizes) + f" | - {ref} | burn-in |",
+        "|---:|---|---|---:|" + "---:|" * len(sizes) + "---:|---:|",
+    ]
+    for b in board:
+        cells = [_pm(*b["sizes"][z]) if z in b["sizes"] else "" for z in sizes]
+        if b.get("is_reference"):
+            diff = "(reference)"
+        elif math.isfinite(b["diff"]):
+            diff = f"{b['diff']:+.4f}" + (
+                f" ± {b['se_paired']:.4f}" if math.isfinite(b["se_paired"]) else ""
+            )
+        else:
+            diff = "n/a"
+        burn = f"{b['burn_in_time']:g}" if math.isfinite(b["burn_in_time"]) else ""
+        lines.append(
+            f"| {b['rank']} | {b['label']} | {b['kind']} | {_pm(b['reward'], b['reward_se'])} | "
+            + " | ".join(cells)
+            + f" | {diff} | {burn} |"
+        )
+    return lines
 
 
 def _ranking(summary: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -397,10 +515,13 @@ def markdown_report(
     summary: Sequence[Mapping[str, Any]],
     checks: Sequence[Mapping[str, Any]],
     wall: float,
+    board: Sequence[Mapping[str, Any]] | None = None,
 ) -> str:
-    """The markdown report (ranking, check, per-size tables, controller x N table, flags)."""
+    """The markdown report (ranking, leaderboard, check, per-size tables, flags)."""
     env = FlockEnvConfig.from_dict(with_task(cfg.task, {**cfg.env, **cfg.sizes[0].env_kwargs()}))
     lines = _header(cfg, env, wall) + _ranking(summary)
+    if board is not None:
+        lines += leaderboard_markdown(board, [z.label for z in cfg.sizes], cfg.reference)
     if checks:
         lines += _conclusion(summary, checks, cfg.reference, env)
     lines += _by_size(rows, summary) + _controller_by_n(rows)
@@ -456,8 +577,11 @@ def plot(
 
 # ---------------------------------------------------------------------------- files
 def _csv_text(rows: Sequence[Mapping[str, Any]]) -> str:
+    # Columns: the first row's, then any a later row adds (a policy's burn-in); a row
+    # without a column leaves it empty.
+    names = list(dict.fromkeys(k for r in rows for k in r))
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w = csv.DictWriter(buf, fieldnames=names, restval="")
     w.writeheader()
     w.writerows(rows)
     return buf.getvalue()
@@ -473,10 +597,11 @@ def write_reports(
     """
     out = Path(cfg.output)
     out.mkdir(parents=True, exist_ok=True)
-    labels = [controller_label(s) for s in cfg.controllers]
+    labels = [controller_label(s) for s in cfg.controllers] + [p.label for p in cfg.policies]
     rows = aggregate(records, [z.label for z in cfg.sizes], labels)
     summary = summarize(rows, labels)
     checks = reference_checks(summary, cfg.reference, records)
+    board = leaderboard(records, rows, summary, cfg.reference)
     paths = {
         "csv": out / "baselines.csv",
         "runs": out / "runs.csv",
@@ -486,7 +611,7 @@ def write_reports(
     write_atomic(paths["csv"], _csv_text(rows))
     runs = sorted(records, key=lambda r: (labels.index(r["label"]), r["N"], r["size"], r["seed"]))
     write_atomic(paths["runs"], _csv_text(runs))
-    write_atomic(paths["md"], markdown_report(cfg, rows, summary, checks, wall))
+    write_atomic(paths["md"], markdown_report(cfg, rows, summary, checks, wall, board))
     plot(rows, labels, paths["png"], cfg.task)
     return paths
 
@@ -495,6 +620,8 @@ __all__ = [
     "SUMMARY_KEYS",
     "TABLE_KEYS",
     "aggregate",
+    "leaderboard",
+    "leaderboard_markdown",
     "markdown_report",
     "plot",
     "reference_checks",

@@ -1,9 +1,13 @@
 r"""How an evaluation runs: its jobs, one run, and all runs in parallel.
 
-* :func:`make_jobs` -- one picklable job per (controller, size, seed) of an
+* :func:`make_jobs` -- one picklable job per (controller or policy, size, seed) of an
   :class:`~baselines.eval_config.EvalConfig`, longest first;
 * :func:`run_one` -- one job: warm start, then one episode through the project's episode
   loop (:func:`flockenv.rollout.run_episode` with :class:`~flockenv.rollout.HalfMeans`);
+* :func:`run_policy` -- one job of a policy that is not a built-in law: the reference's
+  warm start, a burn-in under the policy, then the measured episode;
+* :func:`probe_policies` -- every policy called once on a small flock (a bad output fails
+  before the evaluation runs);
 * :func:`run_batch` -- several jobs of one size: their warm starts, then their episodes
   in lock step (:func:`flockenv.rollout.run_episodes_batched`), records bitwise those of
   :func:`run_one` except the wall times;
@@ -23,7 +27,7 @@ Protocol of one run (controller, ``L``, seed):
    it is still rising from ``v0``, so their drift penalty is *under*estimated -- the
    flag marks results that favour linear control, not marginal). The state is
    cached on disk (:mod:`flockenv.env.snapshots`).
-2. **Episode.** The controller drives the env (``step_array``, ``substeps = 1``, the
+2. **Episode.** The controller drives the env (``step_array``; with ``substeps = 1`` the
    same dynamics as the built-in law) for ``clip(particle_steps / N, min_steps,
    max_steps)`` steps; per-step rewards, ``s/v0`` and ``Phi`` are averaged over the
    episode, ``xi/L`` over its refreshes (every ``corr_every`` steps). First- and
@@ -35,6 +39,26 @@ Protocol of one run (controller, ``L``, seed):
 The reward of each run is the episode mean of the env's per-step reward (the
 default ``w_corr``/``w_drift`` of :class:`~flockenv.env.config.FlockEnvConfig`
 unless the config's ``env:`` section overrides them).
+
+Protocol of a policy's run (``policies:`` / ``--policy``; :mod:`baselines.policy_spec`).
+No controller is scored from another's stationary state, so a policy that is not a
+built-in law (it has no engine twin to thermalise under) gets its own:
+
+1. **Start.** The warm-start snapshot of the reference controller's run of the same size
+   and seed (the task's warm start: for ``flock_v2`` the marginal law ``lam = 0.01``
+   for 200 time units, the env's own default), with a fresh noise stream from the seed.
+2. **Burn-in.** ``thermalize.policy_time`` time units (default the longest built-in warm
+   start without ``g``, ``max(min_time, marginal_time)``; capped as a warm start) under
+   the policy itself, through the env (``step_array``), discarded; recorded as
+   ``burn_in_time``, ``burn_in_steps``, ``burn_in_capped``, ``burn_in_terminated``.
+3. **Episode.** Continued from the burned-in state (``reset(options={"state": ...})``,
+   the noise stream goes on), measured as a built-in's episode, of the same length in
+   time. A policy with its own env arguments (a PPO run's ``features``, ``substeps``,
+   ``a_max``) runs in the evaluation's env with those on top; a ``substeps`` other than
+   the evaluation's rescales the episode, the burn-in and ``corr_every`` (unless given)
+   to the same times.
+
+A factory policy (``module:make(env)``) is called once per run, before the burn-in.
 """
 
 from __future__ import annotations
@@ -48,10 +72,11 @@ from typing import Any
 
 from baselines.controllers import controller_label, make_controller
 from baselines.eval_config import EvalConfig
+from baselines.policy_spec import PolicyError, PolicySpec, ResolvedPolicy, resolve_policy
 from flockenv.env.config import FlockEnvConfig
 from flockenv.io import json_safe
 from flockenv.parallel import run_jobs
-from flockenv.rollout import HalfMeans, run_episode, run_episodes_batched
+from flockenv.rollout import HalfMeans, check_policy, run_episode, run_episodes_batched
 
 
 def make_jobs(cfg: EvalConfig) -> list[dict[str, Any]]:
@@ -82,6 +107,43 @@ def make_jobs(cfg: EvalConfig) -> list[dict[str, Any]]:
                         "therm_target": target,
                         # Rough cost in seconds: particle-steps plus per-step overhead.
                         "cost": n * (steps + env_cfg.warm_start_steps) / 3e6 + 6e-5 * steps,
+                    }
+                )
+    if cfg.policies:
+        ref = cfg.reference_spec()
+        ref_target = cfg.thermalize.target(ref)
+    for pol in cfg.policies:
+        for size in cfg.sizes:
+            n = size.N
+            steps = cfg.episode.steps(n)
+            for seed in cfg.seeds_of(size):
+                env_cfg = cfg.policy_env_config(size, int(seed), steps)
+                burn = cfg.policy_burn_in(size, pol, env_cfg.dt)
+                target = pol.burn_in_time
+                if target is None:
+                    target = cfg.thermalize.policy_target()
+                jobs.append(
+                    {
+                        "policy": pol,
+                        "controller": {"name": pol.kind},
+                        "label": pol.label,
+                        "L": size.L,
+                        "N": n,
+                        "size": size.label,
+                        "seed": int(seed),
+                        "steps": steps,
+                        "env": env_cfg.to_dict(),
+                        "start": controller_label(ref),
+                        "therm_target": ref_target,
+                        "burn_in_physics_steps": burn,
+                        "burn_in_target": float(target),
+                        "burn_in_capped": burn < int(round(target / env_cfg.dt)),
+                        # Physics of warm start, burn-in and episode, plus a Python call
+                        # per decision (burn-in and episode).
+                        "cost": n
+                        * (steps * env_cfg.substeps + burn + env_cfg.warm_start_steps)
+                        / 3e6
+                        + 6e-5 * (steps + burn / env_cfg.substeps),
                     }
                 )
     # Longest first: better load balance over the workers.
@@ -132,7 +194,7 @@ def _warm_env(job: Mapping[str, Any]) -> tuple[Any, Any, float]:
 
     cfg = FlockEnvConfig.from_dict(job["env"])
     env = FlockParallelEnv(cfg)
-    ctrl = make_controller(job["controller"], v0=cfg.v0)
+    ctrl = make_controller(job["controller"], env=env)
     t0 = time.perf_counter()
     env.snapshot(0)
     return env, ctrl, time.perf_counter() - t0
@@ -185,14 +247,18 @@ def batches(
 ) -> list[list[int]]:
     """Indices of ``jobs`` in batches of at most ``batch`` with one size (``N``, steps) each.
 
-    Jobs with more than ``max_n`` birds get a batch of their own. The order of the jobs
+    Jobs with more than ``max_n`` birds, and every policy's job (:func:`run_policy`), get a
+    batch of their own. The order of the jobs
     is kept within a size, and the batches come in the order of their first job
     (longest first, as :func:`make_jobs` sorts).
     """
     groups: dict[tuple[Any, ...], list[int]] = {}
-    for i, job in enumerate(jobs):
-        groups.setdefault((job["size"], job["N"], job["steps"]), []).append(i)
     out = []
+    for i, job in enumerate(jobs):
+        if "policy" in job:
+            out.append([i])  # a policy's run (burn-in, episode) runs on its own
+            continue
+        groups.setdefault((job["size"], job["N"], job["steps"]), []).append(i)
     for idx in groups.values():
         per = 1 if max_n is not None and jobs[idx[0]]["N"] > max_n else int(batch)
         out += [idx[k : k + per] for k in range(0, len(idx), per)]
@@ -208,6 +274,7 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
     its run (or batch) finishes, in completion order; the returned records are in the order of
     :func:`make_jobs`, whatever the number of workers and the batch size.
     """
+    probe_policies(cfg)
     jobs = make_jobs(cfg)
     groups = batches(jobs, cfg.batch, cfg.batch_max_n)
     out_dir = Path(cfg.output)
@@ -237,8 +304,139 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
 
 
 def _run_group(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    # One job through run_one (the reference path), several through run_batch.
+    # One job through run_one (the reference path), several through run_batch; a policy's
+    # through run_policy.
+    if "policy" in group[0]:
+        return [run_policy(group[0])]
     return [run_one(group[0])] if len(group) == 1 else run_batch(group)
 
 
-__all__ = ["batches", "make_jobs", "run_all", "run_batch", "run_one"]
+# ------------------------------------------------------------------------- policies
+#: Policies resolved in this process (a PPO model is loaded once per worker).
+_RESOLVED: dict[tuple[Any, ...], ResolvedPolicy] = {}
+
+
+def _resolved(pol: PolicySpec, v0: float) -> ResolvedPolicy:
+    src = pol.source if isinstance(pol.source, str) else id(pol.source)
+    key = (pol.kind, src, repr(sorted(pol.env.items())), float(v0))
+    if key not in _RESOLVED:
+        _RESOLVED[key] = resolve_policy(pol, v0)
+    return _RESOLVED[key]
+
+
+def policy_run_config(base: FlockEnvConfig, env_kwargs: Mapping[str, Any]) -> FlockEnvConfig:
+    """The env of a policy's run: ``base`` (the evaluation's) with the policy's arguments.
+
+    A ``substeps`` other than ``base``'s rescales ``corr_every`` (unless the policy gives
+    it) so that ``xi`` is refreshed at the same times: ``corr_every * substeps`` physics
+    steps, as in ``base``.
+    """
+    cfg = base.replace(**dict(env_kwargs)) if env_kwargs else base
+    if cfg.substeps != base.substeps and "corr_every" not in env_kwargs:
+        every = max(1, round(base.corr_every * base.substeps / cfg.substeps))
+        cfg = cfg.replace(corr_every=every)
+    return cfg
+
+
+def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
+    """One (policy, size, seed) run: start snapshot, burn-in, episode (module docstring).
+
+    The record is :func:`run_one`'s (``controller``: the policy's kind, ``param``: NaN,
+    ``therm_time``: the start snapshot's warm start, ``therm_capped``: it or the burn-in
+    was capped) plus ``kind``, ``spec``, ``start`` (the controller whose warm start it
+    starts from), ``burn_in_time`` (time units run), ``burn_in_target``,
+    ``burn_in_steps`` (env steps), ``burn_in_capped``, ``burn_in_terminated`` (the
+    burn-in became unstable: the record is then the burn-in's), ``substeps`` and
+    ``wall_burn_in``.
+
+    Raises:
+        PolicyError: the policy cannot be loaded or returns a bad output.
+    """
+    from flockenv.env.flock import FlockParallelEnv
+
+    pol: PolicySpec = job["policy"]
+    base = FlockEnvConfig.from_dict(job["env"])
+    resolved = _resolved(pol, base.v0)
+    cfg = policy_run_config(base, resolved.env_kwargs)
+    # The same times as the evaluation's: episode, burn-in (physics steps / substeps).
+    steps = max(1, round(int(job["steps"]) * base.substeps / cfg.substeps))
+    burn = int(round(int(job["burn_in_physics_steps"]) / cfg.substeps))
+    env = FlockParallelEnv(cfg.replace(max_cycles=steps))
+    t0 = time.perf_counter()
+    env.snapshot(0)
+    wall_therm = time.perf_counter() - t0
+    policy = resolved.make(env)
+    seed = int(job["seed"])
+    t1 = time.perf_counter()
+    options = None
+    burn_rec = None
+    if burn > 0:
+        env.max_cycles = burn
+        burn_rec = run_episode(policy, env, seed=seed, accumulators=(HalfMeans(burn),))
+        options = {"state": env.sim.get_state()}
+        env.max_cycles = steps
+    t2 = time.perf_counter()
+    burn_failed = burn_rec is not None and bool(burn_rec["terminated"])
+    if burn_failed:
+        ep = burn_rec
+    else:
+        ep = run_episode(policy, env, seed=seed, options=options, accumulators=(HalfMeans(steps),))
+    rec = _record(job, env, ep, wall_therm, time.perf_counter() - t2)
+    burn_capped = bool(job["burn_in_capped"])
+    rec.update(
+        {
+            "therm_capped": bool(rec["therm_capped"] or burn_capped),
+            "kind": pol.kind,
+            "spec": pol.spec,
+            "start": job["start"],
+            "burn_in_time": burn * cfg.substeps * cfg.dt,
+            "burn_in_target": float(job["burn_in_target"]),
+            "burn_in_steps": burn,
+            "burn_in_capped": burn_capped,
+            "burn_in_terminated": burn_failed,
+            "substeps": int(cfg.substeps),
+            "wall_burn_in": t2 - t1,
+        }
+    )
+    return rec
+
+
+def probe_policies(cfg: EvalConfig) -> None:
+    """Call every policy of ``cfg`` once on its env at the smallest size (lattice start).
+
+    A policy that cannot be loaded, whose env arguments are invalid or whose output has
+    the wrong shape or a non-finite force fails here, in this process, before any run.
+
+    Raises:
+        PolicyError: a bad policy (the message names it).
+        ConfigError: a policy's env arguments are invalid.
+    """
+    from flockenv.env.flock import FlockParallelEnv
+
+    if not cfg.policies:
+        return
+    size = min(cfg.sizes, key=lambda z: z.N)
+    base = cfg.policy_env_config(size, 0, 1).replace(warm_start="none")
+    for pol in cfg.policies:
+        resolved = _resolved(pol, base.v0)
+        env = FlockParallelEnv(policy_run_config(base, resolved.env_kwargs))
+        obs, _ = env.reset_array(seed=0)
+        policy = resolved.make(env)
+        try:
+            check_policy(policy, env)
+        except ValueError as exc:  # e.g. a controller built for another v0
+            raise PolicyError(f"policy {pol.label!r}: {exc}") from None
+        policy(obs)
+        env.close()
+
+
+__all__ = [
+    "batches",
+    "make_jobs",
+    "policy_run_config",
+    "probe_policies",
+    "run_all",
+    "run_batch",
+    "run_one",
+    "run_policy",
+]

@@ -1,41 +1,59 @@
-r"""Rank the baseline speed controllers on the flock environment (the command line).
+r"""Rank the baseline speed controllers -- and any policy -- on the flock environment.
 
-``flockenv evaluate configs/eval/baselines.yaml [key=value ...] [--out DIR]`` (or
-``python -m baselines.evaluate``) runs every controller of the config on every flock
-size and seed, in up to ``workers`` processes with a progress bar, and writes the
-ranking and its tables to ``--out`` (default: the config's ``output``). A controller's
-score is the mean over sizes of its mean over seeds.
+``flockenv evaluate configs/eval/baselines.yaml [key=value ...] [--out DIR]
+[--policy SPEC ...]`` (or ``python -m baselines.evaluate``) runs every controller of the
+config on every flock size and seed, in up to ``workers`` processes with a progress bar,
+and writes the ranking and its tables to ``--out`` (default: the config's ``output``). A
+controller's score is the mean over sizes of its mean over seeds.
+
+``--policy SPEC`` (repeatable; or a ``policies:`` list in the config) puts a policy that
+is not a built-in law beside them, on the same sizes and seeds: a PPO run folder
+(``runs/ppo/x``, with ``model.zip``), a law file of the law search (``law.json``) or an
+importable ``module:callable`` (a function ``obs (N, k) -> forces (N, 1)``, or a factory
+whose first parameter is named ``env``, called with each run's env;
+:mod:`baselines.policy_spec`). A policy starts from the reference controller's warm
+start and burns in under itself before the measured episode (the protocol in
+:mod:`baselines.eval_run`). The printed report has the leaderboard: reward ± seed noise,
+per size, and the difference from the reference paired by seed. In Python,
+:func:`baselines.score.score` does the same for one policy::
+
+    flockenv evaluate configs/eval/flock_v2.yaml --policy runs/ppo/x --policy mypkg.mod:ctrl
 
 The evaluation is split by reason to change:
 
 ==============================  ==========================================================
-:mod:`baselines.eval_config`    what runs: :class:`EvalConfig` (controllers x sizes x
-                                seeds), :class:`EpisodeSpec`, :class:`ThermalizeSpec`,
-                                :class:`SizeSpec`, :func:`load_config`
+:mod:`baselines.eval_config`    what runs: :class:`EvalConfig` (controllers and policies
+                                x sizes x seeds), :class:`EpisodeSpec`,
+                                :class:`ThermalizeSpec`, :class:`SizeSpec`,
+                                :func:`load_config`
+:mod:`baselines.policy_spec`    what a policy is: specs (PPO run, law file,
+                                ``module:callable``), loading, output checks
 :mod:`baselines.eval_run`       how it runs: :func:`make_jobs`, :func:`run_one` (warm start
                                 + one :func:`flockenv.rollout.run_episode`),
                                 :func:`run_batch` / :func:`batches` (episodes of one size
-                                in lock step, ``batch:``), :func:`run_all`
+                                in lock step, ``batch:``), :func:`run_policy` (a policy's
+                                start, burn-in and episode), :func:`run_all`
                                 (:func:`flockenv.parallel.run_jobs`); the protocol of one
                                 run is in its docstring
 :mod:`baselines.eval_report`    what it reports: :func:`aggregate`, :func:`summarize`,
-                                :func:`reference_checks`, :func:`weight_window`,
-                                :func:`markdown_report`, :func:`plot`,
-                                :func:`write_reports` (the output files)
+                                :func:`reference_checks`, :func:`leaderboard`,
+                                :func:`weight_window`, :func:`markdown_report`,
+                                :func:`plot`, :func:`write_reports` (the output files)
+:mod:`baselines.score`          :func:`~baselines.score.score`: the same from Python
 :mod:`baselines.evaluate`       the command line (:func:`main`); re-exports the names above
 ==============================  ==========================================================
 
 ``--output`` is a deprecated alias of ``--out`` (it still works, with a
-``FutureWarning``).
+``DeprecationWarning`` and one line on stderr).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -51,6 +69,8 @@ from baselines.eval_report import (
     SUMMARY_KEYS,
     TABLE_KEYS,
     aggregate,
+    leaderboard,
+    leaderboard_markdown,
     markdown_report,
     plot,
     reference_checks,
@@ -58,14 +78,26 @@ from baselines.eval_report import (
     weight_window,
     write_reports,
 )
-from baselines.eval_run import batches, make_jobs, run_all, run_batch, run_one
-from flockenv.config import ConfigError
+from baselines.eval_run import (
+    batches,
+    make_jobs,
+    policy_run_config,
+    probe_policies,
+    run_all,
+    run_batch,
+    run_one,
+    run_policy,
+)
+from baselines.policy_spec import PolicyError
+from flockenv.config import ConfigError, add_deprecated_aliases, resolve_config
 from flockenv.io import check_writable_dir
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="flockenv evaluate", description="Rank the baseline speed controllers."
+        prog="flockenv evaluate",
+        description="Rank the baseline speed controllers, and policies beside them, on the "
+        "task's protocol (same sizes and seeds; leaderboard with paired seed noise).",
     )
     parser.add_argument(
         "config",
@@ -80,29 +112,23 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", help="output folder (overrides `output`)")
     parser.add_argument(
-        "--output", dest="output_deprecated", help="deprecated alias of --out", metavar="OUT"
-    )
-    parser.add_argument(
         "--no-cache",
         action="store_true",
         help="thermalise in a temporary cache (timings from scratch)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    return parser
-
-
-def _out_folder(args: argparse.Namespace) -> str | None:
-    """``--out``, or the deprecated ``--output`` (with a ``FutureWarning``)."""
-    if args.output_deprecated is None:
-        return args.out
-    warnings.warn(
-        "flockenv evaluate: --output is deprecated, use --out", FutureWarning, stacklevel=3
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="a policy to score beside the controllers (repeatable): a PPO run folder "
+        "(model.zip), a law .json, or module:callable (obs (N, k) -> forces (N, 1), or a "
+        "factory f(env) returning one); it starts from the reference's warm start and burns "
+        "in under itself (thermalize.policy_time)",
     )
-    if args.out is not None and args.out != args.output_deprecated:
-        raise ConfigError(
-            f"--out {args.out!r} and --output {args.output_deprecated!r} disagree: give --out only"
-        )
-    return args.output_deprecated
+    add_deprecated_aliases(parser)  # --output: the old spelling of --out
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -112,16 +138,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.config is not None and "=" in args.config and not Path(args.config).exists():
         args.overrides.insert(0, args.config)
         args.config = str(DEFAULT_CONFIG)
+    if args.policy and "" not in sys.path and os.getcwd() not in sys.path:
+        # module:callable resolves as under `python -m`: from the working directory too
+        # (the `flockenv` console script does not put it on the path).
+        sys.path.insert(0, os.getcwd())
     tmp = None
     try:
         overrides = list(args.overrides)
-        out = _out_folder(args)
+        out = args.out
         if out:
             overrides.append(f"output={out}")
         if args.no_cache:
             tmp = tempfile.TemporaryDirectory(prefix="flockenv-snapshots-")
             overrides.append(f"cache_dir={tmp.name}")
-        cfg = load_config(args.config, overrides)
+        cfg = load_config(resolve_config(args.config), overrides, policies=args.policy)
         check_writable_dir(cfg.output, "output (the evaluation report)")
     except (ConfigError, OSError) as exc:
         print(f"flockenv evaluate: configuration error: {exc}", file=sys.stderr)
@@ -133,6 +163,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         records = run_all(cfg, progress=not args.quiet)
         wall = time.perf_counter() - t0
         paths = write_reports(cfg, records, wall)
+    except (PolicyError, ConfigError) as exc:
+        # A policy that cannot be loaded or returns a bad output (shape, NaN).
+        print(f"flockenv evaluate: policy error: {exc}", file=sys.stderr)
+        return 2
     finally:
         if tmp is not None:
             tmp.cleanup()
@@ -150,17 +184,23 @@ __all__ = [
     "EvalConfig",
     "SizeSpec",
     "ThermalizeSpec",
+    "PolicyError",
     "aggregate",
     "batches",
+    "leaderboard",
+    "leaderboard_markdown",
     "load_config",
     "main",
     "make_jobs",
     "markdown_report",
     "plot",
+    "policy_run_config",
+    "probe_policies",
     "reference_checks",
     "run_all",
     "run_batch",
     "run_one",
+    "run_policy",
     "summarize",
     "weight_window",
     "write_reports",

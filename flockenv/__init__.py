@@ -11,7 +11,7 @@ purge_stale_caches()
 
 from flockenv.provenance import __version__  # noqa: E402
 
-_ENV_NAMES = ("flock_v0", "flock_v1", "parallel_env", "raw_env", "register_envs")
+_ENV_NAMES = ("flock_v0", "flock_v1", "flock_v2", "parallel_env", "raw_env", "register_envs")
 __all__ = ["__version__", *_ENV_NAMES]
 
 
@@ -23,8 +23,8 @@ def __getattr__(name: str):
         v0 = importlib.import_module("flockenv.flock_v0")
         from flockenv.env.gym_env import register_envs
 
-        if name == "flock_v1":
-            return importlib.import_module("flockenv.flock_v1")
+        if name in ("flock_v1", "flock_v2"):
+            return importlib.import_module(f"flockenv.{name}")
         return {
             "flock_v0": v0,
             "parallel_env": v0.parallel_env,

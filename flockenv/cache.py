@@ -109,12 +109,16 @@ def list_snapshots(folder: Path | None = None) -> CacheListing:
     """The snapshot cache: files, stale files, total size."""
     from flockenv.provenance import code_key
 
+    legacy = folder is None  # the default: also the files of the old layout
     folder = Path(folder) if folder is not None else snapshot_dir()
     out = CacheListing("snapshots", [folder])
-    if not folder.is_dir():
-        return out
     code = code_key("snapshot")
-    for path in sorted(folder.glob("*.npz")):
+    paths = sorted(folder.glob("*.npz")) if folder.is_dir() else []
+    if legacy and cache_root().is_dir():
+        # Before snapshots had their own folder, $FLOCKENV_CACHE itself held them: such
+        # files are never read now (other code wrote them), listed as stale to clear.
+        paths += sorted(cache_root().glob("*.npz"))
+    for path in paths:
         if ".tmp" in path.name:  # a writer's temporary file (or one a kill left)
             continue
         out.files.append(path)

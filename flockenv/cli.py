@@ -25,6 +25,7 @@ DELEGATED = {
     "evaluate": "baselines.evaluate",
     "train": "agents.train_ppo",
     "search-law": "agents.search_law",
+    "search-es": "agents.es",
     "analyze": "agents.analyze",
     "frontier": "agents.frontier",
     "experiment": "agents.experiment",
@@ -109,29 +110,32 @@ def _split_global(argv: list[str]) -> tuple[set[str], list[str]]:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from flockenv.config import resolve_config
     from flockenv.simulate import RunInterrupted, load_result, load_run_configs, simulate, summarize
 
-    sim_cfg, run_cfg = load_run_configs(args.config, args.overrides)
+    config = None if args.config is None else resolve_config(args.config)
+    sim_cfg, run_cfg = load_run_configs(config, args.overrides)
     if args.out:
         from dataclasses import replace
 
         run_cfg = replace(run_cfg, output=args.out)
     out = Path(run_cfg.output)
-    # simulate() returns a finished output of the same config untouched.
-    skipped = out.is_file() and not args.overwrite
+    # simulate() returns a finished output of the same config and code untouched (one
+    # computed by other code it recomputes): skipped when the file is the same after.
+    before = out.stat().st_mtime_ns if out.is_file() and not args.overwrite else None
     try:
         path = simulate(
             sim_cfg,
             run_cfg,
             progress=not args.quiet,
-            resume=not args.no_resume,
+            resume=not args.restart,
             overwrite=args.overwrite,
         )
     except RunInterrupted as exc:
         print(f"flockenv simulate: {exc}", file=sys.stderr)
         return 130
     summary = summarize(load_result(path))
-    if skipped:
+    if before is not None and path.stat().st_mtime_ns == before:
         print(f"{path} already holds this run: skipped (--overwrite recomputes it)")
     else:
         print(f"wrote {path}")
@@ -141,6 +145,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser (``simulate``'s arguments; the others own their parsers)."""
+    from flockenv.config import add_deprecated_aliases
+
     parser = argparse.ArgumentParser(
         prog="flockenv",
         description=_DESCRIPTION,
@@ -178,7 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="output .npz path (overrides run.output; default runs/default.npz for the "
         "embedded default config, runs/<config hash>.npz otherwise)",
     )
-    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    p.add_argument(
+        "--restart", action="store_true", help="start again, ignoring an existing checkpoint"
+    )
     p.add_argument("--overwrite", action="store_true", help="recompute even if the output exists")
     p.add_argument(
         "--quiet",
@@ -187,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
         "unless FLOCKENV_PROGRESS=1)",
     )
     p.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    add_deprecated_aliases(p)  # --output, --no-resume
     sub.add_parser("sweep", help="run a parameter grid into a result store: flockenv sweep CONFIG")
     sub.add_parser(
         "reproduce", help="reproduce the paper's Fig. 3/4: flockenv reproduce fig3 --scale quick"
@@ -198,6 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("train", help="train a shared PPO speed controller: flockenv train CONFIG")
     sub.add_parser(
         "search-law", help="CMA-ES search of a parametric speed law: flockenv search-law CONFIG"
+    )
+    sub.add_parser(
+        "search-es",
+        help="group-level CMA-ES scored by the task's evaluation: flockenv search-es CONFIG",
     )
     sub.add_parser(
         "analyze",

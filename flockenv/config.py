@@ -17,12 +17,38 @@ way:
   quoted values (``"1e-3"``) stay strings. Malformed YAML raises :class:`ConfigError`
   with a one-line message naming the file (or the override) and the line.
 * :class:`BoxSize` -- ``N`` and ``L`` of a config entry that holds a flock ``box``.
+* :func:`resolve_config` -- a config path as the docs write it (``configs/eval/flock_v1.yaml``):
+  the file relative to the working directory if there is one, else the copy shipped inside
+  the installed package (:data:`SHIPPED_CONFIGS_PACKAGE`, the repo's ``configs/``).
+* :func:`add_deprecated_aliases` -- the commands' flags, one spelling per concept (below).
+
+Every ``flockenv`` command spells a concept the same way:
+
+==================  ==============================================  =========================
+flag                meaning                                         deprecated spelling
+==================  ==============================================  =========================
+``--out``           the output file or folder                       ``--output``
+``--restart``       start again, ignoring checkpoints / finished    ``--no-resume``
+                    work
+``--threads``       numba threads per run (per worker)              ``--threads-per-worker``
+``--no-cache``      do not read the snapshot cache                  (unchanged)
+``--overwrite``     recompute a finished output                     (unchanged)
+==================  ==============================================  =========================
+
+:func:`add_deprecated_alias` keeps an old spelling working for one release: it sets the
+new flag's value and says once per process, on stderr, ``flockenv <cmd>: --output is
+deprecated, use --out`` (and issues a :class:`DeprecationWarning` for programs and tests).
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import errno
+import os
 import re
+import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -46,6 +72,85 @@ _FLOAT_RE = re.compile(
 
 class ConfigError(ValueError):
     """An invalid simulation or environment parameter (the message names the field)."""
+
+
+#: The resource package that holds the repo's top-level ``configs/`` folder in an install
+#: (``pyproject.toml`` maps ``configs/`` onto it; no file is moved).
+SHIPPED_CONFIGS_PACKAGE = "flockenv.configs"
+
+
+def shipped_configs_dirs() -> list[Path]:
+    """The folders that hold the configs shipped with flockenv (the repo's ``configs/``).
+
+    The installed resource package :data:`SHIPPED_CONFIGS_PACKAGE` (a wheel install:
+    ``site-packages/flockenv/configs``; an editable install: the checkout's ``configs/``),
+    then the source checkout's ``configs/`` (an editable install made before the configs
+    were packaged, or ``PYTHONPATH=.``). Only folders that exist are listed.
+    """
+    import importlib.util
+
+    dirs: list[Path] = []
+    try:
+        spec = importlib.util.find_spec(SHIPPED_CONFIGS_PACKAGE)
+    except (ImportError, ValueError):  # pragma: no cover - a broken install
+        spec = None
+    if spec is not None and spec.submodule_search_locations:
+        dirs.extend(Path(p) for p in spec.submodule_search_locations)
+    checkout = Path(__file__).resolve().parents[1]
+    if (checkout / "pyproject.toml").is_file():  # a source checkout, not site-packages
+        dirs.append(checkout / "configs")
+    out: list[Path] = []
+    for d in dirs:
+        if d.is_dir() and all(d.resolve() != o.resolve() for o in out):
+            out.append(d)
+    return out
+
+
+def resolve_config(path: str | Path) -> Path:
+    """The config file that a path as written in the docs names.
+
+    ``configs/eval/flock_v1.yaml`` is the file of that name relative to the working
+    directory if it exists (a checkout, or the user's own copy), else the copy shipped
+    inside the installed package (:func:`shipped_configs_dirs`; a leading ``configs/`` is
+    dropped there, so ``eval/flock_v1.yaml`` names the same shipped file). An absolute
+    path is taken as it is, except one into ``configs/`` next to the installed package
+    (what the modules' ``DEFAULT_CONFIG`` constants compute: in a wheel install that
+    folder does not exist), which is looked up among the shipped configs too.
+
+    Args:
+        path: the config path (a command line argument, a default, a path in a config).
+
+    Returns:
+        ``path`` itself if it is a file, else the shipped file.
+
+    Raises:
+        ConfigError: neither exists; the message names the path and where it looked.
+    """
+    p = Path(path).expanduser()
+    if p.is_file():
+        return p
+    looked = [str(p if p.is_absolute() else Path.cwd() / p)]
+    parts: tuple[str, ...] = ()
+    if not p.is_absolute():
+        parts = p.parts[1:] if p.parts[:1] == ("configs",) else p.parts
+    else:
+        # ``<package parent>/configs/...``: what the modules' DEFAULT_CONFIG constants
+        # compute; a folder of the checkout, absent from an install (site-packages/configs).
+        repo_configs = Path(__file__).resolve().parents[1] / "configs"
+        try:
+            parts = p.resolve().relative_to(repo_configs).parts
+        except ValueError:
+            parts = ()
+    for root in shipped_configs_dirs() if parts else []:
+        candidate = root.joinpath(*parts)
+        if candidate.is_file():
+            return candidate
+        looked.append(str(candidate))
+    raise ConfigError(
+        f"config file {str(path)!r} not found (No such file); looked for "
+        f"{' and '.join(looked)}; give the path of an existing YAML file (flockenv ships "
+        "its configs/ folder: configs/eval/flock_v1.yaml, configs/train/smoke.yaml, ...)"
+    ) from FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
 
 
 class BoxSize:
@@ -204,12 +309,33 @@ def parse_overrides(overrides: Sequence[str] | Mapping[str, Any]) -> dict[str, A
     return out
 
 
+def _list_index(key: str, name: str, part: str, seq: list[Any]) -> int:
+    """The list index that the dotted part ``part`` of override ``key`` names."""
+    try:
+        i = int(part)
+    except ValueError:
+        raise ConfigError(
+            f"override {key}: {name!r} is a list of {len(seq)} item(s), not a section; "
+            f"index it with a number from 0 to {len(seq) - 1} ({name}.0...)"
+        ) from None
+    if not 0 <= i < len(seq):
+        valid = f"0 to {len(seq) - 1}" if seq else "none: the list is empty"
+        raise ConfigError(
+            f"override {key}: index {i} out of range for {name!r}, a list of {len(seq)} "
+            f"item(s) (valid indices: {valid})"
+        )
+    return i
+
+
 def apply_overrides(
     data: dict[str, Any], overrides: Sequence[str] | Mapping[str, Any]
 ) -> dict[str, Any]:
     """Apply ``key=value`` overrides to a config mapping in place; dotted keys reach sections.
 
-    ``"env.T=0.02"`` sets ``data["env"]["T"]`` (creating the section if missing).
+    ``"env.T=0.02"`` sets ``data["env"]["T"]`` (creating the section if missing or empty);
+    a number indexes a list, so ``"controllers.0.g=0.2"`` sets ``g`` of the first
+    controller and ``"sizes.1=[8,4,4]"`` replaces the second size (lists are never
+    extended).
 
     Args:
         data: the mapping read from YAML.
@@ -219,25 +345,165 @@ def apply_overrides(
         ``data``.
 
     Raises:
-        ConfigError: a malformed override, or a dotted key through a non-section value.
+        ConfigError: a malformed override, a dotted key through a value that is neither
+            a section nor a list, a list indexed by a non-number, or an index out of range
+            (the message gives the list's length).
     """
     for key, value in parse_overrides(overrides).items():
         parts = key.split(".")
-        node = data
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {key}: {p!r} is not a section")
-        node[parts[-1]] = value
+        node: Any = data
+        name = ""
+        for depth, p in enumerate(parts):
+            last = depth == len(parts) - 1
+            name = f"{name}.{p}" if name else p
+            if isinstance(node, list):
+                i = _list_index(key, name.rsplit(".", 1)[0], p, node)
+                if last:
+                    node[i] = value
+                else:
+                    node = node[i]
+            elif isinstance(node, dict):
+                if last:
+                    node[p] = value
+                else:
+                    if node.get(p) is None:  # a missing or empty (``env:``) section
+                        node[p] = {}
+                    node = node[p]
+            else:
+                parent = name.rsplit(".", 1)[0]
+                raise ConfigError(
+                    f"override {key}: {parent!r} is {type(node).__name__} {node!r}, not a "
+                    f"section or a list"
+                )
     return data
 
 
+# ------------------------------------------------------------- command-line spellings
+#: The deprecated spellings of the convention: old flag -> new flag.
+DEPRECATED_SPELLINGS: dict[str, str] = {
+    "--output": "--out",
+    "--no-resume": "--restart",
+    "--threads-per-worker": "--threads",
+}
+
+#: ``(prog, old flag)`` pairs already reported in this process (the note is said once).
+_WARNED: set[tuple[str, str]] = set()
+
+
+def deprecation_message(prog: str, old: str, new: str) -> str:
+    """``flockenv <cmd>: --output is deprecated, use --out``."""
+    return f"{prog}: {old} is deprecated, use {new}"
+
+
+def warn_deprecated(prog: str, old: str, new: str) -> None:
+    """Say once per process (stderr) that ``old`` is deprecated; also a DeprecationWarning.
+
+    Args:
+        prog: the command (``flockenv train``), the start of the line.
+        old: the deprecated flag.
+        new: the flag to use instead.
+    """
+    message = deprecation_message(prog, old, new)
+    if (prog, old) not in _WARNED:
+        _WARNED.add((prog, old))
+        print(message, file=sys.stderr)
+    warnings.warn(message, DeprecationWarning, stacklevel=3)
+
+
+class _DeprecatedAlias(argparse.Action):
+    """Stores into the new flag's ``dest`` (a value, or ``const`` for a switch) and warns."""
+
+    def __init__(
+        self,
+        option_strings: Sequence[str],
+        dest: str,
+        new: str = "",
+        const: Any = None,
+        nargs: int | str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, nargs=nargs, const=const, **kwargs)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        warn_deprecated(parser.prog, option_string or self.option_strings[0], self.new)
+        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+
+
+def _action_of(parser: argparse.ArgumentParser, flag: str) -> argparse.Action:
+    for action in parser._actions:
+        if flag in action.option_strings:
+            return action
+    raise ValueError(f"{parser.prog}: no option {flag} to alias (add it first)")
+
+
+def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str) -> argparse.Action:
+    """Make ``old`` a deprecated spelling of the parser's existing option ``new``.
+
+    ``old`` stores what ``new`` stores (into the same ``dest``: a value of the same type,
+    or the same constant for a switch such as ``--restart``), is hidden from ``--help``'s
+    list and noted in ``new``'s help, and on use prints once
+    ``<prog>: <old> is deprecated, use <new>`` (:func:`warn_deprecated`).
+
+    Args:
+        parser: the parser, which already has ``new``.
+        old: the deprecated flag (``--output``).
+        new: the flag it stands for (``--out``).
+
+    Returns:
+        The alias's action.
+
+    Raises:
+        ValueError: ``parser`` has no option ``new`` (a programming error).
+    """
+    target = _action_of(parser, new)
+    switch = target.nargs == 0
+    kwargs: dict[str, Any] = {"dest": target.dest, "help": argparse.SUPPRESS}
+    if switch:
+        kwargs.update(nargs=0, const=target.const)
+    else:
+        kwargs.update(type=target.type, metavar=target.metavar, choices=target.choices)
+        if target.nargs is not None:
+            kwargs["nargs"] = target.nargs
+    if target.help and target.help is not argparse.SUPPRESS:
+        target.help = f"{target.help} (old spelling {old}: deprecated)"
+    return parser.add_argument(old, action=_DeprecatedAlias, new=new, **kwargs)
+
+
+def add_deprecated_aliases(parser: argparse.ArgumentParser) -> list[argparse.Action]:
+    """Add every deprecated spelling of :data:`DEPRECATED_SPELLINGS` whose new flag ``parser`` has.
+
+    Returns:
+        The aliases added.
+    """
+    have = {flag for action in parser._actions for flag in action.option_strings}
+    return [
+        add_deprecated_alias(parser, old, new)
+        for old, new in DEPRECATED_SPELLINGS.items()
+        if new in have and old not in have
+    ]
+
+
 __all__ = [
+    "DEPRECATED_SPELLINGS",
+    "SHIPPED_CONFIGS_PACKAGE",
     "ConfigError",
+    "add_deprecated_alias",
+    "add_deprecated_aliases",
     "apply_overrides",
     "dataclass_from_dict",
+    "deprecation_message",
     "field_names",
     "load_yaml_mapping",
     "parse_overrides",
+    "resolve_config",
+    "shipped_configs_dirs",
+    "warn_deprecated",
     "yaml_load",
 ]

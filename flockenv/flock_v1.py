@@ -6,6 +6,11 @@ The environment of :mod:`flockenv.flock_v0` with the defaults of
 :data:`flockenv.env.config.FLOCK_V1_DEFAULTS` (the regime where linear and marginal
 control separate; see the Version History in :mod:`flockenv.env.flock`). Every argument
 can still be passed and overrides its v1 default.
+
+Its defaults are not the protocol the task is evaluated and trained under (one physics
+step per decision, a lattice start, one ``max_cycles`` for every size): that is
+:mod:`flockenv.flock_v2`, the same task with the protocol as its defaults. ``flock_v1``
+keeps its defaults so that existing calls return what they did.
 """
 
 from __future__ import annotations

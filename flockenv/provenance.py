@@ -28,14 +28,14 @@ from importlib import metadata
 from pathlib import Path
 
 #: The package version (also ``flockenv.__version__``).
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def code_version() -> dict[str, str]:
     """Package version and, when run from a git checkout, the commit (``+dirty`` if modified).
 
     Returns:
-        ``{"flockenv": "0.1.0", "git": "<sha>[+dirty]"}``; ``git`` is missing outside a
+        ``{"flockenv": "0.2.0", "git": "<sha>[+dirty]"}``; ``git`` is missing outside a
         checkout or without git.
     """
     out = {"flockenv": __version__}

@@ -16,19 +16,19 @@ step) drive the same accumulators with :meth:`Accumulator.reset` /
 Accumulators (compose any number; :class:`EpisodeMeans` is always included by
 :func:`run_episode`):
 
-============================  ==============================================================
-:class:`EpisodeMeans`         ``reward`` (mean over steps and birds), ``return`` (sum over
-                              steps of the mean over birds), episode means of
-                              ``team_reward, corr_term, drift_term, drift_penalty,
-                              s_over_v0, polarization``; ``s_std`` (std of ``s_t / v0``
-                              over steps); ``xi_over_L`` and ``n_xi``; ``steps``,
-                              ``terminated``, ``truncated``, ``N``, ``L``
-:class:`HalfMeans`            first/second-half means of ``s / v0`` and ``xi / L`` (a
-                              stationarity check)
-:class:`SpeedHistogram`       histogram of the single-bird ``|v_i| / v0_i`` every
-                              ``every`` steps (bins :data:`SPEED_BINS`)
-:class:`ObservationQuantiles` per-column quantiles of the observations after a burn-in
-============================  ==============================================================
+=============================  ==============================================================
+:class:`EpisodeMeans`          ``reward`` (mean over steps and birds), ``return`` (sum over
+                               steps of the mean over birds), episode means of
+                               ``team_reward, corr_term, drift_term, drift_penalty,
+                               s_over_v0, polarization``; ``s_std`` (std of ``s_t / v0``
+                               over steps); ``xi_over_L`` and ``n_xi``; ``steps``,
+                               ``terminated``, ``truncated``, ``N``, ``L``
+:class:`HalfMeans`             first/second-half means of ``s / v0`` and ``xi / L`` (a
+                               stationarity check)
+:class:`SpeedHistogram`        histogram of the single-bird ``|v_i| / v0_i`` every
+                               ``every`` steps (bins :data:`SPEED_BINS`)
+:class:`ObservationQuantiles`  per-column quantiles of the observations after a burn-in
+=============================  ==============================================================
 
 ``xi / L`` of an episode is the mean over the refreshes (steps with ``xi_age == 0``,
 every ``corr_every`` steps) that happened during it. An interval with no refresh
@@ -37,6 +37,12 @@ the reset -- because that is the ``xi`` the per-step reward used; it is never 0.
 
 The records are plain Python numbers (and a numpy array for the histogram and the
 quantiles); :func:`summarize_by` groups records (e.g. per flock size) into means.
+
+A policy with a ``check_env(env)`` method (the baseline controllers of
+:mod:`baselines.controllers`, and :class:`agents.policies.LoadedPolicy` of one) is asked
+before the episode whether it acts for the env: a controller built for another nominal
+``v0`` raises ``ValueError`` (``baselines.check_controller``) instead of running an
+episode with the wrong forces. Other policies are not checked.
 """
 
 from __future__ import annotations
@@ -46,6 +52,18 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+
+def check_policy(policy: Callable[[np.ndarray], np.ndarray], env: Any) -> None:
+    """Call ``policy.check_env(env)`` where the policy has that method (module docstring).
+
+    Raises:
+        ValueError: the policy refuses the env (a controller built for another ``v0``).
+    """
+    check = getattr(policy, "check_env", None)
+    if callable(check):
+        check(env)
+
 
 #: Bin edges of the single-bird speed histogram (units of v0_i).
 SPEED_BINS = np.linspace(0.0, 2.0, 201)
@@ -263,7 +281,12 @@ def run_episode(
     Returns:
         The merged records of :class:`EpisodeMeans` and ``accumulators``; a terminated
         (unstable) episode is averaged over the steps it ran.
+
+    Raises:
+        ValueError: ``policy`` refuses ``env`` (:func:`check_policy`: a controller built
+            for another ``v0``).
     """
+    check_policy(policy, env)
     means = EpisodeMeans()
     accs: list[Accumulator] = [means, *accumulators]
     obs, info = env.reset_array(seed=seed, options=options)
@@ -357,7 +380,8 @@ def run_episodes_batched(
 
     Raises:
         ValueError: the sequences differ in length, an env appears twice, the envs
-            differ in a shared layout field (naming the env index and the field), or a
+            differ in a shared layout field (naming the env index and the field), a
+            policy refuses its env (:func:`check_policy`, naming the index), or a
             policy returns a wrong shape or a non-finite force (naming the env index).
     """
     from flockenv.env.batch import LockstepBookkeeping, LockstepPhysics
@@ -379,6 +403,11 @@ def run_episodes_batched(
         return []
     envs = list(envs)
     _check_batch(envs)
+    for b, (policy, env) in enumerate(zip(policies, envs, strict=True)):
+        try:
+            check_policy(policy, env)
+        except ValueError as exc:
+            raise ValueError(f"policies[{b}] on envs[{b}]: {exc}") from exc
     means = [EpisodeMeans() for _ in envs]
     half_of = [HalfMeans(h) for h in half_steps]
     obs_of: list[np.ndarray] = []

@@ -448,7 +448,7 @@ def simulate(
             if meta.get("identity") != ident:
                 raise ConfigError(
                     f"checkpoint {ckpt} belongs to a run with other parameters; delete it or "
-                    "pass --no-resume / --overwrite"
+                    "pass --restart / --overwrite"
                 )
             if meta.get("code") == code:
                 sim = Simulation(sim_cfg, state=SimState.from_arrays(data, prefix="state_"))

@@ -1,5 +1,6 @@
-# Baseline ranking on the flock_v1 task (the default of `flockenv evaluate`):
-#   flockenv evaluate configs/eval/flock_v1.yaml
+# Baseline ranking on the flock_v1 task (`flockenv evaluate` without a config runs
+# configs/eval/baselines.yaml, the flock_v0 ranking; this one is named):
+#   flockenv evaluate configs/eval/flock_v1.yaml [--policy SPEC ...]
 # The task's regime, sizes and weights come from the regime map and the frontier
 # (README, "Correlation versus control"): tau = T/v0^2 = 0.05, the drift end N = 27 and
 # the correlation end 64 x 4 x 4, reward xi/xi_ref - 2.5 |s_avg/v0 - 1| (s_avg: 50-unit

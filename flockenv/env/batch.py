@@ -268,7 +268,6 @@ INFO_KEYS: tuple[str, ...] = (
     "individual_term",
     "team_reward",
     "unstable",
-    "credit",
 )
 
 
@@ -427,8 +426,8 @@ class StepInfos:
         mask: ``(B,)`` bool, ``True`` for those flocks.
         terminated, truncated: ``(B,)`` bool (meaningful for ``flocks``).
         reward_mean: ``(B,)`` mean reward over each flock's birds (NumPy's mean).
-        columns: key -> ``(B,)`` array, for the keys of :data:`INFO_KEYS` but ``credit``
-            (and ``xi_ref``, ``xi_ratio``).
+        columns: key -> ``(B,)`` array, for the keys of :data:`INFO_KEYS` (and
+            ``xi_ref``, ``xi_ratio``).
         reference: ``(B,)`` bool: the flock's info has ``xi_ref`` and ``xi_ratio``.
     """
 
@@ -456,8 +455,7 @@ class StepInfos:
         if self._lists is None:  # once per step, on first use: tolist gives Python scalars
             self._lists = {k: v.tolist() for k, v in self.columns.items()}
         q = self._lists
-        info = {k: q[k][b] for k in INFO_KEYS[:-1]}
-        info["credit"] = "team"
+        info = {k: q[k][b] for k in INFO_KEYS}
         if self.reference[b]:
             info["xi_ref"] = q["xi_norm"][b]
             info["xi_ratio"] = q["corr"][b]

@@ -85,12 +85,98 @@ FLOCK_V1_DEFAULTS: dict[str, Any] = {
     "max_cycles": 20_000,
 }
 
+
+def episode_steps(n: int, min_steps: int, max_steps: int, particle_steps: float) -> int:
+    """Env steps of an episode of ``n`` birds: ``clip(round(particle_steps / n), min, max)``.
+
+    The rule of the evaluation's ``episode:`` section
+    (:class:`baselines.eval_config.EpisodeSpec`) and of ``flock_v2``'s ``max_cycles``: a
+    budget of ``particle_steps`` bird-decisions per episode, so that small flocks (whose
+    group speed relaxes slowly) run longer, within ``[min_steps, max_steps]``.
+
+    Args:
+        n: number of birds ``N``.
+        min_steps: shortest episode (env steps).
+        max_steps: longest episode (env steps).
+        particle_steps: the budget ``N x steps``.
+
+    Returns:
+        The episode length in env steps.
+    """
+    return int(min(max_steps, max(min_steps, round(particle_steps / n))))
+
+
+#: Physics steps per decision of ``flock_v2``: one decision every 0.1 time units at
+#: ``dt = 0.01``, the decision interval of the task's PPO training, law search and analysis
+#: configs (``configs/train/flock_v1_*.yaml``, ``configs/search/flock_v1.yaml``,
+#: ``configs/analyze/flock_v1.yaml``). ``flock_v1``'s default, 1, costs one Python call per
+#: physics step.
+FLOCK_V2_SUBSTEPS = 10
+
+#: ``flock_v2``'s episode length per flock size (:func:`episode_steps`, env steps of
+#: ``FLOCK_V2_SUBSTEPS`` physics steps): the protocol of ``configs/eval/flock_v1.yaml``
+#: (``clip(2.05e7 / N, 20000, 200000)`` steps of one physics step) in steps of ten: 2000 time
+#: units at N = 27 (the group speed of small flocks relaxes slowly), 200.2 at N = 1024
+#: (``xi`` relaxes in ~100).
+FLOCK_V2_EPISODE: dict[str, Any] = {
+    "min_steps": 2_000,
+    "max_steps": 20_000,
+    "particle_steps": 2.05e6,
+}
+
+#: ``flock_v2``'s warm-start lengths (time units; ``configs/eval/flock_v1.yaml``'s
+#: ``thermalize:``): a built-in law thermalises for ``max(min_time, relax_factor / (2 g))``
+#: (linear, quartic) or ``marginal_time`` (marginal), capped at ``max_particle_steps / N``
+#: physics steps but never below ``min_time``; a policy that is not a built-in law starts
+#: from the task's snapshot and burns in under itself for ``max(min_time, marginal_time)``.
+FLOCK_V2_THERMALIZE: dict[str, Any] = {
+    "min_time": 100.0,
+    "marginal_time": 200.0,
+    "relax_factor": 3.0,
+    "max_particle_steps": 3.0e7,
+}
+
+#: The ``flock_v2`` task: ``flock_v1``'s physics, reward and weights
+#: (:data:`FLOCK_V1_DEFAULTS`) with the protocol it is evaluated and trained under as its
+#: defaults, so that ``flock_v2.parallel_env()`` *is* the task.
+FLOCK_V2_DEFAULTS: dict[str, Any] = {
+    **FLOCK_V1_DEFAULTS,
+    # A decision every 0.1 time units (FLOCK_V2_SUBSTEPS), xi every time unit as in v1.
+    "substeps": FLOCK_V2_SUBSTEPS,
+    "corr_every": 10,
+    # All-pairs C(r), as the evaluation and training configs ask (what "auto" picks up to
+    # N = 8192, so the same numbers at the task's sizes; exact above too).
+    "corr_method": "exact",
+    # Episodes start from a thermalised flock: the task's reference law (marginal,
+    # lam = 0.01) for marginal_time, one snapshot per warm_start_seed (the evaluation
+    # thermalises one per seed).
+    "warm_start": "marginal",
+    "warm_start_lam": 0.01,
+    "warm_start_time": FLOCK_V2_THERMALIZE["marginal_time"],
+    # The default box's episode (200.2 time units); other sizes follow the box
+    # (with_task: FLOCK_V2_EPISODE) unless max_cycles is given.
+    "max_cycles": episode_steps(64 * 4 * 4, **FLOCK_V2_EPISODE),
+}
+
 #: Named tasks: the defaults each versioned entry point puts under the caller's arguments.
-TASKS: dict[str, dict[str, Any]] = {"flock_v0": {}, "flock_v1": FLOCK_V1_DEFAULTS}
+TASKS: dict[str, dict[str, Any]] = {
+    "flock_v0": {},
+    "flock_v1": FLOCK_V1_DEFAULTS,
+    "flock_v2": FLOCK_V2_DEFAULTS,
+}
+
+#: Evaluation protocols of the named tasks that carry one (``episode``: the
+#: :func:`episode_steps` rule that also sets their ``max_cycles`` per size; ``thermalize``:
+#: warm-start lengths); :class:`baselines.eval_config.EvalConfig` takes a section it is not
+#: given from here. ``flock_v0`` and ``flock_v1`` have none (their evaluation configs spell
+#: theirs out, and their ``max_cycles`` is one number).
+TASK_PROTOCOLS: dict[str, dict[str, dict[str, Any]]] = {
+    "flock_v2": {"episode": FLOCK_V2_EPISODE, "thermalize": FLOCK_V2_THERMALIZE},
+}
 
 
 def task_defaults(task: str) -> dict[str, Any]:
-    """The defaults of a named task (``"flock_v0"``: none; ``"flock_v1"``: its regime).
+    """The defaults of a named task (``"flock_v0"``: none; ``"flock_v1"``, ``"flock_v2"``).
 
     Raises:
         ConfigError: an unknown task name.
@@ -100,17 +186,45 @@ def task_defaults(task: str) -> dict[str, Any]:
     return dict(TASKS[task])
 
 
+def task_protocol(task: str) -> dict[str, dict[str, Any]]:
+    """The evaluation protocol of a named task (:data:`TASK_PROTOCOLS`; ``{}``: none).
+
+    Raises:
+        ConfigError: an unknown task name.
+    """
+    task_defaults(task)
+    return {k: dict(v) for k, v in TASK_PROTOCOLS.get(task, {}).items()}
+
+
+def _birds(data: Mapping[str, Any]) -> int | None:
+    """``N`` of a config mapping (``box`` wins over ``L``); ``None`` if it is malformed."""
+    box, side = data.get("box"), data.get("L", ENV_PHYSICS_DEFAULTS["L"])
+    try:
+        sides = [int(v) for v in box] if box is not None else [int(side)] * 3
+    except (TypeError, ValueError):
+        return None  # FlockEnvConfig names the field
+    return sides[0] * sides[1] * sides[2] if all(v > 0 for v in sides) else None
+
+
 def with_task(task: str, data: Mapping[str, Any]) -> dict[str, Any]:
     """``data`` over the task's defaults, as :meth:`FlockEnvConfig.from_dict` input.
 
     A cube side ``L`` in ``data`` without a ``box`` replaces the task's default box (``box``
     would otherwise win over ``L``: ``flock_v1`` with ``L=3`` must be a 3^3 flock, not its
-    default 64 x 4 x 4).
+    default 64 x 4 x 4). For a task with an episode rule (:data:`TASK_PROTOCOLS`:
+    ``flock_v2``), ``max_cycles`` follows the flock unless ``data`` gives it:
+    ``clip(round(particle_steps / N), min_steps, max_steps)`` (:func:`episode_steps`; 20000
+    env steps = 2000 time units at N = 27, 2002 = 200.2 at N = 1024).
     """
     out = task_defaults(task)
     if "L" in data and "box" not in data:
         out.pop("box", None)
     out.update(data)
+    rule = TASK_PROTOCOLS.get(task, {}).get("episode")
+    if rule is not None and "max_cycles" not in data:
+        n = _birds(out)
+        if n is not None:
+            out["max_cycles"] = episode_steps(n, **rule)
     return out
 
 
@@ -174,9 +288,12 @@ class FlockEnvConfig(EnvPhysics):
     skin, max_speed_factor``,
     generated from SimConfig's fields, with SimConfig's defaults except those in
     :data:`ENV_PHYSICS_DEFAULTS` (each with its reason). Units: lengths in lattice
-    spacings at density 1, time in units of ``1/J``. Two differ in meaning:
+    spacings at density 1, time in units of ``1/J``. Three differ in meaning:
 
     Attributes:
+        L: the cube side (``N = L^3``) without a ``box``; with a ``box``, its longest side
+            ``max(L1, L2, L3)`` (the ``L`` of ``xi / L``), whatever ``L`` was given (the
+            physics ignores it then, as SimConfig does).
         neighbours: also ``"auto"`` (the env picks the method); only speed changes,
             trajectories are identical.
         max_speed_factor: a speed above this multiple of ``max(v0)`` terminates the
@@ -297,7 +414,26 @@ class FlockEnvConfig(EnvPhysics):
         object.__setattr__(self, "features", tuple(self.features))
         if hasattr(self.box, "__len__") and not isinstance(self.box, str | tuple | Mapping):
             object.__setattr__(self, "box", tuple(self.box))  # a list; SimConfig checks it
+        self._report_box_side()
         self._check()
+
+    def _report_box_side(self) -> None:
+        # With a box, L reads its longest side (the L of xi / L), never a stale cube side
+        # (flock_v1's 64 x 4 x 4 read L = 8). The physics ignores L when a box is given, so
+        # no trajectory changes; a malformed box is left to SimConfig's check.
+        def whole(v: Any) -> bool:
+            return (
+                not isinstance(v, bool)
+                and isinstance(v, int | float)
+                and math.isfinite(v)
+                and v == int(v)
+            )
+
+        box = self.box
+        if not isinstance(box, tuple) or len(box) != 3 or not all(whole(v) for v in box):
+            return  # SimConfig names the field
+        if self.L is None or whole(self.L):  # a malformed L: SimConfig names it
+            object.__setattr__(self, "L", int(max(box)))
 
     def _check(self) -> None:
         def bad(name: str, msg: str) -> ConfigError:

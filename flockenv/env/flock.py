@@ -1,16 +1,21 @@
 r"""Flock (``flock_v0``): speed control of a 3D self-propelled-particle flock.
 
-================  ==================================================================
-Import            ``from flockenv import flock_v0``
-Actions           continuous, one scalar per bird
-Parallel API      yes (``flock_v0.parallel_env``); AEC via ``flock_v0.env``
-Manual control    no
-Agents            ``agents = ["bird_0", ..., "bird_{N-1}"]``, ``N = L**3``
-Action shape      ``(1,)``
-Action values     ``[-a_max, a_max]`` (default ``a_max = 5``)
-Observation shape ``(k,)``, ``k = 2 + len(features)`` (default 5)
-Observation values bounded, see the index table
-================  ==================================================================
+==================  ==================================================================
+Import              ``from flockenv import flock_v0`` (``flock_v1``, ``flock_v2``: tasks)
+Actions             continuous, one scalar per bird
+Parallel API        yes (``flock_v0.parallel_env``); AEC via ``flock_v0.env``
+Manual control      no
+Agents              ``agents = ["bird_0", ..., "bird_{N-1}"]``, ``N = L**3``
+Action shape        ``(1,)``
+Action values       ``[-a_max, a_max]`` (default ``a_max = 5``)
+Observation shape   ``(k,)``, ``k = 2 + len(features)`` (default 5)
+Observation values  bounded, see the index table
+Gymnasium           ``flockenv/Flock-v0``, ``-v1``, ``-v2`` (centralised view)
+==================  ==================================================================
+
+``flock_v2`` is the task as it is evaluated and trained (``flock_v1``'s physics and
+reward, a warm start, ten physics steps per decision, episodes per flock size): the
+``flock_v2`` column of the Arguments table and the Version History.
 
 Description
 -----------
@@ -113,9 +118,11 @@ on a numerical instability also subtracts ``unstable_penalty``. ``infos[agent]``
 ``corr_term, drift_term, drift_penalty, individual_term`` (mean over birds),
 ``team_reward, xi, xi_over_L, xi_lower_bound, xi_age, mean_speed, s_over_v0,
 polarization, t, cycle, unstable``, ``drift_speed`` (the speed the penalty is
-charged on: ``s_t`` or ``s_avg``), ``credit`` (``"team"``, ``"difference"`` or
-``"impulse"``) and,
-with ``corr_norm="reference"``, ``xi_ref`` and ``xi_ratio`` (``xi / xi_ref``).
+charged on: ``s_t`` or ``s_avg``) and,
+with ``corr_norm="reference"``, ``xi_ref`` and ``xi_ratio`` (``xi / xi_ref``). Every
+value is a number (``float``, ``int``, ``bool``) or a numeric array, so clients that
+stack infos into tensors (TorchRL's ``PettingZooWrapper``, SuperSuit's vector envs)
+take them; the credit in use is ``env.config.credit``.
 
 **Credit** (``credit``). ``"team"`` (default): every bird gets the team reward ``G``
 as above. ``"difference"``: bird ``i`` instead receives the scaled difference reward
@@ -158,70 +165,81 @@ subtracted); a bird whose force has been zero since the reset gets no drift part
 
 Starting State
 --------------
-``init="lattice"`` (default): the paper's start, a cubic lattice of spacing 1 with
-every velocity ``v0_i x_hat``. ``init="random"``: uniform positions, isotropic
-directions. ``warm_start="marginal"`` (or ``"linear"``, ``"quartic"``, ``"zero"``):
-a state thermalised for ``warm_start_time`` under that built-in law, computed once
-per ``(physics, law, seed)`` and cached on disk (:mod:`flockenv.env.snapshots`);
-a reset draws one of ``n_snapshots`` and gives it a fresh noise stream from the
-reset seed. ``reset(options={"state": SimState})`` starts from a given state,
-``options={"snapshot_index": k}`` picks a snapshot; any other option key raises
-``ValueError`` naming it and the valid keys (:data:`RESET_OPTIONS`; only the key
+``init="lattice"`` (default of ``flock_v0`` and ``flock_v1``): the paper's start, a
+cubic lattice of spacing 1 with every velocity ``v0_i x_hat``. ``init="random"``:
+uniform positions, isotropic directions. ``warm_start="marginal"`` (or ``"linear"``,
+``"quartic"``, ``"zero"``): a state thermalised for ``warm_start_time`` under that
+built-in law, computed once per ``(physics, law, seed)`` and cached on disk
+(:mod:`flockenv.env.snapshots`); a reset draws one of ``n_snapshots`` and gives it a
+fresh noise stream from the reset seed (``flock_v2``'s default: the marginal law
+``lam = 0.01`` for 200 time units). ``reset(options={"state": SimState})`` starts from
+a given state, ``options={"snapshot_index": k}`` picks a snapshot; any other option key
+raises ``ValueError`` naming it and the valid keys (:data:`RESET_OPTIONS`; only the key
 ``"options"`` of PettingZoo's API-test probe is accepted and ignored).
 
 Episode End
 -----------
-Truncation after ``max_cycles`` env steps. Termination when the integration
+Truncation after ``max_cycles`` env steps (``flock_v2``: per flock size, note 2 of the
+Arguments). Termination when the integration
 becomes unstable (a speed above ``max_speed_factor * max(v0)`` or non-finite);
 ``infos[agent]["unstable"]`` is then ``True`` and the state is the last good one.
 All agents leave together.
 
 Arguments:
----------
+----------
 ``parallel_env(**kwargs)``, ``env(**kwargs)``, ``raw_env(**kwargs)``; every argument
 is a field of :class:`~flockenv.env.config.FlockEnvConfig` and a YAML key
 (``configs/env/*.yaml``). Physics units: lengths in lattice spacings, time in
-``1/J``.
+``1/J``. Column ``default``: ``flock_v0``'s; column ``flock_v2``: the task's
+(:data:`~flockenv.env.config.FLOCK_V2_DEFAULTS`). ``flock_v1`` has ``flock_v2``'s values
+except ``substeps = 1``, ``corr_every = 100``, ``corr_method = "auto"``, ``warm_start =
+"none"`` (the lattice start) and ``max_cycles = 20000`` for every size.
 
-=====================  =============  ======================================================
-argument               default        meaning
-=====================  =============  ======================================================
-``L`` / ``box``        8 / None       cube side (``N = L^3``) / box ``(L1, L2, L3)``
-``J``                  1.0            alignment strength
-``interaction``        "metric"       or "topological" (``n_c`` nearest)
-``r_c``, ``n_c``       1.2, 6         metric radius, topological count
-``v0``, ``v0_spread``  1.0, 0.0       reference speed, relative spread of per-bird ``v0_i``
-``T``                  0.01           effective temperature
-``dt``                 0.01           physics time step
-``init``               "lattice"      "lattice", "random" or "snapshot" (``init_file``)
-``neighbours``         "auto"         neighbour method (speed only)
-``max_speed_factor``   20.0           instability threshold
-``substeps``           1              physics steps per env step (sample-and-hold)
-``max_cycles``         1000           env steps per episode
-``a_max``              5.0            action clip
-``features``           see above      optional observation features
-``speed_obs_max``      4.0            clip of speed-like observations
-``obs_dtype``          "float32"      or "float64"
-``w_corr``             1.0            weight of ``xi / L``
-``w_drift``            3.0            weight of ``((s - v0)/v0)^2``
-``w_ind``              0.0            weight of ``((|v_i| - v0_i)/v0_i)^2``
-``corr_norm``          "L"            ``xi / L`` or "reference": ``xi / xi_ref``
-``drift_tau``          0.0            moving-average time of the drift's speed (0: ``s_t``)
-``drift_power``        2              penalty ``|drift|^p``, ``p`` = 1 or 2
-``corr_every``         50             env steps between ``xi`` refreshes
-``corr_dr``            0.25           ``C(r)`` bin width
-``corr_method``        "auto"         all pairs up to N = 8192, FFT estimator above
-``credit``             see above      "team" (default), "difference" or "impulse"
-``unstable_penalty``   1.0            reward subtracted on an unstable step
-``warm_start``         "none"         thermalising law of the snapshots
-``warm_start_time``    100.0          thermalisation time
-``warm_start_g/lam``   1.0 / 1.0      parameters of the thermalising law
-``warm_start_seed``    0              seed of snapshot 0
-``n_snapshots``        1              snapshot pool size
-``snapshot_dir``       None           cache folder
-``render_mode``        None           "human" or "rgb_array"
-``render_size``        320            image side (pixels)
-=====================  =============  ======================================================
+1. With a ``box``, ``L`` reads the box's longest side (the ``L`` of ``xi / L``), whatever
+   ``L`` was given; the physics ignores ``L`` then.
+2. ``flock_v2``'s ``max_cycles`` follows the flock unless given: ``clip(round(2.05e6 / N),
+   2000, 20000)`` env steps (:data:`~flockenv.env.config.FLOCK_V2_EPISODE`), 20000 (2000
+   time units) at ``N = 27``, 2002 (200.2 time units) at ``N = 1024``.
+
+=====================  =============  ================  ============================================
+argument               default        flock_v2          meaning
+=====================  =============  ================  ============================================
+``L`` / ``box``        8 / None       64 / (64, 4, 4)   cube side / box ``(L1, L2, L3)`` (note 1)
+``J``                  1.0            1.0               alignment strength
+``interaction``        "metric"       "metric"          or "topological" (``n_c`` nearest)
+``r_c``, ``n_c``       1.2, 6         1.2, 6            metric radius, topological count
+``v0``, ``v0_spread``  1.0, 0.0       0.1, 0.0          reference speed, spread of the ``v0_i``
+``T``                  0.01           5e-4              effective temperature
+``dt``                 0.01           0.01              physics time step
+``init``               "lattice"      "lattice"         "random" or "snapshot" (``init_file``)
+``neighbours``         "auto"         "auto"            neighbour method (speed only)
+``max_speed_factor``   20.0           20.0              instability threshold
+``substeps``           1              10                physics steps per env step (sample-and-hold)
+``max_cycles``         1000           per size          env steps per episode (note 2)
+``a_max``              5.0            0.5               action clip
+``features``           see above      see above         optional observation features
+``speed_obs_max``      4.0            4.0               clip of speed-like observations
+``obs_dtype``          "float32"      "float32"         or "float64"
+``w_corr``             1.0            1.0               weight of ``xi / L``
+``w_drift``            3.0            2.5               weight of ``((s - v0)/v0)^2``
+``w_ind``              0.0            0.0               weight of ``((|v_i| - v0_i)/v0_i)^2``
+``corr_norm``          "L"            "reference"       ``xi / L`` or "reference": ``xi / xi_ref``
+``drift_tau``          0.0            50.0              averaging time of the drift (0: ``s_t``)
+``drift_power``        2              1                 penalty ``|drift|^p``, ``p`` = 1 or 2
+``corr_every``         50             10                env steps between ``xi`` refreshes
+``corr_dr``            0.25           0.25              ``C(r)`` bin width
+``corr_method``        "auto"         "exact"           all pairs up to N = 8192, FFT above
+``credit``             see above      see above         "team" (default), "difference" or "impulse"
+``unstable_penalty``   1.0            1.0               reward subtracted on an unstable step
+``warm_start``         "none"         "marginal"        thermalising law of the snapshots
+``warm_start_time``    100.0          200.0             thermalisation time
+``warm_start_g/lam``   1.0 / 1.0      1.0 / 0.01        parameters of the thermalising law
+``warm_start_seed``    0              0                 seed of snapshot 0
+``n_snapshots``        1              1                 snapshot pool size
+``snapshot_dir``       None           None              cache folder
+``render_mode``        None           None              "human" or "rgb_array"
+``render_size``        320            320               image side (pixels)
+=====================  =============  ================  ============================================
 
 Version History
 ---------------
@@ -252,9 +270,27 @@ Version History
 * v0, v1 (unreleased): the engine's noise is an exact ziggurat instead of Box–Muller:
   the same law, other normals, so a seed gives another (equally distributed)
   episode than in earlier releases. Spaces, rewards and infos are unchanged.
+* v0, v1 (unreleased): infos hold numbers only: ``credit`` left them (it is
+  ``env.config.credit``), so TorchRL's ``PettingZooWrapper`` accepts the env.
 * v0, v1 (unreleased): the physics' Verlet list picks its skin at each rebuild
   (``SimConfig.adaptive_skin``, on in the env; ``skin`` is its largest value):
   faster steps, the same episodes bit for bit.
+* v2 (unreleased, ``flockenv.flock_v2``): ``flock_v1``'s physics, observations, reward
+  and weights with the protocol the task is evaluated and trained under as its defaults
+  (:data:`flockenv.env.config.FLOCK_V2_DEFAULTS`), so that ``flock_v2.parallel_env()`` with
+  no arguments is the task: ``substeps = 10`` (a decision every 0.1 time units),
+  ``corr_every = 10`` (``xi`` every time unit), ``corr_method = "exact"``, a warm start
+  from a flock thermalised under the reference law (``warm_start = "marginal"``,
+  ``warm_start_lam = 0.01``, 200 time units) instead of the lattice, and ``max_cycles``
+  following the flock (2000 time units at ``N = 27``, 200.2 at ``N = 1024``; note 2 of
+  the Arguments). ``flock_v1``'s defaults are unchanged (they alter what an existing call
+  returns: a new version, not an edit). Gymnasium ids ``flockenv/Flock-v1`` and
+  ``flockenv/Flock-v2`` (:data:`flockenv.env.gym_env.ENV_IDS`).
+* v0, v1, v2 (unreleased): with a ``box``, ``config.L`` reads the box's longest side (it
+  read the cube side default, 8, for ``flock_v1``'s ``64 x 4 x 4``). The physics ignores
+  ``L`` when a box is given: observations and rewards are bit for bit unchanged; the
+  snapshot cache keys of box configs change (their snapshots are recomputed once, the same
+  states).
 
 Fast path
 ---------
@@ -276,7 +312,7 @@ Example:
     >>> actions = {a: env.action_space(a).sample() for a in env.agents}
     >>> obs, rewards, terms, truncs, infos = env.step(actions)
     >>> sorted(infos["bird_0"])[:3]
-    ['corr_term', 'credit', 'cycle']
+    ['corr_term', 'cycle', 'drift_penalty']
 """
 
 from __future__ import annotations
@@ -674,7 +710,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         team = R.team_reward(corr, drift, c.w_corr, c.w_drift)
         if terminated:
             team -= c.unstable_penalty
-        extra: dict[str, Any] = {"credit": c.credit}
+        # Numbers only (TorchRL and SuperSuit stack infos into arrays): the credit's name
+        # is env.config.credit.
+        extra: dict[str, Any] = {}
         if c.corr_norm == "reference":
             extra["xi_ref"] = self.xi_norm
             extra["xi_ratio"] = corr

@@ -1,7 +1,9 @@
 """Gymnasium view of the flock: one centralised agent controls every bird.
 
 ``gymnasium.make("flockenv/Flock-v0", **kwargs)`` (after :func:`register_envs`)
-returns a :class:`FlockGymEnv`: observation ``(N, k)`` (every bird's observation,
+returns a :class:`FlockGymEnv` over ``flock_v0``; ``"flockenv/Flock-v1"`` and
+``"flockenv/Flock-v2"`` over the ``flock_v1`` and ``flock_v2`` tasks (their defaults under
+``kwargs``, :data:`ENV_IDS`). Observation ``(N, k)`` (every bird's observation,
 see :mod:`flockenv.env.flock`; ``flatten=True`` gives ``(N * k,)``), action ``(N,)``
 and reward the mean of the birds' rewards (equal to the shared team reward when
 ``w_ind = 0``). Episode end, rendering and ``info`` are those of the parallel env.
@@ -19,11 +21,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from flockenv.env.config import FlockEnvConfig
+from flockenv.env.config import FlockEnvConfig, with_task
 from flockenv.env.flock import FlockParallelEnv
 from flockenv.env.inputs import check_seed
 
 ENV_ID = "flockenv/Flock-v0"
+#: Gymnasium id -> the named task (:data:`flockenv.env.config.TASKS`) whose defaults it has.
+ENV_IDS: dict[str, str] = {
+    ENV_ID: "flock_v0",
+    "flockenv/Flock-v1": "flock_v1",
+    "flockenv/Flock-v2": "flock_v2",
+}
 
 
 class FlockGymEnv(gym.Env):
@@ -32,7 +40,10 @@ class FlockGymEnv(gym.Env):
     Args:
         flatten: flatten observations to ``(N * k,)``.
         normalize_actions: actions in ``[-1, 1]`` scaled by ``a_max``.
-        config: optional :class:`~flockenv.env.config.FlockEnvConfig`.
+        config: optional :class:`~flockenv.env.config.FlockEnvConfig` (used as it is,
+            ``kwargs`` on top; ``task`` is then ignored).
+        task: the named task whose defaults ``kwargs`` override (``"flock_v0"``: none;
+            ``"flock_v1"``, ``"flock_v2"``; :func:`flockenv.env.config.with_task`).
         **kwargs: fields of :class:`~flockenv.env.config.FlockEnvConfig`.
     """
 
@@ -43,9 +54,13 @@ class FlockGymEnv(gym.Env):
         flatten: bool = False,
         normalize_actions: bool = True,
         config: FlockEnvConfig | None = None,
+        task: str = "flock_v0",
         **kwargs: Any,
     ) -> None:
+        if config is None and task != "flock_v0":
+            config, kwargs = FlockEnvConfig.from_dict(with_task(task, kwargs)), {}
         self.par_env = FlockParallelEnv(config, **kwargs)
+        self.task = task
         self.render_mode = self.par_env.render_mode
         self.flatten = bool(flatten)
         self.normalize_actions = bool(normalize_actions)
@@ -90,14 +105,20 @@ class FlockGymEnv(gym.Env):
 
 
 def register_envs() -> None:
-    """Register ``flockenv/Flock-v0`` with Gymnasium (idempotent).
+    """Register ``flockenv/Flock-v0``, ``-v1`` and ``-v2`` with Gymnasium (idempotent).
 
     Importing :mod:`flockenv.env` already calls it, so both
-    ``import flockenv.env; gymnasium.make("flockenv/Flock-v0")`` and
-    ``gymnasium.make("flockenv.env:flockenv/Flock-v0")`` work.
+    ``import flockenv.env; gymnasium.make("flockenv/Flock-v2")`` and
+    ``gymnasium.make("flockenv.env:flockenv/Flock-v2")`` work. Each id is a
+    :class:`FlockGymEnv` with the defaults of its task (:data:`ENV_IDS`); ``make``'s
+    keyword arguments override them. Gymnasium reads the ids as versions of one env, so
+    ``make("flockenv/Flock-v0")`` and ``-v1`` log its "out of date, consider v2"
+    ``DeprecationWarning``; both stay supported, unchanged.
     """
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="flockenv.env.gym_env:FlockGymEnv")
+    for env_id, task in ENV_IDS.items():
+        if env_id not in gym.registry:
+            kwargs = {} if task == "flock_v0" else {"task": task}
+            gym.register(id=env_id, entry_point="flockenv.env.gym_env:FlockGymEnv", kwargs=kwargs)
 
 
 register_envs()

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from flockenv.config import add_deprecated_aliases
 from flockenv.io import check_writable_dir, json_safe, write_atomic
 
 SCALES = ("quick", "medium", "paper")
@@ -31,8 +32,14 @@ FIGURES = ("fig3", "fig4", "all")
 
 
 def default_config(scale: str) -> Path:
-    """``configs/paper/<scale>.yaml`` of the source checkout."""
-    return Path(__file__).resolve().parents[2] / "configs" / "paper" / f"{scale}.yaml"
+    """``configs/paper/<scale>.yaml``: in the working directory, else the shipped copy.
+
+    Raises:
+        ConfigError: neither exists (:func:`flockenv.config.resolve_config`).
+    """
+    from flockenv.config import resolve_config
+
+    return resolve_config(f"configs/paper/{scale}.yaml")
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]], header: str | None = None) -> Path:
@@ -147,14 +154,8 @@ def analyse(
     return claims
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``flockenv reproduce``.
-
-    Returns:
-        0 on success, 1 if runs failed (or none finished), 2 on bad input: a bad config,
-        an output folder or store that cannot be written (checked before the sweep
-        runs), or ``--no-run`` on a store without a finished run.
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``flockenv reproduce`` (deprecated spellings: :mod:`flockenv.config`)."""
     p = argparse.ArgumentParser(
         prog="flockenv reproduce",
         description=__doc__,
@@ -168,19 +169,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--address", help="Ray cluster address (ray backend)")
-    p.add_argument("--threads-per-worker", type=int, default=1)
+    p.add_argument("--threads", type=int, default=1, help="numba threads per run (per worker)")
     p.add_argument(
         "--no-run", action="store_true", help="analyse the store as it is (no run is started)"
     )
     p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
+    add_deprecated_aliases(p)  # --output, --threads-per-worker
+    return p
 
-    from flockenv.config import ConfigError
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``flockenv reproduce``.
+
+    Returns:
+        0 on success, 1 if runs failed (or none finished), 2 on bad input: a bad config,
+        an output folder or store that cannot be written (checked before the sweep
+        runs), or ``--no-run`` on a store without a finished run.
+    """
+    args = build_parser().parse_args(argv)
+
+    from flockenv.config import ConfigError, resolve_config
     from flockenv.sweep import load_sweep, run_sweep
     from flockenv.sweep.store import Store
 
-    cfg = Path(args.config) if args.config else default_config(args.scale)
     try:
+        cfg = resolve_config(args.config) if args.config else default_config(args.scale)
         spec = load_sweep(cfg, store=args.store)
         out = Path(args.out) if args.out else spec.store / "figures"
         # Before any run: where the results and the figures go.
@@ -210,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             backend=args.backend,
             workers=args.workers,
             address=args.address,
-            threads_per_worker=args.threads_per_worker,
+            threads_per_worker=args.threads,
             progress=not args.quiet,
             handle_signals=True,
         )

@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from flockenv.config import add_deprecated_aliases
+
 #: Exit code of a sweep stopped by SIGINT or SIGTERM (as ``flockenv simulate``).
 EXIT_INTERRUPTED = 130
 
@@ -34,7 +36,7 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         help="local processes (0 = in this process) or CPUs of a local Ray instance",
     )
     p.add_argument("--address", help="Ray cluster address to join (ray backend)")
-    p.add_argument("--threads-per-worker", type=int, default=1, help="numba threads per run")
+    p.add_argument("--threads", type=int, default=1, help="numba threads per run (per worker)")
     p.add_argument("--store", help="store directory (overrides the YAML's store:)")
     p.add_argument("--dry-run", action="store_true", help="list the points and their status")
     p.add_argument(
@@ -44,6 +46,7 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         "finished/missing counts; runs nothing",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_deprecated_aliases(p)  # --threads-per-worker
     return p
 
 
@@ -94,7 +97,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: list[str], loaded: dict[str, Any]) -> int:
-    from flockenv.config import ConfigError
+    from flockenv.config import ConfigError, resolve_config
     from flockenv.io import check_writable_dir
     from flockenv.sweep.grid import load_sweep
     from flockenv.sweep.runner import run_sweep
@@ -102,7 +105,7 @@ def _main(argv: list[str], loaded: dict[str, Any]) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        spec = load_sweep(args.config, store=args.store, overrides=args.overrides)
+        spec = load_sweep(resolve_config(args.config), store=args.store, overrides=args.overrides)
     except (ConfigError, OSError) as exc:
         print(f"flockenv sweep: configuration error: {exc}", file=sys.stderr)
         return 2
@@ -136,7 +139,7 @@ def _main(argv: list[str], loaded: dict[str, Any]) -> int:
         backend=args.backend,
         workers=args.workers,
         address=args.address,
-        threads_per_worker=args.threads_per_worker,
+        threads_per_worker=args.threads,
         progress=not args.quiet,
         handle_signals=True,
     )

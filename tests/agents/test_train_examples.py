@@ -42,6 +42,7 @@ def test_recipe_train_save_load_evaluate(tmp_path, monkeypatch, capsys):
     assert "PPO" in out and "linear g=0.1" in out and out.count("return") == 2
     assert (tmp_path / "ppo_flock.zip").exists()
     assert ns["model"].num_timesteps == 1008
+    assert ns["linear"].v0 == ns["env"].config.v0
     for res in (ns["ppo_result"], ns["linear_result"]):
         assert res["steps"] == 20 and res["N"] == 27 and np.isfinite(res["return"])
     # The loaded model is the trained one.
@@ -58,6 +59,10 @@ def test_recipe_pettingzoo_loop(tmp_path, monkeypatch, capsys):
     assert "corr_term" in out and "drift_term" in out and "team_reward" in out
     team = ns["team"]
     assert team["cycle"] == 20 and not ns["env"].agents
+    # flock_v1's loop: the controller acts for the env's v0 (0.1), not flock_v0's 1.
+    assert ns["env"].metadata["name"] == "flock_v1"
+    assert ns["controller"].v0 == ns["env"].config.v0 == 0.1
+    assert "xi_ratio" in team and "credit" not in team
     assert team["team_reward"] == pytest.approx(team["corr_term"] + team["drift_term"])
     assert float(ns["rewards"]["bird_0"]) == pytest.approx(team["team_reward"], rel=1e-6)
     assert np.isfinite(ns["episode_return"])

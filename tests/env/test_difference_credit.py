@@ -180,7 +180,7 @@ def test_env_difference_rewards_match_the_pure_function_and_hold_xi():
     kw = dict(L=4, T=0.05, v0_spread=0.1, corr_every=4, max_cycles=20)
     env = parallel_env(credit="difference", **kw)
     obs, info = env.reset_array(seed=2)
-    assert info["credit"] == "difference"
+    assert env.config.credit == "difference" and "credit" not in info  # infos: numbers only
     rng = np.random.default_rng(0)
     corr_in_force = info["credit_corr"]
     for t in range(1, 13):
@@ -203,7 +203,7 @@ def test_env_difference_team_reward_equals_team_credit():
     a, b = parallel_env(**kw), parallel_env(credit="difference", **kw)
     oa, ia = a.reset_array(seed=5)
     ob, ib = b.reset_array(seed=5)
-    assert ia["credit"] == "team" and "credit_corr" not in ia
+    assert a.config.credit == "team" and "credit" not in ia and "credit_corr" not in ia
     for _ in range(6):
         act = np.full(27, 0.05)
         oa, ra, *_, ia = a.step_array(act)

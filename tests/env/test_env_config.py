@@ -66,9 +66,10 @@ def test_forwarded_physics_is_simconfig_defaults_plus_overrides():
     overrides = {k: v for k, v in ENV_PHYSICS_DEFAULTS.items() if k != "neighbours"}
     expected = SimConfig(control="external", **overrides)
     assert FlockEnvConfig().sim_config() == expected
+    # With a box, L reads its longest side (the given L = 4 is ignored, as SimConfig does).
     cfg = FlockEnvConfig(L=4, box=[6, 4, 4], v0_spread=0.1, neighbours="cells")
     assert cfg.sim_config() == SimConfig.from_dict(
-        {"L": 4, "box": [6, 4, 4], "v0_spread": 0.1, "neighbours": "cells", "T": 0.01,
+        {"L": 6, "box": [6, 4, 4], "v0_spread": 0.1, "neighbours": "cells", "T": 0.01,
          "control": "external"}
     )  # fmt: skip
     assert cfg.box == (6, 4, 4) and cfg == FlockEnvConfig.from_dict(cfg.to_dict())

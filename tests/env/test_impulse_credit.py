@@ -92,7 +92,7 @@ def test_correlation_part_team_reward_and_physics_equal_difference_credit():
         assert x["team_reward"] == y["team_reward"]
         # Team credit takes xi from the plain pair pass, not the leave-one-out one.
         assert abs(x["team_reward"] - z["team_reward"]) < 1e-12
-        assert x["credit"] == "impulse"
+        assert "credit" not in x and a.config.credit == "impulse"
 
 
 def test_sign_pushes_the_group_speed_back():

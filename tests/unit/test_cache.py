@@ -97,6 +97,11 @@ def test_cache_listing_and_clearing(tmp_path, monkeypatch, capsys):
     np.savez(stale, pos=np.zeros((1, 3)))
     snaps = C.list_snapshots()
     assert len(snaps.files) == 3 and snaps.stale == [stale] and snaps.size > 0
+    # A file of the old layout ($FLOCKENV_CACHE itself held snapshots) is listed stale.
+    legacy = tmp_path / ("e" * 24 + ".npz")
+    np.savez(legacy, pos=np.zeros((1, 3)))
+    assert C.list_snapshots().stale == [stale, legacy]
+    legacy.unlink()
     assert C.main([]) == 0
     out = capsys.readouterr().out
     assert "snapshots" in out and "3 entries" in out and "1 stale" in out

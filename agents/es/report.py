@@ -1,0 +1,137 @@
+"""Outputs of an ES run: ``history.csv``, ``summary.json``, TensorBoard, ``learning_curve.png``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from flockenv.io import json_safe, save_figure, write_atomic
+from flockenv.provenance import code_version
+
+HISTORY_COLUMNS = ("generation", "best", "mean", "sigma", "validated", "validated_se", "wall_s")
+
+
+def write_history(path: Path, history: Sequence[Mapping[str, Any]]) -> None:
+    """``history.csv``: one row per generation (:data:`HISTORY_COLUMNS`)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HISTORY_COLUMNS)
+    for r in history:
+        w.writerow([r[k] if k != "wall_s" else f"{r[k]:.3f}" for k in HISTORY_COLUMNS])
+    write_atomic(path, buf.getvalue())
+
+
+def format_row(r: Mapping[str, Any]) -> str:
+    """One log line per generation."""
+    val = (
+        ""
+        if not math.isfinite(r["validated"])
+        else (f" validated {r['validated']:+.4f} ± {r['validated_se']:.4f}")
+    )
+    return (
+        f"gen {r['generation']}: best {r['best']:+.4f} mean {r['mean']:+.4f} "
+        f"sigma {r['sigma']:.4g}{val} ({r['wall_s']:.1f} s)"
+    )
+
+
+def summary(cfg: Any, state: Mapping[str, Any], family: Any) -> dict[str, Any]:
+    """``summary.json``: the incumbent, the best validated incumbent, stop and provenance.
+
+    ``best_x`` is the incumbent (CMA mean) with the highest validated fitness: chosen on
+    the validation seeds, so its validated fitness is biased upwards; only an
+    evaluation on the task's own seeds (``flockenv evaluate``) scores it.
+    """
+    hist = list(state["history"])
+    val = [r for r in hist if math.isfinite(r["validated"])]
+    best = max(val, key=lambda r: r["validated"]) if val else None
+    final_x = list(hist[-1]["mean_x"]) if hist else list(map(float, family.x0(cfg.start)))
+    return {
+        "family": cfg.family,
+        "start": cfg.start,
+        "generations": int(state["generation"]),
+        "converged": bool(state["converged"]),
+        "stopping_reason": state["stop"] or "not finished",
+        "best_x": list(best["mean_x"]) if best else final_x,
+        "best_generation": int(best["generation"]) if best else None,
+        "best_validated": float(best["validated"]) if best else math.nan,
+        "best_validated_se": float(best["validated_se"]) if best else math.nan,
+        "best_describe": family.describe(best["mean_x"] if best else final_x),
+        "final_x": final_x,
+        "final_validated": float(val[-1]["validated"]) if val else math.nan,
+        "evaluations": sum(len(r["fitness"]) for r in hist),
+        "wall_s": float(sum(r["wall_s"] for r in hist)),
+        "config": cfg.to_dict(),
+        "code_version": code_version(),
+    }
+
+
+def write_summary(path: Path, summ: Mapping[str, Any]) -> None:
+    """``summary.json`` (strict JSON, NaN as null)."""
+    write_atomic(path, json.dumps(json_safe(dict(summ)), indent=2, allow_nan=False) + "\n")
+
+
+def plot_learning_curve(path: Path, history: Sequence[Mapping[str, Any]], cfg: Any) -> None:
+    """``learning_curve.png``: population best/mean and validated incumbent ± se."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    g = [r["generation"] for r in history]
+    ax.plot(g, [r["best"] for r in history], ".-", label="population best", alpha=0.6)
+    ax.plot(g, [r["mean"] for r in history], ".-", label="population mean", alpha=0.6)
+    val = [r for r in history if math.isfinite(r["validated"])]
+    if val:
+        ax.errorbar(
+            [r["generation"] for r in val],
+            [r["validated"] for r in val],
+            yerr=[0.0 if not math.isfinite(r["validated_se"]) else r["validated_se"] for r in val],
+            fmt="o-",
+            color="k",
+            label="incumbent, validation seeds",
+        )
+    ax.set_xlabel("generation")
+    ax.set_ylabel("reward per step")
+    ax.set_title(f"ES {cfg.family} ({cfg.start} start)")
+    ax.legend(fontsize=8)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+class TensorBoard:
+    """TensorBoard scalars per generation when ``tensorboard`` imports (else nothing)."""
+
+    def __init__(self, logdir: Path) -> None:
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:
+            self.writer = None
+            return
+        self.writer = SummaryWriter(str(logdir))
+
+    def add(self, r: Mapping[str, Any]) -> None:
+        """The scalars of one history row."""
+        if self.writer is None:
+            return
+        g = int(r["generation"])
+        for key, tag in (
+            ("best", "es/best"),
+            ("mean", "es/mean"),
+            ("sigma", "es/sigma"),
+            ("wall_s", "es/seconds_per_generation"),
+            ("validated", "es/validated"),
+        ):
+            if math.isfinite(r[key]):
+                self.writer.add_scalar(tag, r[key], g)
+        self.writer.flush()
+
+    def close(self) -> None:
+        """Flush and close."""
+        if self.writer is not None:
+            self.writer.close()

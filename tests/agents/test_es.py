@@ -1,0 +1,172 @@
+"""Tests of the group-level ES learner (agents/es) on the smoke config."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.es import main
+from agents.es import run as es_run
+from agents.es.config import check_seeds, eval_seed_sets, load_config
+from agents.es.fitness import Evaluator, MLPFamily, PolyFamily, make_family
+from baselines.score import score
+from flockenv.config import ConfigError
+
+REPO = Path(__file__).resolve().parents[2]
+SMOKE = REPO / "configs" / "es" / "smoke.yaml"
+REAL = [REPO / "configs" / "es" / n for n in ("flock_v1_poly.yaml", "flock_v1_mlp.yaml")]
+
+
+def smoke(out, *overrides):
+    return load_config(SMOKE, [f"output={out}", "tensorboard=false", *overrides])
+
+
+def stable(history):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in history]
+
+
+def test_fitness_is_the_evaluation_score(tmp_path):
+    cfg = smoke(tmp_path)
+    ev = Evaluator(cfg.eval_config, cfg.eval_overrides, cfg.sizes, workers=1)
+    x = np.array([0.1, 0.0, 0.05])
+    seeds = cfg.generation_seeds(1)
+    fit, se, records = ev.evaluate([PolyFamily().policy(x, ev.v0)], seeds)
+    board = score(
+        PolyFamily().policy(x, ev.v0),
+        config=cfg.eval_config,
+        overrides=list(cfg.eval_overrides),
+        sizes=list(cfg.sizes),
+        seeds=seeds,
+        baselines=[{"name": "marginal", "lam": 0.01}],
+        label="cand",
+    )
+    row = board.row("cand")
+    assert fit[0] == row["reward"]  # exact: the same code path on the same seeds
+    assert se[0] == row["reward_se"]
+    assert {(r["size"], r["seed"]) for r in records} == {
+        (z.label, s) for z in ev.base.sizes for s in seeds
+    }
+
+
+def test_seed_scheme(tmp_path):
+    cfg = smoke(tmp_path)
+    ev = Evaluator(cfg.eval_config, cfg.eval_overrides, cfg.sizes, workers=1)
+    fam = PolyFamily()
+    pols = [fam.policy(np.full(3, 0.01 * i), ev.v0) for i in range(4)]
+    from baselines.eval_run import make_jobs
+
+    jobs = [j for j in make_jobs(ev.config(pols, cfg.generation_seeds(3))) if "policy" in j]
+    per = {}
+    for j in jobs:
+        per.setdefault(j["label"], set()).add((j["size"], j["seed"]))
+    assert len(per) == 4 and len({frozenset(v) for v in per.values()}) == 1  # shared seeds
+    real = load_config(REAL[0])
+    evals = set().union(*eval_seed_sets().values())
+    seen = set()
+    for g in range(1, real.max_generations + 1):
+        s = set(real.generation_seeds(g))
+        assert len(s) == real.k_seeds and not s & seen and not s & evals
+        seen |= s
+    assert not set(real.validation_seeds) & (seen | evals)
+    with pytest.raises(ConfigError, match="evaluation seeds"):
+        check_seeds(smoke(tmp_path, "validation_seeds=[40, 41]"))
+    with pytest.raises(ConfigError, match="evaluation seeds"):
+        load_config(SMOKE, ["seed_base=0", "seed_stride=100"])
+
+
+def test_mirrored_pairs(tmp_path):
+    state = es_run.new_state(smoke(tmp_path, "popsize=6"))
+    es = state["es"]
+    for _ in range(2):
+        with es_run.global_numpy_state(state):
+            xs = np.array(es.ask())
+        m = np.asarray(es.mean)
+        np.testing.assert_allclose(
+            xs[0::2] + xs[1::2], np.tile(2 * m, (len(xs) // 2, 1)), atol=1e-12
+        )
+        with es_run.global_numpy_state(state):
+            es.tell(list(xs), [float(np.sum(x**2)) for x in xs])
+
+
+def _hist(vals, se=0.01):
+    return [{"generation": g, "validated": v, "validated_se": se} for g, v in enumerate(vals, 1)]
+
+
+def test_stopping_rule():
+    flat = _hist([0.1, 0.5, 0.6, 0.6, 0.601, 0.6, 0.602, 0.603])
+    assert es_run.stopping_rule(flat, 0.01, 0.1, 0.2)[0]  # plateau, small sigma
+    assert not es_run.stopping_rule(flat, 0.05, 0.1, 0.2)[0]  # sigma still large
+    rising = _hist([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8])
+    assert not es_run.stopping_rule(rising, 0.01, 0.1, 0.2)[0]
+    assert not es_run.stopping_rule(flat[:3], 0.01, 0.1, 0.2)[0]  # < min_generations
+    sparse = [dict(r) for r in flat]
+    for r in sparse[-2:]:
+        r["validated"] = math.nan  # the last quarter has no validation
+    assert not es_run.stopping_rule(sparse, 0.01, 0.1, 0.2)[0]
+
+
+def test_resume_is_bitwise(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    es_run.run_es(smoke(a, "max_generations=2"), progress=False)
+    es_run.run_es(smoke(b, "max_generations=1"), progress=False)
+    es_run.run_es(smoke(b, "max_generations=2"), progress=False)  # resumes after gen 1
+    ha = es_run.load_state(a, smoke(a, "max_generations=2"))["history"]
+    hb = es_run.load_state(b, smoke(b, "max_generations=2"))["history"]
+    assert len(ha) == 2 and stable(ha) == stable(hb)
+    assert ha[0]["seeds"] != ha[1]["seeds"]
+    with pytest.raises(ConfigError, match="other settings"):
+        es_run.run_es(smoke(b, "sigma0=0.1"), progress=False)
+
+
+@pytest.mark.parametrize("fam", [PolyFamily(), MLPFamily(), make_family("mlp", {"hidden": [4]})])
+def test_family_shapes_and_zero_start(fam):
+    obs = np.column_stack([np.linspace(0.5, 1.5, 7), np.ones(7), np.zeros(7)])
+    x = fam.x0("zero")
+    assert x.shape == (fam.dim,)
+    out = fam.policy(x, 0.1)(obs)
+    assert out.shape == (7, 1) and np.all(out == 0.0)
+    rng = np.random.default_rng(0)
+    out = fam.policy(x + 0.1 * rng.standard_normal(fam.dim), 0.1)(obs)
+    assert out.shape == (7, 1) and np.all(np.isfinite(out)) and np.any(out != 0)
+    json.dumps(fam.describe(x))
+
+
+def test_linear_starts():
+    u = np.linspace(0.5, 1.5, 1001)
+    obs = np.column_stack([u, np.ones_like(u)])
+    lin = 2 * 0.1 * 0.1 * (1 - u)  # 2 g (v0 - |v|), g = 0.1, v0 = 0.1
+    mlp = MLPFamily()
+    f = mlp.policy(mlp.x0("linear"), 0.1)(obs)[:, 0]
+    assert np.max(np.abs(f - lin)) < 1e-6 * 0.01  # within 1e-6 of the largest force (0.01)
+    poly = PolyFamily()
+    law = poly.policy(poly.x0("linear"), 0.1)
+    h = 1e-4
+    slope = (law(np.array([[1 - h, 1.0]])) - law(np.array([[1 + h, 1.0]])))[0, 0] / (2 * h)
+    assert slope == pytest.approx(2 * 0.1 * 0.1, rel=1e-6)  # the linear law's slope at v0
+    assert law(np.array([[1.0, 1.0]]))[0, 0] == 0.0
+
+
+def test_cli_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert main([str(SMOKE), f"output={out}"]) == 0
+    for name in ("history.csv", "summary.json", "learning_curve.png", "checkpoint.pkl"):
+        assert (out / name).is_file()
+    assert any((out / "tensorboard").iterdir())
+    lines = (out / "history.csv").read_text().splitlines()
+    assert lines[0] == "generation,best,mean,sigma,validated,validated_se,wall_s"
+    assert len(lines) == 3
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["converged"] is False and "not converged" in summ["stopping_reason"]
+    assert summ["family"] == "poly" and len(summ["best_x"]) == 3
+    assert "flockenv" in summ["code_version"]
+    assert main([str(SMOKE), f"output={out}", "popsize=3"]) == 2  # odd: not mirrored pairs
+
+
+@pytest.mark.parametrize("path", REAL)
+def test_real_configs_load(path):
+    cfg = load_config(path)
+    assert cfg.max_generations >= 10 and cfg.popsize % 2 == 0
