@@ -5,9 +5,10 @@ PY     := $(VENV)/bin/python
 HASH   := $(shell cksum pyproject.toml | cut -d' ' -f1)
 STAMP  := $(VENV)/.installed-dev-$(HASH)
 CORE   := $(VENV)/.installed-core-$(HASH)
+DOCS   := $(VENV)/.installed-docs-$(HASH)
 
 .DEFAULT_GOAL := help
-.PHONY: help setup setup-core demo test test-fast test-physics lint format bench bench-full experiment clean
+.PHONY: help setup setup-core demo test test-fast test-physics lint format bench bench-full experiment docs clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-13s %s\n", $$1, $$2}'
@@ -25,6 +26,11 @@ $(STAMP): $(CORE)
 	$(PY) -m pip install -q -e ".[dev]"
 	@rm -f $(VENV)/.installed-dev-*
 	@touch $(STAMP)
+
+$(DOCS): $(CORE)
+	$(PY) -m pip install -q -e ".[docs]"
+	@rm -f $(VENV)/.installed-docs-*
+	@touch $(DOCS)
 
 setup-core: $(CORE)  ## create .venv and install flockenv alone (what the demo needs)
 
@@ -59,5 +65,12 @@ bench: setup  ## benchmarks (a few minutes); figures go in README/CHANGELOG
 bench-full: setup  ## benchmarks at the issue's sizes, up to N = 262144 (~15 min)
 	$(PY) benchmarks/run_all.py --full
 
+# -W: every warning is an error; -n (nitpicky): so is every unresolved cross-reference;
+# MyST warns about broken links between pages. No linkcheck: it needs the network. -E: read
+# every page again (a page left unread would keep its warnings quiet).
+docs: $(DOCS)  ## build the documentation site (Sphinx + furo + MyST) into docs/_build/html
+	$(VENV)/bin/sphinx-build -W --keep-going $(NITPICK) -E -q -b html docs docs/_build/html
+	@echo "docs: open docs/_build/html/index.html"
+
 clean:  ## remove the virtualenv and caches
-	rm -rf $(VENV) .pytest_cache .ruff_cache runs
+	rm -rf $(VENV) .pytest_cache .ruff_cache runs docs/_build

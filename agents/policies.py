@@ -2,16 +2,16 @@ r"""One loader for every kind of speed controller: baselines, searched laws, PPO
 
 :func:`load_policy` accepts
 
-=================================  ===================================================
-spec                               controller
-=================================  ===================================================
-``baseline:linear:g=0.001``        :class:`baselines.controllers.LinearController`
-``baseline:marginal:lam=1``        :class:`baselines.controllers.MarginalController`
-``baseline:quartic:g=0.1``         :class:`baselines.controllers.QuarticController`
-``baseline:zero``                  :class:`baselines.controllers.ZeroController`
-``path/to/law.json``               a law of :mod:`agents.laws` (``search_law`` output)
+====================================  ===================================================
+spec                                  controller
+====================================  ===================================================
+``baseline:linear:g=0.001``           :class:`baselines.controllers.LinearController`
+``baseline:marginal:lam=1``           :class:`baselines.controllers.MarginalController`
+``baseline:quartic:g=0.1``            :class:`baselines.controllers.QuarticController`
+``baseline:zero``                     :class:`baselines.controllers.ZeroController`
+``path/to/law.json``                  a law of :mod:`agents.laws` (``search_law`` output)
 ``path/to/run`` or ``.../model.zip``  an SB3 PPO model written by :mod:`agents.train_ppo`
-=================================  ===================================================
+====================================  ===================================================
 
 and returns a :class:`LoadedPolicy`: the batch policy (observations ``(N, k)`` to
 forces ``(N, 1)``), the observation features it expects (``None``: only the two

@@ -24,7 +24,7 @@ Protocol of one run (controller, ``L``, seed):
    uniform speed mode relaxes at rate ``2 g``) or ``marginal_time``, capped at
    ``max_particle_steps / N`` steps but never below ``min_time``. Capped runs are
    flagged: their group speed has not reached its stationary value (for weak ``g``
-   it is still rising from ``v0``, so their drift penalty is *under*estimated -- the
+   it is still rising from ``v0``, so their drift penalty is *under*-estimated -- the
    flag marks results that favour linear control, not marginal). The state is
    cached on disk (:mod:`flockenv.env.snapshots`).
 2. **Episode.** The controller drives the env (``step_array``; with ``substeps = 1`` the

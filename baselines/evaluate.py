@@ -184,7 +184,6 @@ __all__ = [
     "EvalConfig",
     "SizeSpec",
     "ThermalizeSpec",
-    "PolicyError",
     "aggregate",
     "batches",
     "leaderboard",

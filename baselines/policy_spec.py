@@ -10,13 +10,14 @@ spec                                 policy
 ``"package.module:name"``            an importable callable: the policy itself, or a
                                      *factory* (its first parameter is named ``env``)
                                      called with each run's env, returning the policy
-``"runs/ppo/x"``, ``".../model.zip"``  a PPO run folder (``model.zip``, ``run.json``) of
+``"runs/ppo/x"``, ``"x/model.zip"``  a PPO run folder (``model.zip``, ``run.json``) of
                                      ``flockenv train``
 ``"path/law.json"``                  a speed law of ``flockenv search-law``
 a Python callable (:func:`score`)    as ``module:name`` (a factory if its first
                                      parameter is named ``env``)
-``{policy: SPEC, label: ..., env:    the same, with a label, env arguments the policy
-{...}, burn_in_time: ...}``          needs (e.g. ``features``) and its own burn-in
+``{"policy": SPEC, ...}``            the same, with ``label``, ``env`` (arguments the
+                                     policy needs, e.g. ``features``) and its own
+                                     ``burn_in_time``
 ===================================  =====================================================
 
 **Layering.** ``baselines`` sits below ``agents`` (``tests/test_layers.py``), so it never

@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 BLOCK = re.compile(r"```python\n(.*?)\n```", re.DOTALL)
 
@@ -27,3 +29,33 @@ def test_the_install_section_names_the_extras_pyproject_defines():
     extras = set(re.findall(r"^(\w+) = \[", table, re.M))  # (tomllib needs Python 3.11)
     assert named == extras  # every extra documented, none invented
     assert "pip install -e .  " in section  # the core install
+
+
+# The user's guide pages that took the README's examples when it became a short guide
+# (issue #28): their Python blocks run as the README's did. docs/recipes.md has its own test.
+GUIDE_PAGES = ["simulator.md", "environment.md", "training.md", "evaluation.md", "sweeps.md"]
+STUDIES = ["index", "physics_validation", "correlation_vs_control", "flock_v0_baselines"]
+STUDIES += ["flock_v1_evaluation", "learning", "paper_reproduction", "performance"]
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+@pytest.mark.parametrize("page", GUIDE_PAGES)
+def test_every_python_block_of_a_guide_page_runs(page, tmp_path, monkeypatch):
+    path = README.parent / "docs" / page
+    monkeypatch.chdir(tmp_path)
+    for k, code in enumerate(BLOCK.findall(path.read_text())):
+        namespace: dict = {"__name__": f"docs_{path.stem}_block_{k}"}
+        exec(compile(code, f"{path}:block{k}", "exec"), namespace)  # noqa: S102
+
+
+@pytest.mark.parametrize(
+    "page",
+    ["README.md", *(f"docs/{p}" for p in GUIDE_PAGES), "docs/architecture.md"]
+    + [f"docs/studies/{p}.md" for p in STUDIES],
+)
+def test_relative_links_of_the_guide_point_at_files(page):
+    path = README.parent / page
+    for target in LINK.findall(path.read_text()):
+        if "://" in target:
+            continue
+        assert (path.parent / target).exists(), f"{page}: broken link {target}"

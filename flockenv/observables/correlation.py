@@ -50,13 +50,13 @@ Estimators (``method``):
   spacing 1 jittered by sigma in {0.1, 0.3, 5 (~uniform)}, scale-free and
   short-range speed fields, polarization 0.998; dr = 0.25; default options):
 
-  ======  =========  =======  ======  ===========================  ==============
-  N       snapshots  max      rms     fast: wall s (CPU s), 2 thr  exact: CPU s
-  ======  =========  =======  ======  ===========================  ==============
-  4096    60         1.9e-3   5.3e-4  0.2-0.3 (0.3)                0.08
-  32768   18         9.4e-4   3.2e-4  0.25-0.5 (0.4)               2.7
-  262144  2          1.4e-4   --      0.4-0.55 (0.8); 0.9-1.1 busy 190
-  ======  =========  =======  ======  ===========================  ==============
+  ======  =========  =======  ======  =============================  ==============
+  N       snapshots  max      rms     fast: wall s (CPU s), 2 thr    exact: CPU s
+  ======  =========  =======  ======  =============================  ==============
+  4096    60         1.9e-3   5.3e-4  0.2-0.3 (0.3)                  0.08
+  32768   18         9.4e-4   3.2e-4  0.25-0.5 (0.4)                 2.7
+  262144  2          1.4e-4   --      0.4-0.55 (0.8); 0.9-1.1 busy   190
+  ======  =========  =======  ======  =============================  ==============
 
   (N = 262144: sigma = 0.2, seed 1, errors -1.4e-4 scale-free and +6e-5
   short-range; "busy": while other jobs shared the 2 cores. The sweeps used
@@ -640,7 +640,9 @@ def correlation_length(
 class SpeedCorrelation:
     """Speed correlation of one snapshot, freud-style (``compute`` then read).
 
-    Attributes (after :meth:`compute`):
+    The attributes are set by :meth:`compute`.
+
+    Attributes:
         edges: ``(nbins + 1,)`` bin edges.
         r: ``(nbins,)`` bin centres.
         C: ``(nbins,)`` eq. (15), NaN for empty bins.

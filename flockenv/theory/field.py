@@ -758,7 +758,7 @@ def marginal_speed_shift(
 
     The radial marginal force to fourth order is ``-64 lam delta^3 / v0^2 - 160 lam
     delta^4 / v0^3`` (``delta = |v| - v0``); the softer side below ``v0`` lets speeds sag.
-    A Gaussian closure of the stationary mean force gives
+    A Gaussian closure of the stationary mean force gives::
 
         <|v|>/v0 - 1 ~ -2.5 <delta^2> / v0^2,
 
