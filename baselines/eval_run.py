@@ -316,6 +316,17 @@ def _run_group(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 _RESOLVED: dict[tuple[Any, ...], ResolvedPolicy] = {}
 
 
+def clear_policy_cache() -> None:
+    """Forget the policies resolved in this process.
+
+    A callable policy is keyed by its ``id``, which Python reuses once the object is
+    gone: a caller that scores many short-lived callables (the ES learner scores one per
+    candidate) clears the cache after each, so a new callable never meets an old one's
+    entry, and the memory does not grow with every candidate.
+    """
+    _RESOLVED.clear()
+
+
 def _resolved(pol: PolicySpec, v0: float) -> ResolvedPolicy:
     src = pol.source if isinstance(pol.source, str) else id(pol.source)
     key = (pol.kind, src, repr(sorted(pol.env.items())), float(v0))
@@ -431,6 +442,7 @@ def probe_policies(cfg: EvalConfig) -> None:
 
 
 __all__ = [
+    "clear_policy_cache",
     "batches",
     "make_jobs",
     "policy_run_config",

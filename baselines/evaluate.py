@@ -80,6 +80,7 @@ from baselines.eval_report import (
 )
 from baselines.eval_run import (
     batches,
+    clear_policy_cache,
     make_jobs,
     policy_run_config,
     probe_policies,
@@ -186,6 +187,7 @@ __all__ = [
     "ThermalizeSpec",
     "aggregate",
     "batches",
+    "clear_policy_cache",
     "leaderboard",
     "leaderboard_markdown",
     "load_config",

@@ -328,7 +328,7 @@ def run_candidate(job: Mapping[str, Any]) -> dict[str, Any]:
     try:
         return eval_run.run_policy(job)
     finally:
-        eval_run._RESOLVED.clear()
+        eval_run.clear_policy_cache()
 
 
 __all__ = [
