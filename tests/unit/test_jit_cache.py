@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from flockenv._jit_cache import STAMP_NAME, purge_stale_caches
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -24,6 +26,17 @@ from numba import njit
 def f(x):
     return x * {factor}
 """
+
+
+@pytest.fixture(autouse=True)
+def _numba_caches_beside_the_sources(monkeypatch):
+    # The subprocesses of these tests run without NUMBA_CACHE_DIR (their environment is
+    # given), so numba caches their kernels in __pycache__ beside the sources; the purges
+    # called in this process must look there too, whatever NUMBA_CACHE_DIR this run has
+    # (CI sets one). numba read the variable at import: its config is what counts.
+    from numba.core import config
+
+    monkeypatch.setattr(config, "CACHE_DIR", "")
 
 
 def _package(tmp_path: Path, purge: bool) -> Path:
