@@ -160,10 +160,17 @@ def test_sweep_killed_with_sigkill_and_rerun_records_every_run_once(tmp_path, ma
         stderr=subprocess.DEVNULL,
     )
     index = Path(spec.store, "index.jsonl")
+    results = Path(spec.store, "results")
+
+    def mid_sweep():
+        # A run is indexed and a later one has checkpointed: the kill lands mid-run, on
+        # a fast machine too (a fixed sleep after the first line let the sweep finish).
+        done = index.exists() and index.read_text().strip()
+        return bool(done) and results.is_dir() and any(results.glob("*.ckpt.npz"))
+
     deadline = time.time() + 60
-    while time.time() < deadline and not (index.exists() and index.read_text().strip()):
-        time.sleep(0.05)
-    time.sleep(0.3)
+    while time.time() < deadline and not mid_sweep():
+        time.sleep(0.01)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     done_before = set(Store(spec.store).entries())
