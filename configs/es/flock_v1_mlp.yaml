@@ -26,6 +26,10 @@
 #   This run: 48 candidate-seeds + 4 warm starts per generation = 2329 s CPU, ~1165 s
 #   on 2 workers; a validation (8 seeds) ~234 s every 2 generations: ~21 min per
 #   generation, ~14 h for the full 40 generations (less if it converges).
+# RE-MEASURED on a quiet machine (2026-12-21, one worker, nothing else running): one
+#   generation of popsize 2 x 1 seed + 1 validation seed (3 candidate-seeds and 2 warm
+#   starts) took 55 s, ~17 s per candidate-seed: ~7.5 min per generation on 2 workers,
+#   ~5 h for 40 generations (the estimate above was taken under a load of ~2).
 # Runs (issue #26: 3 optimiser seeds from zero force per family, plus one from linear g = 0.1 for the MLP):
 #   python -m agents.es configs/es/flock_v1_mlp.yaml seed=0 output=runs/es/flock_v1_mlp_s0
 #   python -m agents.es configs/es/flock_v1_mlp.yaml seed=1 output=runs/es/flock_v1_mlp_s1

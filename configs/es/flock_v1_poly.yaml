@@ -25,6 +25,10 @@
 #   This run: 32 candidate-seeds + 4 warm starts per generation = 1567 s CPU, ~785 s
 #   on 2 workers; a validation (8 seeds) ~234 s every 2 generations: ~15 min per
 #   generation, ~7.5 h for the full 30 generations (less if it converges).
+# RE-MEASURED on a quiet machine (2026-12-21, one worker, nothing else running): one
+#   generation of popsize 2 x 1 seed + 1 validation seed (3 candidate-seeds and 2 warm
+#   starts) took 55 s, ~17 s per candidate-seed: ~5 min per generation on 2 workers,
+#   ~2.5 h for 30 generations (the estimate above was taken under a load of ~2).
 # Runs (issue #26: 3 optimiser seeds from zero force per family):
 #   python -m agents.es configs/es/flock_v1_poly.yaml seed=0 output=runs/es/flock_v1_poly_s0
 #   python -m agents.es configs/es/flock_v1_poly.yaml seed=1 output=runs/es/flock_v1_poly_s1
