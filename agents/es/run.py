@@ -36,11 +36,10 @@ Why pycma: it is maintained, it adapts the step size and covariance (also separa
 
 from __future__ import annotations
 
-import contextlib
 import math
 import pickle
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +47,9 @@ import numpy as np
 
 from agents.es.config import ESConfig
 from agents.es.fitness import Evaluator, make_family
+from agents.search_cma import (
+    global_numpy_state,  # the law search's: cma draws from NumPy's global generator
+)
 from flockenv.config import ConfigError
 from flockenv.io import write_atomic
 
@@ -56,18 +58,6 @@ CHECKPOINT_FORMAT = "flockenv-es/1"
 BAD_FITNESS = -1.0e3
 #: Config keys that may change on resume.
 RESUMABLE_KEYS = ("max_generations", "workers", "tensorboard", "output")
-
-
-@contextlib.contextmanager
-def global_numpy_state(holder: dict) -> Iterator[None]:
-    """Run a block with the global NumPy generator at ``holder["np_state"]`` (then saved)."""
-    saved = np.random.get_state()  # noqa: NPY002
-    np.random.set_state(holder["np_state"])  # noqa: NPY002
-    try:
-        yield
-    finally:
-        holder["np_state"] = np.random.get_state()  # noqa: NPY002
-        np.random.set_state(saved)  # noqa: NPY002
 
 
 def new_state(cfg: ESConfig) -> dict[str, Any]:
