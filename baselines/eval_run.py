@@ -11,6 +11,8 @@ r"""How an evaluation runs: its jobs, one run, and all runs in parallel.
 * :func:`run_batch` -- several jobs of one size: their warm starts, then their episodes
   in lock step (:func:`flockenv.rollout.run_episodes_batched`), records bitwise those of
   :func:`run_one` except the wall times;
+* :func:`run_policy_batch` -- several policy jobs of one size: burn-ins, then episodes,
+  each in lock step; records bitwise those of :func:`run_policy` except the wall times;
 * :func:`batches` -- the jobs grouped into such batches (``batch`` of the config);
 * :func:`run_all` -- every job (or batch) through the project's job runner
   (:func:`flockenv.parallel.run_jobs`), logging each record to ``runs.jsonl`` as it
@@ -247,18 +249,20 @@ def batches(
 ) -> list[list[int]]:
     """Indices of ``jobs`` in batches of at most ``batch`` with one size (``N``, steps) each.
 
-    Jobs with more than ``max_n`` birds, and every policy's job (:func:`run_policy`), get a
-    batch of their own. The order of the jobs
-    is kept within a size, and the batches come in the order of their first job
-    (longest first, as :func:`make_jobs` sorts).
+    Jobs with more than ``max_n`` birds get a batch of their own. Policy jobs
+    (:func:`run_policy_batch`) are batched with policy jobs of the same size, episode,
+    burn-in and policy env arguments only. The order of the jobs is kept within a
+    group, and the batches come in the order of their first job (longest first, as
+    :func:`make_jobs` sorts).
     """
     groups: dict[tuple[Any, ...], list[int]] = {}
     out = []
     for i, job in enumerate(jobs):
+        key: tuple[Any, ...] = (job["size"], job["N"], job["steps"])
         if "policy" in job:
-            out.append([i])  # a policy's run (burn-in, episode) runs on its own
-            continue
-        groups.setdefault((job["size"], job["N"], job["steps"]), []).append(i)
+            env_args = repr(sorted(job["policy"].env.items()))
+            key = ("policy", *key, job["burn_in_physics_steps"], env_args)
+        groups.setdefault(key, []).append(i)
     for idx in groups.values():
         per = 1 if max_n is not None and jobs[idx[0]]["N"] > max_n else int(batch)
         out += [idx[k : k + per] for k in range(0, len(idx), per)]
@@ -305,9 +309,9 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
 
 def _run_group(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     # One job through run_one (the reference path), several through run_batch; a policy's
-    # through run_policy.
+    # through run_policy, several through run_policy_batch.
     if "policy" in group[0]:
-        return [run_policy(group[0])]
+        return [run_policy(group[0])] if len(group) == 1 else run_policy_batch(group)
     return [run_one(group[0])] if len(group) == 1 else run_batch(group)
 
 
@@ -349,6 +353,62 @@ def policy_run_config(base: FlockEnvConfig, env_kwargs: Mapping[str, Any]) -> Fl
     return cfg
 
 
+def _policy_run(job: Mapping[str, Any]) -> dict[str, Any]:
+    # A policy job's env (with its start snapshot loaded), policy and lengths.
+    from flockenv.env.flock import FlockParallelEnv
+
+    pol: PolicySpec = job["policy"]
+    base = FlockEnvConfig.from_dict(job["env"])
+    resolved = _resolved(pol, base.v0)
+    cfg = policy_run_config(base, resolved.env_kwargs)
+    # The same times as the evaluation's: episode, burn-in (physics steps / substeps).
+    steps = max(1, round(int(job["steps"]) * base.substeps / cfg.substeps))
+    burn = int(round(int(job["burn_in_physics_steps"]) / cfg.substeps))
+    env = FlockParallelEnv(cfg.replace(max_cycles=steps))
+    t0 = time.perf_counter()
+    env.snapshot(0)
+    wall_therm = time.perf_counter() - t0
+    return {
+        "env": env,
+        "cfg": cfg,
+        "policy": resolved.make(env),
+        "seed": int(job["seed"]),
+        "steps": steps,
+        "burn": burn,
+        "wall_therm": wall_therm,
+    }
+
+
+def _policy_record(
+    job: Mapping[str, Any],
+    run: Mapping[str, Any],
+    ep: Mapping[str, Any],
+    burn_failed: bool,
+    wall_burn: float,
+    wall_ep: float,
+) -> dict[str, Any]:
+    env, cfg, burn = run["env"], run["cfg"], run["burn"]
+    rec = _record(job, env, ep, run["wall_therm"], wall_ep)
+    burn_capped = bool(job["burn_in_capped"])
+    pol: PolicySpec = job["policy"]
+    rec.update(
+        {
+            "therm_capped": bool(rec["therm_capped"] or burn_capped),
+            "kind": pol.kind,
+            "spec": pol.spec,
+            "start": job["start"],
+            "burn_in_time": burn * cfg.substeps * cfg.dt,
+            "burn_in_target": float(job["burn_in_target"]),
+            "burn_in_steps": burn,
+            "burn_in_capped": burn_capped,
+            "burn_in_terminated": bool(burn_failed),
+            "substeps": int(cfg.substeps),
+            "wall_burn_in": wall_burn,
+        }
+    )
+    return rec
+
+
 def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
     """One (policy, size, seed) run: start snapshot, burn-in, episode (module docstring).
 
@@ -363,21 +423,8 @@ def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
     Raises:
         PolicyError: the policy cannot be loaded or returns a bad output.
     """
-    from flockenv.env.flock import FlockParallelEnv
-
-    pol: PolicySpec = job["policy"]
-    base = FlockEnvConfig.from_dict(job["env"])
-    resolved = _resolved(pol, base.v0)
-    cfg = policy_run_config(base, resolved.env_kwargs)
-    # The same times as the evaluation's: episode, burn-in (physics steps / substeps).
-    steps = max(1, round(int(job["steps"]) * base.substeps / cfg.substeps))
-    burn = int(round(int(job["burn_in_physics_steps"]) / cfg.substeps))
-    env = FlockParallelEnv(cfg.replace(max_cycles=steps))
-    t0 = time.perf_counter()
-    env.snapshot(0)
-    wall_therm = time.perf_counter() - t0
-    policy = resolved.make(env)
-    seed = int(job["seed"])
+    run = _policy_run(job)
+    env, policy, seed, steps, burn = (run[k] for k in ("env", "policy", "seed", "steps", "burn"))
     t1 = time.perf_counter()
     options = None
     burn_rec = None
@@ -392,24 +439,61 @@ def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
         ep = burn_rec
     else:
         ep = run_episode(policy, env, seed=seed, options=options, accumulators=(HalfMeans(steps),))
-    rec = _record(job, env, ep, wall_therm, time.perf_counter() - t2)
-    burn_capped = bool(job["burn_in_capped"])
-    rec.update(
-        {
-            "therm_capped": bool(rec["therm_capped"] or burn_capped),
-            "kind": pol.kind,
-            "spec": pol.spec,
-            "start": job["start"],
-            "burn_in_time": burn * cfg.substeps * cfg.dt,
-            "burn_in_target": float(job["burn_in_target"]),
-            "burn_in_steps": burn,
-            "burn_in_capped": burn_capped,
-            "burn_in_terminated": burn_failed,
-            "substeps": int(cfg.substeps),
-            "wall_burn_in": t2 - t1,
-        }
-    )
-    return rec
+    return _policy_record(job, run, ep, burn_failed, t2 - t1, time.perf_counter() - t2)
+
+
+def run_policy_batch(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Several policy runs of one size in lock step: burn-ins together, then episodes.
+
+    Each record is :func:`run_policy`'s for its job, bitwise, except the wall times
+    (``wall_burn_in`` and ``wall_episode`` are the batch's divided by its runs): the
+    burn-ins run as one :func:`flockenv.rollout.run_episodes_batched` call, and the
+    episodes of the runs whose burn-in stayed stable as a second one, each from its
+    own burned-in state. The policies may differ (each flock calls its own); their env
+    arguments must agree in the observation layout (:func:`batches` groups them so).
+
+    Raises:
+        PolicyError: a policy cannot be loaded.
+        ValueError: a policy returns a bad output (naming its index in the batch).
+    """
+    runs = [_policy_run(job) for job in jobs]
+    n = len(runs)
+    t1 = time.perf_counter()
+    options: list[dict | None] = [None] * n
+    burn_recs: list[dict[str, Any] | None] = [None] * n
+    burning = [i for i, r in enumerate(runs) if r["burn"] > 0]
+    if burning:
+        for i in burning:
+            runs[i]["env"].max_cycles = runs[i]["burn"]
+        recs = run_episodes_batched(
+            [runs[i]["policy"] for i in burning],
+            [runs[i]["env"] for i in burning],
+            [runs[i]["seed"] for i in burning],
+            half_steps=[runs[i]["burn"] for i in burning],
+        )
+        for i, rec in zip(burning, recs, strict=True):
+            burn_recs[i] = rec
+            options[i] = {"state": runs[i]["env"].sim.get_state()}
+            runs[i]["env"].max_cycles = runs[i]["steps"]
+    t2 = time.perf_counter()
+    failed = [burn_recs[i] is not None and bool(burn_recs[i]["terminated"]) for i in range(n)]
+    going = [i for i in range(n) if not failed[i]]
+    eps: list[Any] = list(burn_recs)
+    if going:
+        recs = run_episodes_batched(
+            [runs[i]["policy"] for i in going],
+            [runs[i]["env"] for i in going],
+            [runs[i]["seed"] for i in going],
+            options=[options[i] for i in going],
+            half_steps=[runs[i]["steps"] for i in going],
+        )
+        for i, rec in zip(going, recs, strict=True):
+            eps[i] = rec
+    t3 = time.perf_counter()
+    return [
+        _policy_record(job, run, ep, failed[i], (t2 - t1) / n, (t3 - t2) / n)
+        for i, (job, run, ep) in enumerate(zip(jobs, runs, eps, strict=True))
+    ]
 
 
 def probe_policies(cfg: EvalConfig) -> None:
@@ -451,4 +535,5 @@ __all__ = [
     "run_batch",
     "run_one",
     "run_policy",
+    "run_policy_batch",
 ]

@@ -88,6 +88,7 @@ from baselines.eval_run import (
     run_batch,
     run_one,
     run_policy,
+    run_policy_batch,
 )
 from baselines.policy_spec import PolicyError
 from flockenv.config import ConfigError, add_deprecated_aliases, resolve_config
@@ -202,6 +203,7 @@ __all__ = [
     "run_batch",
     "run_one",
     "run_policy",
+    "run_policy_batch",
     "summarize",
     "weight_window",
     "write_reports",

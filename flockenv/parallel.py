@@ -62,9 +62,21 @@ def set_numba_threads(threads: int) -> int:
     return before
 
 
+#: Thread counts of the BLAS libraries NumPy may link (OpenBLAS, MKL, OpenMP builds):
+#: a spawned worker gets its numba thread count for each unless the variable is set.
+#: ``workers`` processes each with a BLAS pool as large as the machine oversubscribe
+#: the cores: a 1024 x 64 matrix product of the ES ``actor`` family took 11.3 ms with
+#: OpenBLAS's default threads against 4.8 ms with one, with other workers running.
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+
+
 @contextlib.contextmanager
 def numba_threads_for_children(threads: int) -> Iterator[None]:
     """Set ``NUMBA_NUM_THREADS`` for processes spawned inside the block, then restore it.
+
+    The BLAS thread variables (:data:`BLAS_THREAD_VARS`) that are not set in the
+    environment are set to the same count for the block too, and removed after it; a
+    value the user set is kept.
 
     Processes must be started inside the block (a ``multiprocessing`` pool starts
     its workers when it is created; a ``ProcessPoolExecutor`` may start them at
@@ -72,9 +84,14 @@ def numba_threads_for_children(threads: int) -> Iterator[None]:
     """
     before = os.environ.get("NUMBA_NUM_THREADS")
     os.environ["NUMBA_NUM_THREADS"] = str(int(threads))
+    blas = [name for name in BLAS_THREAD_VARS if name not in os.environ]
+    for name in blas:
+        os.environ[name] = str(int(threads))
     try:
         yield
     finally:
+        for name in blas:
+            os.environ.pop(name, None)
         if before is None:
             os.environ.pop("NUMBA_NUM_THREADS", None)
         else:

@@ -9,7 +9,7 @@ import pytest
 
 from baselines import evaluate
 from baselines.eval_config import load_config
-from baselines.eval_run import make_jobs, run_all
+from baselines.eval_run import batches, make_jobs, run_all
 from baselines.policy_spec import (
     CheckedPolicy,
     PolicyError,
@@ -331,3 +331,37 @@ def test_policy_runs_in_worker_processes_give_the_records_of_one_process(tmp_pat
     two = run_all(cfg, progress=False)
     assert repr(strip(two)) == repr(strip(one))
     assert sum(r["label"] == LINEAR for r in two) == 2
+
+
+def test_policy_runs_in_lock_step_give_the_records_of_one_run_each(tmp_path):
+    # Two policies x two seeds at 3^3 in one batch (burn-ins together, then episodes)
+    # against one run_policy call each: every record bitwise the same but the walls.
+    def strip(records):
+        return [{k: v for k, v in r.items() if not k.startswith("wall_")} for r in records]
+
+    pols = [LINEAR, f"{HELPERS}:linear_v1"]
+    one = tiny(tmp_path, "thermalize.policy_time=0.3", "batch=1", policies=pols)
+    many = tiny(
+        tmp_path,
+        "thermalize.policy_time=0.3",
+        "batch=8",
+        f"output={tmp_path / 'b8'}",
+        policies=pols,
+    )
+    jobs = make_jobs(many)
+    groups = batches(jobs, many.batch, many.batch_max_n)
+    policy_groups = [g for g in groups if "policy" in jobs[g[0]]]
+    assert [len(g) for g in policy_groups] == [4]  # one size, one burn-in, one layout
+    a, b = run_all(one, progress=False), run_all(many, progress=False)
+    assert repr(strip(b)) == repr(strip(a))
+    assert sum("burn_in_time" in r for r in b) == 4
+
+
+def test_policy_jobs_batch_only_with_the_same_burn_in_and_layout(tmp_path):
+    cfg = tiny(tmp_path, "batch=8", policies=[LINEAR])
+    jobs = make_jobs(cfg)
+    pol = [j for j in jobs if "policy" in j]
+    other = dict(pol[1], burn_in_physics_steps=pol[1]["burn_in_physics_steps"] + 1)
+    groups = batches([pol[0], other], 8)
+    assert groups == [[0], [1]]
+    assert batches(pol, 8, max_n=10) == [[0], [1]]  # more birds than max_n: alone

@@ -6,6 +6,7 @@ import numba
 import pytest
 
 from flockenv.parallel import (
+    BLAS_THREAD_VARS,
     JobPool,
     numba_threads_for_children,
     run_jobs,
@@ -46,6 +47,22 @@ def test_numba_threads_for_children_restores_on_error(monkeypatch):
     with numba_threads_for_children(1):
         pass
     assert "NUMBA_NUM_THREADS" not in os.environ
+
+
+def _blas_env(_):
+    return {name: os.environ.get(name) for name in BLAS_THREAD_VARS}
+
+
+def test_workers_get_one_blas_thread_each_unless_the_user_set_it(monkeypatch):
+    # Unset variables: the workers see the numba count, the parent nothing after.
+    for name in BLAS_THREAD_VARS:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")  # the user's choice is kept
+    with spawn_pool(1, 1) as pool:
+        seen = pool.map(_blas_env, [0])[0]
+    assert seen == {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "3", "OMP_NUM_THREADS": "1"}
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ
+    assert os.environ["MKL_NUM_THREADS"] == "3"
 
 
 def test_set_numba_threads_clamps_and_returns_the_previous_count():

@@ -1,0 +1,106 @@
+"""What one ES fitness evaluation costs, against the engine's raw time for its physics.
+
+    python benchmarks/bench_es_fitness.py [--quick] [--candidates 8] [--seeds 4]
+
+One process, one numba thread (a worker's setting). The ES scores every candidate of a
+generation on the same seeds by the task's evaluation (``configs/eval/flock_v2.yaml``:
+the reference's warm start, a 200-unit burn-in under the candidate, the measured
+episode; :mod:`agents.es.fitness`). Three timings, the warm starts computed first and
+not counted:
+
+* ``3^3 per job``: a few (candidate, seed) runs one by one
+  (:func:`baselines.eval_run.run_policy`), as the ES ran them before lock-step batches;
+* ``3^3 lock step``: all ``candidates x seeds`` runs of 3^3 as one batch
+  (:func:`baselines.eval_run.run_policy_batch`, what the ES runs now), per run;
+* ``64x4x4 per job``: one run of the long box (one per worker);
+
+each beside ``engine raw``: the built-in marginal law stepping the same flock for the
+same physics steps (burn-in plus episode) with :class:`flockenv.sim.Simulation`, no env,
+no policy, no ``xi``. ``overhead`` is the ratio. The candidates are polynomial laws near
+the marginal one (``agents.laws.PolynomialLaw``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from agents.es.fitness import Evaluator, PolyFamily, warm_start  # noqa: E402
+from baselines import eval_run  # noqa: E402
+from flockenv.env.config import FlockEnvConfig  # noqa: E402
+from flockenv.parallel import set_numba_threads  # noqa: E402
+from flockenv.sim import Simulation  # noqa: E402
+
+
+def raw_seconds(job: dict) -> float:
+    """Seconds of the built-in marginal law for the job's burn-in + episode physics steps."""
+    cfg = FlockEnvConfig.from_dict(job["env"])
+    steps = int(job["burn_in_physics_steps"]) + int(job["steps"]) * cfg.substeps
+    sim = Simulation(cfg.warm_sim_config(), seed=int(job["seed"]))
+    sim.step(10)  # compile / cache load outside the timing
+    t0 = time.perf_counter()
+    sim.step(steps)
+    return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--candidates", type=int, default=8, help="candidates (popsize)")
+    p.add_argument("--seeds", type=int, default=4, help="seeds per size (k_seeds)")
+    p.add_argument("--per-job", type=int, default=2, help="3^3 runs timed one by one")
+    p.add_argument("--quick", action="store_true", help="4 candidates x 2 seeds, short episodes")
+    a = p.parse_args(argv)
+    set_numba_threads(1)
+    overrides = []
+    if a.quick:
+        a.candidates, a.seeds, a.per_job = 4, 2, 1
+        overrides = ["episode.min_steps=200", "episode.max_steps=200", "thermalize.policy_time=20"]
+    fam = PolyFamily()
+    ev = Evaluator("configs/eval/flock_v2.yaml", overrides, workers=1)
+    pols = [fam.policy(np.array([0.002 * i, 0.0, 0.08]), ev.v0) for i in range(int(a.candidates))]
+    seeds = [990000 + k for k in range(int(a.seeds))]  # never an evaluation or ES seed
+    jobs = [j for j in eval_run.make_jobs(ev.config(pols, seeds)) if "policy" in j]
+    for env in {(j["size"], j["seed"]): j["env"] for j in jobs}.values():
+        warm_start(env)
+    small = [j for j in jobs if j["N"] == 27]
+    large = [j for j in jobs if j["N"] > 27]
+    eval_run.run_policy(small[0])  # compile / cache load outside the timings
+    rows = []
+
+    t0 = time.perf_counter()
+    for j in small[: a.per_job]:
+        eval_run.run_policy(j)
+    one = (time.perf_counter() - t0) / a.per_job
+    t0 = time.perf_counter()
+    eval_run.run_policy_batch(small)
+    batch = (time.perf_counter() - t0) / len(small)
+    raw_small = raw_seconds(small[0])
+    rows.append(("3^3 per job", one, raw_small))
+    rows.append((f"3^3 lock step ({len(small)} runs)", batch, raw_small))
+    t0 = time.perf_counter()
+    eval_run.run_policy(large[0])
+    rows.append(("64x4x4 per job", time.perf_counter() - t0, raw_seconds(large[0])))
+    eval_run.clear_policy_cache()
+
+    print(f"{a.candidates} candidates x {a.seeds} seeds, one thread, per (candidate, seed) run")
+    print("| run | s per run | engine raw s | overhead |")
+    print("|---|---|---|---|")
+    for name, sec, raw in rows:
+        print(f"| {name} | {sec:.3f} | {raw:.3f} | {sec / raw:.2f}x |")
+    long_s = len(large) * rows[-1][1]
+    print(
+        f"one generation ({len(small) + len(large)} runs, no validation) on one core: "
+        f"{len(small) * batch + long_s:.0f} s; one job at a time: {len(small) * one + long_s:.0f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
