@@ -1,10 +1,12 @@
 """Group-level evolution strategies whose fitness is the task's evaluation.
 
 ``flockenv search-es CONFIG [key=value ...]`` or ``python -m agents.es`` (:func:`main`):
-CMA-ES (pycma) over a shared speed law (``poly``) or a small MLP of the bird's own speed
-(``mlp``), every candidate scored by the evaluation's policy path on seeds its generation shares.
+CMA-ES (pycma) over a shared speed law (``poly``), a small MLP of the bird's own speed
+(``mlp``) or the PPO runs' actor network (``actor``), every candidate scored by the
+evaluation's policy path on seeds its generation shares.
 :mod:`agents.es.config` (keys, seed scheme), :mod:`agents.es.fitness` (fitness,
-families), :mod:`agents.es.run` (loop, stopping rule, resume), :mod:`agents.es.report`.
+families), :mod:`agents.es.actor` (the actor family), :mod:`agents.es.run` (loop,
+stopping rule, resume), :mod:`agents.es.report`.
 """
 
 from __future__ import annotations

@@ -5,10 +5,12 @@ Config keys (unknown keys raise :class:`~flockenv.config.ConfigError`)
 =========================  ==============================================================
 key                        meaning (default)
 =========================  ==============================================================
-``family``                 ``poly``, ``mlp`` (:mod:`agents.es.fitness`) (``poly``)
+``family``                 ``poly``, ``mlp``, ``actor`` (:mod:`agents.es.fitness`) (``poly``)
 ``family_options``         the family's options (poly: ``degree``; mlp: ``hidden``,
-                           ``a_scale``, ``input_scale``) (``{}``)
-``start``                  ``zero`` (no force) or ``linear`` (``g = 0.1``) (``zero``)
+                           ``a_scale``, ``input_scale``; actor: ``train_config``,
+                           ``center``, ``scale``) (``{}``)
+``start``                  ``zero`` (no force) or ``linear`` (``g = 0.1``; not for
+                           ``actor``) (``zero``)
 ``eval_config``            the task's evaluation (``configs/eval/flock_v2.yaml``)
 ``eval_overrides``         ``key=value`` overrides of it (smoke: short episodes) (``[]``)
 ``sizes``                  flock sizes (``null``: the evaluation's)
@@ -57,7 +59,7 @@ from flockenv.config import (
 )
 
 EVAL_CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs" / "eval"
-FAMILY_NAMES = ("poly", "mlp")
+FAMILY_NAMES = ("poly", "mlp", "actor")
 STARTS = ("zero", "linear")
 
 
@@ -93,6 +95,11 @@ class ESConfig:
             raise ConfigError(f"family={self.family!r}: must be one of {list(FAMILY_NAMES)}")
         if self.start not in STARTS:
             raise ConfigError(f"start={self.start!r}: must be one of {list(STARTS)}")
+        if self.family == "actor" and self.start != "zero":
+            raise ConfigError(
+                f"start={self.start!r}: the actor family starts from 'zero' only (its hidden "
+                "features depend on every input, so there is no least-squares linear start)"
+            )
         for key in ("popsize", "k_seeds", "validate_every", "max_generations", "workers"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:

@@ -12,6 +12,13 @@ reward (:func:`baselines.eval_report.aggregate` / ``summarize``), exactly what
 Nothing of the protocol is re-implemented here: the jobs are
 :func:`baselines.eval_run.make_jobs`'s, run through :func:`run_policy`.
 
+**Lock step.** The runs of the flocks of at most :data:`flockenv.env.batch.BATCH_MAX_N`
+birds (3^3) of one call -- every candidate on every seed -- run as one lock-step batch
+per worker (:func:`baselines.eval_run.run_policy_batch`: one batched physics call per
+step for all of them, burn-ins together, then episodes); the long boxes run one job
+each. The records are bitwise those of one :func:`baselines.eval_run.run_policy` per job
+(tested), so batching changes only the wall time (``benchmarks/bench_es_fitness.py``).
+
 **Paired ranking.** Every candidate of a generation runs on the same seeds (common
 random numbers). The per-seed mean reward over the candidates is then a common offset
 of every candidate's seed-averaged reward, so ranking on the seed-averaged reward is
@@ -30,7 +37,10 @@ ranking on the paired differences.
   seeded draw (``SeedSequence(0)``, scaled ``1/sqrt(fan_in)``); ``zero`` sets the output
   layer to zero (zero force); ``linear`` sets it by least squares to the linear law
   ``2 g (v0 - |v|)``, ``g = 0.1``, on 201 speeds ``u in [0.5, 1.5]``.
-* ``actor`` (the PPO actor network) is not implemented yet.
+* ``actor``: :class:`agents.es.actor.ActorFamily`, the PPO runs' actor network (its
+  inputs, standardisation, ``net_arch``, ``tanh`` and action scale; module
+  :mod:`agents.es.actor`). Its policies carry ``env_kwargs`` (the PPO runs' observation
+  layout), which :meth:`Evaluator.config` passes to the evaluation as the policy's env.
 """
 
 from __future__ import annotations
@@ -43,12 +53,14 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from agents.es.actor import ActorFamily
 from agents.laws import PolynomialLaw
 from baselines import eval_run
 from baselines.controllers import controller_label
 from baselines.eval_config import EvalConfig
 from baselines.eval_report import aggregate, summarize
 from flockenv.config import apply_overrides, load_yaml_mapping, resolve_config
+from flockenv.env.batch import BATCH_MAX_N
 from flockenv.env.config import FlockEnvConfig
 from flockenv.parallel import JobPool
 
@@ -206,13 +218,14 @@ class MLPFamily:
         }
 
 
-FAMILIES: dict[str, type] = {"poly": PolyFamily, "mlp": MLPFamily}
+FAMILIES: dict[str, type] = {"poly": PolyFamily, "mlp": MLPFamily, "actor": ActorFamily}
 
 
 def make_family(name: str, options: Mapping[str, Any] | None = None) -> Any:
     """The family ``name`` with ``options``.
 
-    ``poly``: ``degree``; ``mlp``: ``hidden``, ``a_scale``, ``input_scale``, ``v0``.
+    ``poly``: ``degree``; ``mlp``: ``hidden``, ``a_scale``, ``input_scale``, ``v0``;
+    ``actor``: ``train_config``, ``center``, ``scale`` (:class:`agents.es.actor.ActorFamily`).
     """
     opts = dict(options or {})
     if "hidden" in opts:
@@ -230,6 +243,10 @@ class Evaluator:
         sizes: flock sizes (``None``: the evaluation's).
         workers: processes (a :class:`~flockenv.parallel.JobPool`, open across calls
             inside ``with``).
+        batched: run the small flocks of a call in lock step (:meth:`groups`,
+            :func:`baselines.eval_run.run_policy_batch`); ``False``: one
+            :func:`baselines.eval_run.run_policy` per job. The records are bitwise the
+            same either way (tested); only the wall times differ.
     """
 
     def __init__(
@@ -238,7 +255,9 @@ class Evaluator:
         overrides: Sequence[str] = (),
         sizes: Sequence[Any] | None = None,
         workers: int = 1,
+        batched: bool = True,
     ) -> None:
+        self.batched = bool(batched)
         data = load_yaml_mapping(resolve_config(eval_config))
         apply_overrides(data, list(overrides))
         if sizes is not None:
@@ -270,10 +289,17 @@ class Evaluator:
             self.pool = None
 
     def config(self, policies: Sequence[Any], seeds: Sequence[int]) -> EvalConfig:
-        """The evaluation of ``policies`` (labels ``c0, c1, ...``) on ``seeds``."""
+        """The evaluation of ``policies`` (labels ``c0, c1, ...``) on ``seeds``.
+
+        A policy with an ``env_kwargs`` attribute (the ``actor`` family's) runs in the
+        evaluation's env with those arguments (its observation layout).
+        """
         data = dict(self.data)
         data["seeds"] = [int(s) for s in seeds]
-        data["policies"] = [{"policy": p, "label": f"c{i}"} for i, p in enumerate(policies)]
+        data["policies"] = [
+            {"policy": p, "label": f"c{i}", "env": dict(getattr(p, "env_kwargs", {}) or {})}
+            for i, p in enumerate(policies)
+        ]
         return EvalConfig.from_dict(data)
 
     def _map(self, fn: Callable[[Any], Any], jobs: Sequence[Any]) -> list[Any]:
@@ -284,6 +310,19 @@ class Evaluator:
         for i, res in self.pool.imap(fn, jobs):
             out[i] = res
         return out
+
+    def groups(self, jobs: Sequence[Mapping[str, Any]]) -> list[list[int]]:
+        """Indices of ``jobs`` as the pool runs them (:func:`baselines.eval_run.batches`).
+
+        Flocks of at most :data:`flockenv.env.batch.BATCH_MAX_N` birds run in lock step,
+        split into one batch per worker (all candidates x seeds of a size at once when
+        ``batched`` is on); larger flocks run one job each.
+        """
+        if not self.batched:
+            return [[i] for i in range(len(jobs))]
+        small = sum(1 for j in jobs if j["N"] <= BATCH_MAX_N)
+        per = max(1, math.ceil(small / max(1, self.workers)))
+        return eval_run.batches(jobs, per, BATCH_MAX_N)
 
     def evaluate(
         self, policies: Sequence[Any], seeds: Sequence[int]
@@ -302,7 +341,13 @@ class Evaluator:
         for j in jobs:
             warm.setdefault((j["size"], j["seed"]), j["env"])
         self._map(warm_start, list(warm.values()))
-        records = self._map(run_candidate, jobs)
+        groups = self.groups(jobs)
+        records: list[Any] = [None] * len(jobs)
+        for idx, recs in zip(
+            groups, self._map(run_candidates, [[jobs[i] for i in g] for g in groups]), strict=True
+        ):
+            for i, rec in zip(idx, recs, strict=True):
+                records[i] = rec
         labels = [p.label for p in cfg.policies]
         rows = aggregate(records, [z.label for z in cfg.sizes], labels)
         summary = {s["label"]: s for s in summarize(rows, labels)}
@@ -318,6 +363,20 @@ def warm_start(env: Mapping[str, Any]) -> None:
     e = FlockParallelEnv(FlockEnvConfig.from_dict(dict(env)))
     e.snapshot(0)
     e.close()
+
+
+def run_candidates(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """One job (:func:`run_candidate`) or a lock-step batch of one size's jobs.
+
+    The batch is :func:`baselines.eval_run.run_policy_batch` (records bitwise
+    :func:`baselines.eval_run.run_policy`'s but the wall times).
+    """
+    if len(group) == 1:
+        return [run_candidate(group[0])]
+    try:
+        return eval_run.run_policy_batch(group)
+    finally:
+        eval_run.clear_policy_cache()
 
 
 def run_candidate(job: Mapping[str, Any]) -> dict[str, Any]:
@@ -341,6 +400,7 @@ __all__ = [
     "SpeedMLP",
     "make_family",
     "run_candidate",
+    "run_candidates",
     "unpack_mlp",
     "warm_start",
 ]

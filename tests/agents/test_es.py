@@ -13,12 +13,16 @@ from agents.es import main
 from agents.es import run as es_run
 from agents.es.config import check_seeds, eval_seed_sets, load_config
 from agents.es.fitness import Evaluator, MLPFamily, PolyFamily, make_family
+from baselines.eval_run import make_jobs
 from baselines.score import score
 from flockenv.config import ConfigError
 
 REPO = Path(__file__).resolve().parents[2]
 SMOKE = REPO / "configs" / "es" / "smoke.yaml"
-REAL = [REPO / "configs" / "es" / n for n in ("flock_v1_poly.yaml", "flock_v1_mlp.yaml")]
+REAL = [
+    REPO / "configs" / "es" / n
+    for n in ("flock_v1_poly.yaml", "flock_v1_mlp.yaml", "flock_v1_actor.yaml")
+]
 
 
 def smoke(out, *overrides):
@@ -52,13 +56,34 @@ def test_fitness_is_the_evaluation_score(tmp_path):
     }
 
 
+def test_lock_step_batches_score_bitwise_as_one_run_per_job(tmp_path):
+    # Four candidates x two seeds: both sizes are under BATCH_MAX_N, so each size runs as
+    # one lock-step batch (16 small jobs over two workers: 8 a batch) -- the fitness and
+    # every record but the walls are those of one run_policy call per job.
+    cfg = smoke(tmp_path)
+    fam = PolyFamily()
+    seeds = cfg.generation_seeds(1)
+    out = []
+    for batched in (False, True):
+        ev = Evaluator(cfg.eval_config, cfg.eval_overrides, cfg.sizes, batched=batched)
+        ev.workers = 2  # group as for two workers (the map still runs in this process)
+        pols = [fam.policy(np.array([0.1, 0.02 * i, 0.01]), ev.v0) for i in range(4)]
+        jobs = [j for j in make_jobs(ev.config(pols, seeds)) if "policy" in j]
+        sizes = [len(g) for g in ev.groups(jobs)]
+        ev.workers = 1
+        fit, se, records = ev.evaluate(pols, seeds)
+        strip = [{k: v for k, v in r.items() if not k.startswith("wall_")} for r in records]
+        out.append((sizes, fit, se, strip))
+    (one, *a), (many, *b) = out
+    assert one == [1] * 16 and many == [8, 8]
+    assert repr(a) == repr(b)
+
+
 def test_seed_scheme(tmp_path):
     cfg = smoke(tmp_path)
     ev = Evaluator(cfg.eval_config, cfg.eval_overrides, cfg.sizes, workers=1)
     fam = PolyFamily()
     pols = [fam.policy(np.full(3, 0.01 * i), ev.v0) for i in range(4)]
-    from baselines.eval_run import make_jobs
-
     jobs = [j for j in make_jobs(ev.config(pols, cfg.generation_seeds(3))) if "policy" in j]
     per = {}
     for j in jobs:
@@ -170,3 +195,102 @@ def test_cli_writes_outputs(tmp_path, capsys):
 def test_real_configs_load(path):
     cfg = load_config(path)
     assert cfg.max_generations >= 10 and cfg.popsize % 2 == 0
+    fam = make_family(cfg.family, cfg.family_options)
+    assert np.all(np.isfinite(fam.x0(cfg.start)))
+    if cfg.family == "actor":  # the PPO runs' network: 8 -> 64 -> 64 -> 1
+        assert fam.dim == 4801 and cfg.diagonal and fam.mask == [1, 1, 1, 1, 1, 1, 0, 0]
+
+
+# ------------------------------------------------------------------ actor family
+def _actor_train_config(tmp_path):
+    # configs/train/smoke.yaml's flocks with the PPO runs' options the actor depends on.
+    text = (REPO / "configs/train/smoke.yaml").read_text()
+    text += "actor_features: [nbr_speed, alignment]\naction_scale: 0.01\n"
+    path = tmp_path / "train.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_the_actor_family_is_the_ppo_actor_network(tmp_path):
+    # A PPO model with MaskedActorPolicy (the PPO runs' policy) and random weights: its
+    # deterministic force (action_scale x the mean action) is the family's network of
+    # those weights packed into x, on the same observations.
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.ctde import MaskedActorPolicy
+    from agents.es.actor import ActorFamily
+    from flockenv.wrappers.sb3 import FlockVecEnv, ScaledActions
+
+    rng = np.random.default_rng(3)
+    center, scale = rng.uniform(0, 1, 6).tolist(), rng.uniform(0.5, 2, 6).tolist()
+    fam = ActorFamily(str(_actor_train_config(tmp_path)), center=center, scale=scale)
+    assert fam.net_arch == (8,) and fam.mask == [1, 1, 1, 0, 1, 0] and fam.dim == 6 * 8 + 8 + 9
+    assert fam.env_kwargs["features"] == ["nbr_speed", "speed_diff", "alignment", "nbr_count"]
+    assert fam.env_kwargs["substeps"] == 2 and fam.env_kwargs["a_max"] == 0.5
+    venv = ScaledActions(FlockVecEnv([{"L": 3, "max_cycles": 5, **fam.env_kwargs}], seed=0), 0.01)
+    model = PPO(
+        MaskedActorPolicy,
+        venv,
+        n_steps=8,
+        batch_size=54,
+        seed=0,
+        device="cpu",
+        policy_kwargs={
+            "net_arch": [8],
+            "actor_mask": fam.mask,
+            "obs_center": center,
+            "obs_scale": scale,
+        },
+    )
+    pol = model.policy
+    with torch.no_grad():
+        for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters()]:
+            p.copy_(torch.as_tensor(rng.normal(0, 0.5, tuple(p.shape)), dtype=p.dtype))
+    lin = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    x = np.concatenate(
+        [t.detach().numpy().ravel() for m in [*lin, pol.action_net] for t in (m.weight, m.bias)]
+    )
+    obs = rng.uniform(0.5, 1.5, size=(64, 6)).astype(np.float32)
+    want = 0.01 * model.predict(obs, deterministic=True)[0].reshape(-1, 1)
+    got = fam.policy(x, 0.1)(obs)
+    assert np.abs(got).max() < 0.5  # inside the action bounds: no clip on either side
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-9)  # both float32
+
+
+def test_the_actor_starts_at_zero_force_with_orthogonal_hidden_layers(tmp_path):
+    from agents.es.actor import ActorFamily, unpack
+
+    fam = ActorFamily(str(_actor_train_config(tmp_path)), center=[0.0] * 6, scale=[1.0] * 6)
+    x = fam.x0("zero")
+    (w1, b1), (w2, b2) = unpack(x, fam.shapes)
+    np.testing.assert_allclose(w1.T @ w1, 2.0 * np.eye(6), atol=1e-12)  # gain sqrt(2)
+    assert not b1.any() and not w2.any() and not b2.any()
+    assert not fam.policy(x, 0.1)(np.ones((5, 6))).any()
+    with pytest.raises(ConfigError, match="zero"):
+        fam.x0("linear")
+    with pytest.raises(ConfigError, match="zero"):
+        smoke(tmp_path, "family=actor", "start=linear")
+    with pytest.raises(ConfigError, match="center"):
+        ActorFamily(str(_actor_train_config(tmp_path)), center=[0.0] * 6)
+
+
+def test_an_actor_es_generation_runs_on_the_ppo_observations(tmp_path):
+    # One generation of the smoke ES with the actor family: the candidates run with the
+    # PPO runs' features (the network refuses observations without their 6 columns),
+    # and the run writes its outputs.
+    cfg = smoke(
+        tmp_path,
+        "family=actor",
+        "start=zero",
+        f"family_options={{train_config: {_actor_train_config(tmp_path)}}}",
+        "max_generations=1",
+        "popsize=2",
+        "k_seeds=1",
+    )
+    es_run.run_es(cfg, progress=False, log=lambda *a, **k: None)
+    hist = (Path(cfg.output) / "history.csv").read_text().splitlines()
+    assert len(hist) == 2
+    summary = json.loads((Path(cfg.output) / "summary.json").read_text())
+    best = summary["best"] if "best" in summary else summary
+    assert "nbr_speed" in json.dumps(best)
