@@ -11,6 +11,8 @@ spec                                  controller
 ``baseline:zero``                     :class:`baselines.controllers.ZeroController`
 ``path/to/law.json``                  a law of :mod:`agents.laws` (``search_law`` output)
 ``path/to/run`` or ``.../model.zip``  an SB3 PPO model written by :mod:`agents.train_ppo`
+``runs/es/x`` (with ``summary.json``)  the best validated incumbent of an ES run
+                                      (:mod:`agents.es`, :func:`load_es`)
 ====================================  ===================================================
 
 and returns a :class:`LoadedPolicy`: the batch policy (observations ``(N, k)`` to
@@ -28,6 +30,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from baselines.controllers import parse_baseline  # noqa: F401  (its home before 0.3)
 
 #: Env arguments a PPO policy depends on (its observation layout, action bounds, timing).
 POLICY_ENV_KEYS = ("features", "speed_obs_max", "a_max", "substeps", "obs_dtype")
@@ -71,30 +75,6 @@ class LoadedPolicy:
         check = getattr(self.policy, "check_env", None)
         if callable(check):
             check(env)
-
-
-def parse_baseline(spec: str) -> dict[str, Any]:
-    """``"baseline:linear:g=0.001"`` -> ``{"name": "linear", "g": 0.001}``.
-
-    Raises:
-        ValueError: not of the form ``baseline:NAME[:key=value[,key=value]]``.
-    """
-    parts = spec.split(":")
-    if parts[0] != "baseline" or len(parts) not in (2, 3) or not parts[1]:
-        raise ValueError(
-            f"{spec!r}: expected 'baseline:NAME[:key=value,...]', e.g. 'baseline:linear:g=0.001'"
-        )
-    out: dict[str, Any] = {"name": parts[1]}
-    if len(parts) == 3 and parts[2]:
-        for item in parts[2].split(","):
-            key, sep, value = item.partition("=")
-            if not sep or not key:
-                raise ValueError(f"{spec!r}: parameter {item!r} is not key=value")
-            try:
-                out[key.strip()] = float(value)
-            except ValueError:
-                raise ValueError(f"{spec!r}: parameter {key}={value!r} is not a number") from None
-    return out
 
 
 class PPOPolicy:
@@ -158,6 +138,37 @@ def load_ppo(path: str | Path, v0: float = 1.0) -> LoadedPolicy:
     )
 
 
+def load_es(path: str | Path, v0: float = 1.0) -> LoadedPolicy:
+    """The best validated incumbent (``best_x``) of an ES run folder (``summary.json``).
+
+    The family and its options come from the run's config (in ``summary.json``); a
+    family whose policies carry ``env_kwargs`` (``actor``: the PPO runs' observation
+    layout) passes them on. ``best_x`` was chosen on the run's validation seeds, so only
+    an evaluation on other seeds scores it (``meta`` records the choice).
+
+    Raises:
+        ValueError: the summary lacks ``best_x`` or its config.
+    """
+    from agents.es.fitness import make_family
+
+    run_dir = Path(path)
+    summ = json.loads((run_dir / "summary.json").read_text())
+    cfg = summ.get("config") or {}
+    if "best_x" not in summ or "family" not in cfg:
+        raise ValueError(f"{run_dir}/summary.json: no best_x or config (not an ES run summary)")
+    family = make_family(cfg["family"], cfg.get("family_options") or {})
+    policy = family.policy(np.asarray(summ["best_x"], dtype=np.float64), v0)
+    keys = ("generations", "converged", "stopping_reason", "best_generation", "best_validated")
+    return LoadedPolicy(
+        policy,
+        label=f"es {run_dir.name}",
+        kind="es",
+        env_kwargs=dict(getattr(policy, "env_kwargs", {}) or {}),
+        spec=str(path),
+        meta={k: summ.get(k) for k in keys},
+    )
+
+
 def load_policy(spec: str | Path, v0: float = 1.0) -> LoadedPolicy:
     """Load any controller (see the module docstring).
 
@@ -182,6 +193,8 @@ def load_policy(spec: str | Path, v0: float = 1.0) -> LoadedPolicy:
             f"{s!r}: no such file or directory (expected baseline:NAME:..., a law .json "
             "or a PPO run directory)"
         )
+    if path.is_dir() and (path / "summary.json").is_file():
+        return load_es(path, v0=v0)
     if path.suffix == ".json":
         from agents.laws import load_law
 

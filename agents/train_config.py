@@ -500,3 +500,31 @@ def load_config(
     data = load_yaml_mapping(resolve_config(DEFAULT_CONFIG_NAME if path is None else path))
     apply_overrides(data, overrides)
     return TrainConfig.from_dict(data)
+
+
+#: Reset seeds whose observations set ``obs_norm: snapshots``'s constants.
+STANDARDISATION_SEEDS = tuple(range(8))
+
+
+def observation_standardisation(cfg: TrainConfig) -> tuple[list[float], list[float]]:
+    """``obs_norm: snapshots``: per-column center and scale of the training observations.
+
+    The observation rows of every training flock after ``reset_array`` with each of
+    :data:`STANDARDISATION_SEEDS` (the warm-start snapshots the episodes start from),
+    pooled as PPO's batch pools them (one row per bird), through
+    :func:`agents.ctde.snapshot_standardisation`. Deterministic for a config.
+    """
+    from agents.ctde import snapshot_standardisation
+    from flockenv.env.flock import FlockParallelEnv
+
+    # Identical flocks (e.g. 38 of 27 birds) reset to identical observations: compute
+    # each distinct config's rows once and pool them once per flock.
+    by_config: dict[str, list[Any]] = {}
+    rows = []
+    for env_cfg in cfg.env_configs():
+        key = json.dumps(env_cfg.to_dict(), sort_keys=True, default=str)
+        if key not in by_config:
+            env = FlockParallelEnv(env_cfg)
+            by_config[key] = [env.reset_array(seed=seed)[0] for seed in STANDARDISATION_SEEDS]
+        rows += by_config[key]
+    return snapshot_standardisation(rows)

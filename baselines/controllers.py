@@ -331,6 +331,30 @@ def check_controller(controller: Any, env: Any) -> None:
     )
 
 
+def parse_baseline(spec: str) -> dict[str, Any]:
+    """``"baseline:linear:g=0.001"`` -> ``{"name": "linear", "g": 0.001}``.
+
+    Raises:
+        ValueError: not of the form ``baseline:NAME[:key=value[,key=value]]``.
+    """
+    parts = spec.split(":")
+    if parts[0] != "baseline" or len(parts) not in (2, 3) or not parts[1]:
+        raise ValueError(
+            f"{spec!r}: expected 'baseline:NAME[:key=value,...]', e.g. 'baseline:linear:g=0.001'"
+        )
+    out: dict[str, Any] = {"name": parts[1]}
+    if len(parts) == 3 and parts[2]:
+        for item in parts[2].split(","):
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise ValueError(f"{spec!r}: parameter {item!r} is not key=value")
+            try:
+                out[key.strip()] = float(value)
+            except ValueError:
+                raise ValueError(f"{spec!r}: parameter {key}={value!r} is not a number") from None
+    return out
+
+
 def make_controller(
     spec: Mapping[str, Any], v0: float | None = None, *, env: Any = None
 ) -> SpeedController:

@@ -13,6 +13,11 @@ spec                                 policy
 ``"runs/ppo/x"``, ``"x/model.zip"``  a PPO run folder (``model.zip``, ``run.json``) of
                                      ``flockenv train``
 ``"path/law.json"``                  a speed law of ``flockenv search-law``
+``"runs/es/x"``                      an ES run folder of ``flockenv search-es``
+                                     (``summary.json``): its best validated incumbent
+``"baseline:linear:g=0.1"``          a built-in controller run as a policy (the policy
+                                     path: burn-in, held force), to compare a learned
+                                     law with the baselines through the same protocol
 a Python callable (:func:`score`)    as ``module:name`` (a factory if its first
                                      parameter is named ``env``)
 ``{"policy": SPEC, ...}``            the same, with ``label``, ``env`` (arguments the
@@ -45,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.controllers import controller_label, make_controller, parse_baseline
 from flockenv.config import ConfigError
 
 #: Loaders of saved policies by kind, as ``"module:function"``: ``function(path, v0=v0)``
@@ -53,6 +59,7 @@ from flockenv.config import ConfigError
 SAVED_POLICY_LOADERS: dict[str, str] = {
     "ppo": "agents.policies:load_policy",
     "law": "agents.policies:load_policy",
+    "es": "agents.policies:load_policy",
 }
 _REGISTERED: dict[str, Callable[..., Any]] = {}
 
@@ -62,7 +69,8 @@ _CALLABLE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 ENTRY_KEYS = ("policy", "label", "env", "burn_in_time")
 #: The forms a spec may take, for error messages.
 SPEC_FORMS = (
-    "a PPO run folder (with model.zip) or .zip, a law .json file, or an importable module:callable"
+    "a PPO run folder (with model.zip) or .zip, a law .json file, an ES run folder (with "
+    "summary.json), baseline:NAME[:key=value,...], or an importable module:callable"
 )
 
 
@@ -71,7 +79,7 @@ class PolicyError(ValueError):
 
 
 def register_policy_loader(kind: str, loader: Callable[..., Any]) -> None:
-    """Use ``loader(path, v0=v0)`` for saved policies of ``kind`` (``"ppo"`` or ``"law"``).
+    """Use ``loader(path, v0=v0)`` for saved policies of ``kind`` (``"ppo"``, ``"law"``, ``"es"``).
 
     It takes the place of :data:`SAVED_POLICY_LOADERS`'s entry in this process (worker
     processes of an evaluation use the named loader).
@@ -89,7 +97,7 @@ class PolicySpec:
         source: the spec string (``module:name``, a PPO run folder or ``.zip``, a law
             ``.json``) or a Python callable.
         kind: ``"callable"`` (``module:name``), ``"object"`` (a Python callable),
-            ``"ppo"`` or ``"law"``.
+            ``"baseline"`` (``baseline:NAME:...``), ``"ppo"``, ``"law"`` or ``"es"``.
         label: its name in the tables (unique among the evaluation's controllers).
         env: env arguments the policy's runs need (e.g. ``features``), over the
             evaluation's env; a PPO run's own (``run.json``) go on top.
@@ -121,17 +129,26 @@ def _ppo_dir(path: Path) -> bool:
     return path.is_dir() and any((path / n).is_file() for n in ("model.zip", "final_model.zip"))
 
 
+def _es_dir(path: Path) -> bool:
+    return path.is_dir() and (path / "summary.json").is_file()
+
+
 def spec_kind(spec: str) -> str:
-    """The kind of a spec string: ``"ppo"``, ``"law"`` or ``"callable"``.
+    """The kind of a spec string: ``"ppo"``, ``"law"``, ``"es"``, ``"baseline"`` or ``"callable"``.
 
     Raises:
         PolicyError: none of :data:`SPEC_FORMS` (a path that does not exist, a folder
-            without ``model.zip``, a file that is neither ``.zip`` nor ``.json``).
+            without ``model.zip`` or ``summary.json``, a file that is neither ``.zip`` nor
+            ``.json``).
     """
+    if spec.startswith("baseline:"):
+        return "baseline"
     path = Path(spec).expanduser()
     if path.exists():
         if _ppo_dir(path) or (path.is_file() and path.suffix == ".zip"):
             return "ppo"
+        if _es_dir(path):
+            return "es"
         if path.is_file() and path.suffix == ".json":
             return "law"
         raise PolicyError(
@@ -184,7 +201,15 @@ def parse_policy(item: Any, where: str = "policies") -> PolicySpec:
             raise ConfigError(f"{where}: {exc}") from None
         if kind == "callable":
             import_callable(src, where)  # fail now, not after the baselines ran
-        default = {"callable": src, "ppo": f"ppo {_run_name(src)}", "law": f"law {Path(src).stem}"}
+        if kind == "baseline":
+            params = _baseline_params(src, where)
+        default = {
+            "callable": src,
+            "ppo": f"ppo {_run_name(src)}",
+            "law": f"law {Path(src).stem}",
+            "es": f"es {Path(src).name}",
+            "baseline": f"{controller_label(params)} (policy)" if kind == "baseline" else "",
+        }
         label = label or default[kind]
     elif callable(src):
         kind = "object"
@@ -192,6 +217,24 @@ def parse_policy(item: Any, where: str = "policies") -> PolicySpec:
     else:
         raise ConfigError(f"{where}: {src!r}: give {SPEC_FORMS} (or a Python callable)")
     return PolicySpec(src, kind, str(label), dict(env or {}), None if burn is None else float(burn))
+
+
+def _baseline_params(spec: str, where: str) -> dict[str, Any]:
+    # A built-in controller's parameters, checked now (name, keys, values).
+    try:
+        params = parse_baseline(spec)
+        make_controller(params)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {spec!r}: {exc}") from None
+    return params
+
+
+def _baseline_factory(params: Mapping[str, Any]) -> Callable[[Any], Any]:
+    def make(env: Any) -> Any:
+        """The controller for this run's env (its ``v0``)."""
+        return make_controller(params, env=env)
+
+    return make
 
 
 def _run_name(spec: str) -> str:
@@ -346,6 +389,9 @@ def resolve_policy(spec: PolicySpec, v0: float) -> ResolvedPolicy:
         PolicyError: the policy cannot be loaded (the message names it).
     """
     env = dict(spec.env)
+    if spec.kind == "baseline":
+        factory = _baseline_factory(parse_baseline(spec.source))
+        return ResolvedPolicy(spec.label, spec.kind, env, factory, factory=True)
     if spec.kind in ("callable", "object"):
         try:
             obj = import_callable(spec.source) if spec.kind == "callable" else spec.source

@@ -9,8 +9,11 @@ against their baselines:
 1. **Engine**, ``B = 64`` flocks of ``N = 27`` and ``N = 64`` (L = 3, 4; marginal
    control, T = 0.05, lattice start), aggregate particle-steps/s:
    ``loop step(1)`` (the baseline: one ``Simulation`` per flock, ``sim.step(1)`` for
-   each in turn), ``frozen loop step(1)`` (the same loop over the frozen engine of
-   ``benchmarks/frozen``, the per-flock loop before the batch and engine work),
+   each in turn), ``frozen loop step(1)`` (the same loop over the engine before the
+   batch and engine work: flockenv at the pinned revision
+   :data:`baseline.BASELINE_REV`, checked out into a temporary git worktree and run
+   in a worker process, :mod:`baseline`; its windows take their turn among the
+   others and time themselves there),
    ``batch step(1)`` (one ``BatchSimulation.step(1)`` call for all
    flocks), and, for reference, ``batch step(10)`` and ``loop step(10)``
    (sample-and-hold substeps).
@@ -29,7 +32,8 @@ against their baselines:
 Each part runs with 1 numba thread and with all of them (``numba.set_num_threads``).
 
 Run: ``python benchmarks/bench_batch.py`` (``--quick`` for a smoke run, ``--full``
-for longer timings, ``--json out.json`` to save the numbers).
+for longer timings, ``--json out.json`` to save the numbers). It needs a git checkout
+holding the baseline revision.
 """
 
 from __future__ import annotations
@@ -50,30 +54,35 @@ from flockenv.sim import BatchSimulation, SimConfig, Simulation
 from flockenv.wrappers import FlockVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from frozen.simulation import Simulation as FrozenSimulation  # noqa: E402
+from baseline import BASELINE_REV, Baseline  # noqa: E402
 
 B = 64
 SIZES = (3, 4)
 
 
-def _median_times(variants: dict[str, Callable[[], None]], reps: int) -> dict[str, float]:
-    """Median wall time of each variant over ``reps`` interleaved repetitions."""
+def _median_times(variants: dict[str, Callable[[], float | None]], reps: int) -> dict[str, float]:
+    """Median wall time of each variant over ``reps`` interleaved repetitions.
+
+    A variant that returns a number has timed itself (a window of the baseline
+    worker: its time there, without the call's round trip); otherwise its wall time
+    here counts.
+    """
     times: dict[str, list[float]] = {k: [] for k in variants}
     for _ in range(reps):
         for name, fn in variants.items():
             t = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t)
+            own = fn()
+            times[name].append(time.perf_counter() - t if own is None else own)
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
-def measure_engine(L: int, steps: int, reps: int) -> dict:
+def measure_engine(base: Baseline, L: int, steps: int, reps: int) -> dict:
     """Aggregate particle-steps/s of ``B`` flocks: per-flock loop vs one batch call."""
     cfgs = [SimConfig(L=L, control="marginal", T=0.05) for _ in range(B)]
     sims = [Simulation(c, seed=b) for b, c in enumerate(cfgs)]
-    frozen = [FrozenSimulation(c, seed=b) for b, c in enumerate(cfgs)]
+    base.call("windows:loop_setup", L, B)  # the same flocks and warm-up, in the worker
     batch = BatchSimulation(cfgs, seeds=range(B))
-    for s in sims + frozen:  # JIT / cache load and the first list builds outside the timing
+    for s in sims:  # JIT / cache load and the first list builds outside the timing
         s.step(10).step(1)
     batch.step(10).step(1)
 
@@ -82,10 +91,8 @@ def measure_engine(L: int, steps: int, reps: int) -> dict:
             for s in sims:
                 s.step(1)
 
-    def frozen1() -> None:
-        for _ in range(steps):
-            for s in frozen:
-                s.step(1)
+    def frozen1() -> float:
+        return base.call("windows:loop_step1", steps)
 
     def loop10() -> None:
         for _ in range(steps // 10):
@@ -224,27 +231,32 @@ def main(argv=None) -> int:
     out: dict[str, list] = {"engine": [], "collection": [], "overhead": []}
 
     print("## 1. Engine: aggregate particle-steps/s (marginal, T = 0.05)\n")
+    print(f"frozen loop: flockenv at {BASELINE_REV} (the engine before issue #12)\n")
     print(
         "| N | threads | frozen loop step(1) | loop step(1) | batch step(1) | batch step(10) "
         "| loop step(10) | batch step(1) / loop step(1) | batch step(1) / frozen loop |"
     )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for threads in thread_counts:
-        numba.set_num_threads(threads)
-        for L in SIZES:
-            r = measure_engine(L, steps, reps)
-            r["threads"] = threads
-            out["engine"].append(r)
-            q = r["rates"]
-            base = q["loop step(1)"]
-            fz = q["frozen loop step(1)"]
-            print(
-                f"| {r['N']} | {threads} | {fz / 1e6:.2f} M | {base / 1e6:.2f} M | "
-                f"{q['batch step(1)'] / 1e6:.2f} M | {q['batch step(10)'] / 1e6:.2f} M | "
-                f"{q['loop step(10)'] / 1e6:.2f} M | **{q['batch step(1)'] / base:.2f}x** | "
-                f"**{q['batch step(1)'] / fz:.2f}x** |",
-                flush=True,
-            )
+    # The baseline worker lives for part 1 only; it takes this process's thread count
+    # at each call (Baseline.call), so both sides run on the same threads.
+    with Baseline() as baseline:
+        for threads in thread_counts:
+            numba.set_num_threads(threads)
+            for L in SIZES:
+                r = measure_engine(baseline, L, steps, reps)
+                r["threads"] = threads
+                r["baseline"] = baseline.rev
+                out["engine"].append(r)
+                q = r["rates"]
+                base = q["loop step(1)"]
+                fz = q["frozen loop step(1)"]
+                print(
+                    f"| {r['N']} | {threads} | {fz / 1e6:.2f} M | {base / 1e6:.2f} M | "
+                    f"{q['batch step(1)'] / 1e6:.2f} M | {q['batch step(10)'] / 1e6:.2f} M | "
+                    f"{q['loop step(10)'] / 1e6:.2f} M | **{q['batch step(1)'] / base:.2f}x** | "
+                    f"**{q['batch step(1)'] / fz:.2f}x** |",
+                    flush=True,
+                )
 
     print(f"\n## 2. FlockVecEnv collection, {B} flocks of N = 27: agent-steps/s\n")
     names = list(COLLECTORS)

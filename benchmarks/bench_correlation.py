@@ -7,9 +7,11 @@ polarization ~0.998, a scale-free and a short-range speed field), and reports
 the relative error of xi against the exact O(N^2) kernel.
 
 Methods: ``fast`` (grid/FFT + exact short pairs, the default ``auto`` above
-N = 8192), ``today`` (the fast estimator before issue #12, frozen in
-``benchmarks/frozen/correlation.py``; timed interleaved with ``fast``, best of
-each, and the ``speed-up`` column is their ratio), ``exact`` (numba O(N^2);
+N = 8192), ``today`` (the fast estimator before issue #12: flockenv at the pinned
+revision :data:`baseline.BASELINE_REV`, checked out into a temporary git worktree and
+run in a worker process, :mod:`baseline`; its bin sums are timed there, its xi fit
+here, by the live ``correlation_length`` as before; timed alternating with ``fast``,
+best of each, and the ``speed-up`` column is their ratio), ``exact`` (numba O(N^2);
 at N = 262144 only with ``--full``, ~2.5 min per snapshot; for a large
 ``--snapshot`` the reference is otherwise ``exact<12``, the fast estimator with
 every pair closer than 12 binned exactly, which gives the exact xi whenever
@@ -50,7 +52,7 @@ from flockenv.observables.correlation import (
 from flockenv.observables.synthetic import synthetic_flock
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from frozen import correlation as frozen_correlation  # noqa: E402
+from baseline import Baseline  # noqa: E402
 
 SIDES = (16, 32, 64)
 KINDS = ("scale_free", "short_range")
@@ -68,32 +70,48 @@ def _timed(fn, repeat: int, *args) -> tuple[float, float, object]:
     return best[0], best[1], out
 
 
-def _ours(pos, vel, box, method: str, **options) -> tuple[float, float]:
-    if method == "today":
-        counts = frozen_correlation.speed_correlation_counts
-        method = "fast"
-    else:
-        counts = speed_correlation_counts
-    if method == "exact<12":
-        method, options = "fast", {"r_exact": 12.0}
-    edges, num, cnt = counts(pos, vel, box, dr=DR, method=method, **options)
+def _xi(edges, num, cnt) -> tuple[float, float]:
     c = np.divide(num, cnt, out=np.full(num.shape, np.nan), where=cnt > 0)
     return correlation_length(0.5 * (edges[1:] + edges[:-1]), c, cnt)
 
 
-def _timed_interleaved(methods, repeat: int, pos, vel, box) -> dict:
+def _ours(pos, vel, box, method: str, **options) -> tuple[float, float]:
+    if method == "exact<12":
+        method, options = "fast", {"r_exact": 12.0}
+    return _xi(*speed_correlation_counts(pos, vel, box, dr=DR, method=method, **options))
+
+
+def _today(base: Baseline, pos, vel, box) -> tuple[float, float, tuple[float, float]]:
+    """The baseline revision's fast estimator: (wall, CPU) seconds and (xi, r0).
+
+    Its bin sums are timed in the worker; the xi fit (live, as when the old estimator
+    was a copy in this process) is timed here and added.
+    """
+    wall, cpu, counts = base.call("windows:correlation_counts", pos, vel, box, DR, "fast")
+    t0, c0 = time.perf_counter(), time.process_time()
+    xi = _xi(*counts)
+    return wall + time.perf_counter() - t0, cpu + time.process_time() - c0, xi
+
+
+def _timed_interleaved(base: Baseline, methods, repeat: int, pos, vel, box) -> dict:
     """Best (wall, CPU) time and result per method, the methods run alternately."""
     best = {m: (math.inf, math.inf) for m in methods}
     out = {}
     for _ in range(repeat):
         for m in methods:
-            t0, c0 = time.perf_counter(), time.process_time()
-            out[m] = _ours(pos, vel, box, m)
-            best[m] = min(best[m], (time.perf_counter() - t0, time.process_time() - c0))
+            if m == "today":
+                wall, cpu, out[m] = _today(base, pos, vel, box)
+            else:
+                t0, c0 = time.perf_counter(), time.process_time()
+                out[m] = _ours(pos, vel, box, m)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            best[m] = min(best[m], (wall, cpu))
     return {m: (*best[m], out[m]) for m in methods}
 
 
-def _table(label: str, n: int, pos, vel, box, ref: str | None, freud_ok: bool, rows_out) -> None:
+def _table(
+    base: Baseline, label: str, n: int, pos, vel, box, ref: str | None, freud_ok: bool, rows_out
+) -> None:
     """Time the reference (``exact``, ``exact<12`` or none), today's and the live fast one."""
     rows = []
     xi_ref = math.nan
@@ -103,7 +121,7 @@ def _table(label: str, n: int, pos, vel, box, ref: str | None, freud_ok: bool, r
         if ref == "exact<12" and not r0 < 12.0:
             xi_ref = math.nan  # the reference is exact only when r0 < 12
     repeat = 3 if n <= 32768 else 5
-    res = _timed_interleaved(("today", "fast"), repeat, pos, vel, box)
+    res = _timed_interleaved(base, ("today", "fast"), repeat, pos, vel, box)
     speedup = res["today"][0] / res["fast"][0]
     for m in ("today", "fast"):
         t, c, (xi, r0) = res[m]
@@ -190,14 +208,22 @@ def main() -> None:
         import freud
 
         freud.parallel.set_num_threads(numba.get_num_threads())
-    # Compile (or load the numba cache) outside the timings.
+    with Baseline() as base:
+        _timings(args, have_freud, base)
+
+
+def _timings(args: argparse.Namespace, have_freud: bool, base: Baseline) -> None:
+    # Compile (or load the numba cache) outside the timings; the baseline compiles
+    # into a fresh cache of its own.
     p, v, b = synthetic_flock(6, seed=0)
-    for m in ("exact", "fast", "today"):
+    for m in ("exact", "fast"):
         _ours(p, v, b, m)
+    _today(base, p, v, b)
 
     print(
         f"threads: numba {numba.get_num_threads()}, cpus {os.cpu_count()}; dr = {DR}; "
-        f"seed {args.seed}; seconds = best wall time (CPU time of that run)\n"
+        f"seed {args.seed}; seconds = best wall time (CPU time of that run); "
+        f"today = flockenv at {base.rev}\n"
     )
     print("| N | snapshot | method | seconds | speed-up vs today | xi | r0 | rel. error of xi |")
     print("|---|---|---|---|---|---|---|---|")
@@ -206,7 +232,7 @@ def main() -> None:
         d = np.load(args.snapshot)
         pos, vel, box = d["pos"], d["vel"], np.asarray(d["box"], dtype=float)
         ref = "exact" if len(pos) <= 32768 or args.full else "exact<12"
-        _table(args.snapshot.name, len(pos), pos, vel, box, ref, False, rows)
+        _table(base, args.snapshot.name, len(pos), pos, vel, box, ref, False, rows)
         return
     for side in SIDES:
         n = side**3
@@ -214,7 +240,7 @@ def main() -> None:
             pos, vel, box = synthetic_flock(side, kind=kind, seed=args.seed)
             freud_ok = have_freud and (n <= 4096 or (n <= 32768 and not args.quick))
             ref = "exact" if n <= 32768 or args.full else None
-            _table(kind, n, pos, vel, box, ref, freud_ok, rows)
+            _table(base, kind, n, pos, vel, box, ref, freud_ok, rows)
     if not have_freud:
         print("\nfreud not installed (pip install freud-analysis): its rows are skipped.")
 

@@ -6,14 +6,17 @@ cell-list engine (``neighbours="cells"``: a fresh cell list every step) measured
 in the same run. The "noise floor" row times only the counter-based Gaussian
 draws (3 per particle-step), the part no neighbour scheme can remove.
 
-The first table times the live engine against the frozen copy of the engine
-before issue #12 (:mod:`benchmarks/frozen`, the baseline): same config, same
-process, runs interleaved and the best of ``--repeats`` kept for each, so the
-ratio holds on a loaded machine where absolute rates do not.
+The first table times the live engine against the engine before issue #12, the
+baseline: flockenv at the pinned revision :data:`baseline.BASELINE_REV`, checked out
+into a temporary git worktree for the run (:mod:`baseline`). Same config, same
+window code (:func:`windows.engine_rate`); the baseline runs in a worker process
+(the two trees are both ``flockenv``), the windows alternate -- baseline, live,
+baseline, ... -- and never overlap, and the best of ``--repeats`` is kept for each,
+so the ratio holds on a loaded machine where absolute rates do not.
 
 Run: ``python benchmarks/bench_sim.py`` (``--full`` adds N = 262144 and uses
 1000 steps; ``--quick`` for a 1-minute smoke run; ``--frozen-only`` prints the
-baseline table alone).
+baseline table alone). It needs a git checkout holding the baseline revision.
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ from flockenv.sim import SimConfig, Simulation
 from flockenv.sim.rng import gaussian3
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from frozen.simulation import Simulation as FrozenSimulation  # noqa: E402
+import windows  # noqa: E402
+from baseline import Baseline  # noqa: E402
 
 
 @njit(parallel=True)  # not cached: it compiles in the noise of flockenv.sim.rng
@@ -69,27 +73,28 @@ def time_engine(L: int, neighbours: str, steps: int, serial_max: int | None = No
     }
 
 
-def _rate(sim_cls, L: int, steps: int) -> tuple[float, int]:
-    """Particle-steps/s of ``steps`` steps (after a 20-step warm-up) and the rebuilds."""
-    cfg = SimConfig(L=L, control="marginal", T=0.05)
-    sim = sim_cls(cfg, seed=0)
-    sim.step(20)
-    r0 = sim.n_rebuilds
-    t = time.perf_counter()
-    sim.step(steps)
-    return cfg.N * steps / (time.perf_counter() - t), sim.n_rebuilds - r0
+def vs_frozen(base: Baseline, sides, steps: int, repeats: int, threads: int) -> list[dict]:
+    """Live engine vs the baseline revision, windows alternating, best of ``repeats`` each.
 
-
-def vs_frozen(sides, steps: int, repeats: int, threads: int) -> list[dict]:
-    """Live engine vs the frozen baseline, interleaved, best of ``repeats`` each."""
+    The table keeps its old names ("frozen"): the baseline is the same engine, now
+    checked out from git instead of copied.
+    """
     numba.set_num_threads(threads)
+    windows_of = {
+        "frozen": lambda L, n: base.call("windows:engine_rate", L, n),
+        "live": windows.engine_rate,
+    }
+    # Outside the table: the baseline compiles its kernels into a fresh cache (the live
+    # ones load from theirs), including those the first timed steps would reach.
+    for run in windows_of.values():
+        run(sides[0], 200)
     rows = []
     for L in sides:
         n_steps = max(steps, 2_000_000 // L**3)  # small flocks: enough steps to time
         best = {"frozen": (0.0, 0), "live": (0.0, 0)}
         for _ in range(repeats):
-            for name, cls in (("frozen", FrozenSimulation), ("live", Simulation)):
-                rate, rebuilds = _rate(cls, L, n_steps)
+            for name, run in windows_of.items():
+                rate, rebuilds = run(L, n_steps)
                 if rate > best[name][0]:
                     best[name] = (rate, rebuilds)
         ratio = best["live"][0] / best["frozen"][0]
@@ -102,6 +107,7 @@ def vs_frozen(sides, steps: int, repeats: int, threads: int) -> list[dict]:
                 "rate": best["live"][0],
                 "ratio": ratio,
                 "steps": n_steps,
+                "baseline": base.rev,
             }
         )
         print(
@@ -137,10 +143,12 @@ def main(argv=None) -> list[dict]:
         f"# engine benchmark ({platform.machine()}, {max_threads} threads max, "
         f"{steps} steps, marginal T=0.05 lattice start)\n"
     )
-    print("| N | threads | frozen baseline M/s | live M/s | live / frozen | rebuilds f / l |")
-    print("|---|---|---|---|---|---|")
     frozen_sides = [8, 16, 32] + ([64] if a.full else [])
-    rows = vs_frozen(frozen_sides, steps, repeats, max_threads)
+    with Baseline() as base:
+        print(f"baseline: flockenv at {base.rev} (the engine before issue #12)\n")
+        print("| N | threads | frozen baseline M/s | live M/s | live / frozen | rebuilds f / l |")
+        print("|---|---|---|---|---|---|", flush=True)
+        rows = vs_frozen(base, frozen_sides, steps, repeats, max_threads)
     if a.frozen_only:
         numba.set_num_threads(max_threads)
         if a.json:

@@ -15,10 +15,14 @@ import argparse
 import os
 import sys
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import ModuleType
 
 #: Subcommands that own their parsers (and their --help): command -> module with ``main``.
+#: The names are what the docs read (``docs/_ext/cli_parsers.py``); the dispatch imports
+#: each module plainly in its loader (``_LOADERS``), so the import graph of
+#: ``tests/test_layers.py`` sees every edge, and a test checks the two agree.
 DELEGATED = {
     "sweep": "flockenv.sweep.cli",
     "reproduce": "flockenv.paper.reproduce",
@@ -231,35 +235,136 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def check_own_package(name: str) -> None:
-    """Raise ``ConfigError`` if the importable package ``name`` is not flockenv's own.
+def check_own_package(package: ModuleType | str) -> None:
+    """Raise ``ConfigError`` if the package ``package`` is not flockenv's own.
 
     ``baselines`` and ``agents`` are generic import names (OpenAI's ``baselines`` and
     PyPI's ``agents`` are common): a command that would silently run another project's
     code stops with a message naming the path instead.
-    """
-    import importlib
 
+    Args:
+        package: the imported top-level package (what the command loaders pass), or
+            its name, imported here.
+    """
     from flockenv.config import ConfigError
 
-    module = importlib.import_module(name)
-    if not getattr(module, "FLOCKENV_PACKAGE", False):
-        where = getattr(module, "__file__", None) or list(getattr(module, "__path__", []))
+    if isinstance(package, str):
+        import importlib
+
+        package = importlib.import_module(package)
+    if not getattr(package, "FLOCKENV_PACKAGE", False):
+        where = getattr(package, "__file__", None) or list(getattr(package, "__path__", []))
         raise ConfigError(
-            f"the package {name!r} found at {where} is not flockenv's (another project uses "
-            f"the name); install and run flockenv in its own virtual environment"
+            f"the package {package.__name__!r} found at {where} is not flockenv's (another "
+            f"project uses the name); install and run flockenv in its own virtual environment"
         )
 
 
-def _dispatch(argv: list[str]) -> int:
-    if argv[:1] and argv[0] in DELEGATED:
-        import importlib
+# One loader per delegated command. The imports are plain statements, so the static
+# import graph (tests/test_layers.py) sees each edge and checks its direction; they
+# sit inside functions so that importing this module loads no command (torch, SB3).
+# `baselines` and `agents` are checked for the flockenv marker before a submodule is
+# imported: another project's package of that name would fail on the submodule with
+# an ImportError that reads like a bug.
 
-        module = DELEGATED[argv[0]]
-        top = module.split(".")[0]
-        if top != "flockenv":
-            check_own_package(top)
-        return int(importlib.import_module(module).main(argv[1:]) or 0)
+
+def _own_baselines() -> None:
+    import baselines
+
+    check_own_package(baselines)
+
+
+def _own_agents() -> None:
+    import agents
+
+    check_own_package(agents)
+
+
+def _load_sweep() -> ModuleType:
+    from flockenv.sweep import cli
+
+    return cli
+
+
+def _load_reproduce() -> ModuleType:
+    from flockenv.paper import reproduce
+
+    return reproduce
+
+
+def _load_evaluate() -> ModuleType:
+    _own_baselines()
+    from baselines import evaluate
+
+    return evaluate
+
+
+def _load_train() -> ModuleType:
+    _own_agents()
+    from agents import train_ppo
+
+    return train_ppo
+
+
+def _load_search_law() -> ModuleType:
+    _own_agents()
+    from agents import search_law
+
+    return search_law
+
+
+def _load_search_es() -> ModuleType:
+    _own_agents()
+    from agents import es
+
+    return es
+
+
+def _load_analyze() -> ModuleType:
+    _own_agents()
+    from agents import analyze
+
+    return analyze
+
+
+def _load_frontier() -> ModuleType:
+    _own_agents()
+    from agents import frontier
+
+    return frontier
+
+
+def _load_experiment() -> ModuleType:
+    _own_agents()
+    from agents import experiment
+
+    return experiment
+
+
+def _load_cache() -> ModuleType:
+    from flockenv import cache
+
+    return cache
+
+
+#: Delegated command -> its loader (returns the module whose ``main(argv)`` runs it).
+_LOADERS: dict[str, Callable[[], ModuleType]] = {
+    "sweep": _load_sweep,
+    "reproduce": _load_reproduce,
+    "evaluate": _load_evaluate,
+    "train": _load_train,
+    "search-law": _load_search_law,
+    "search-es": _load_search_es,
+    "analyze": _load_analyze,
+    "frontier": _load_frontier,
+    "experiment": _load_experiment,
+    "cache": _load_cache,
+}
+
+
+def _dispatch(argv: list[str]) -> int:
+    if argv[:1] and argv[0] in _LOADERS:
+        return int(_LOADERS[argv[0]]().main(argv[1:]) or 0)
     args = build_parser().parse_args(argv)
     if args.config is not None and "=" in args.config:
         # `flockenv simulate T=0.02` : an override, not a file.

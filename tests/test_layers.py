@@ -1,8 +1,11 @@
 """The import graph points one way: base <- sim <- observables <- env <- ... <- agents <- CLI.
 
 Every ``import`` in the project's packages (module level or inside a function) is an
-edge; an edge may go to a lower layer or stay inside its own group, and the graph has
-no cycle. Parsed statically, so nothing is imported.
+edge, and so is an ``importlib.import_module`` of a literal name; an edge may go to a
+lower layer or stay inside its own group, and the graph has no cycle. Parsed
+statically, so nothing is imported. ``flockenv.cli`` is the top of the stack: the one
+module of the ``flockenv`` package that imports ``baselines`` and ``agents`` (its
+commands), each with a plain ``import`` the graph sees.
 """
 
 import ast
@@ -34,10 +37,14 @@ LAYERS = (
     ("flockenv.paper", "paper", 5),
     ("baselines", "baselines", 6),
     ("agents", "agents", 7),
-    ("flockenv.cli", "cli", 8),
-    ("flockenv.__main__", "cli", 8),
-    ("flockenv", "cli", 8),  # the package facade (lazy env exports) sits on top
+    ("flockenv.cli", "cli", 8),  # the top: it dispatches to every command
+    ("flockenv.__main__", "cli", 8),  # `python -m flockenv`: flockenv.cli's main
+    # The package facade (lazy env exports) sits above what it exports, below the lab.
+    ("flockenv", "facade", 5.5),
 )
+
+#: The modules of the ``flockenv`` package allowed an edge into ``baselines``/``agents``.
+TOP = {"flockenv.cli"}
 
 
 def _modules():
@@ -68,12 +75,24 @@ def _graph():
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
                 names = [f"{node.module}.{a.name}" for a in node.names]
+            elif _is_literal_import_module(node):
+                names = [node.args[0].value]
             for name in names:
                 target = _resolve(name, mods)
                 if target and target != mod:
                     out.add(target)
         edges[mod] = out
     return edges
+
+
+def _is_literal_import_module(node):
+    """``importlib.import_module("a.b")`` (or ``import_module("a.b")``): a named edge."""
+    if not (isinstance(node, ast.Call) and node.args):
+        return False
+    func = node.func
+    name = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+    arg = node.args[0]
+    return name == "import_module" and isinstance(arg, ast.Constant) and isinstance(arg.value, str)
 
 
 def _layer(mod):
@@ -132,3 +151,30 @@ def test_the_core_imports_only_the_standard_library_numpy_numba_and_the_base_lay
                 elif top not in allowed:
                     bad.append(f"{path.name}: {name}")
     assert bad == []
+
+
+def test_only_the_cli_imports_the_lab_from_the_library():
+    # flockenv never depends on baselines/agents, except its command dispatcher.
+    lab = ("baselines", "agents")
+    upward = {
+        mod
+        for mod, targets in _graph().items()
+        if mod.split(".")[0] == "flockenv" and any(t.split(".")[0] in lab for t in targets)
+    }
+    assert upward == TOP
+
+
+def test_the_graph_sees_every_command_of_the_cli():
+    # Each delegated command is a plain import of flockenv.cli, not a string the graph
+    # cannot read (the commands' table still names them, for the docs).
+    from flockenv.cli import DELEGATED
+
+    missing = set(DELEGATED.values()) - _graph()["flockenv.cli"]
+    assert missing == set()
+
+
+def test_a_literal_import_module_is_an_edge():
+    tree = ast.parse("import importlib\nimportlib.import_module('agents.laws')\nf(x)")
+    calls = [n for n in ast.walk(tree) if _is_literal_import_module(n)]
+    assert [c.args[0].value for c in calls] == ["agents.laws"]
+    assert not _is_literal_import_module(ast.parse("importlib.import_module(name)").body[0].value)

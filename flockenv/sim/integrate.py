@@ -31,7 +31,8 @@ periodic fold of every candidate, which is exact bitwise (see ``step_csr``);
 candidates are read at unsigned flat offsets; the noise is a ziggurat
 (:mod:`flockenv.sim.rng`); and the per-bird helpers take scalars only, so the
 single-threaded compilation pays no reference counting per bird. Measured against
-the engine before the issue (``benchmarks/bench_sim.py``, frozen baseline).
+the engine before the issue (``benchmarks/bench_sim.py``; the baseline is flockenv at
+the revision pinned in ``benchmarks/baseline.py``, checked out from git for the run).
 """
 
 from __future__ import annotations

@@ -294,3 +294,24 @@ def test_an_actor_es_generation_runs_on_the_ppo_observations(tmp_path):
     summary = json.loads((Path(cfg.output) / "summary.json").read_text())
     best = summary["best"] if "best" in summary else summary
     assert "nbr_speed" in json.dumps(best)
+
+
+def test_an_es_run_folder_is_a_policy_spec_of_its_best_incumbent(tmp_path):
+    # flockenv evaluate --policy runs/es/x scores summary.json's best_x: the same
+    # reward as the family's policy of best_x, on the same seeds.
+    from agents.policies import load_es
+    from baselines.policy_spec import parse_policy, spec_kind
+
+    cfg = smoke(tmp_path / "run", "max_generations=1", "popsize=2", "k_seeds=1")
+    es_run.run_es(cfg, progress=False, log=lambda *a, **k: None)
+    out = Path(cfg.output)
+    summ = json.loads((out / "summary.json").read_text())
+    assert spec_kind(str(out)) == "es" and parse_policy(str(out)).label == f"es {out.name}"
+    loaded = load_es(out, v0=0.1)
+    assert loaded.kind == "es" and loaded.meta["best_generation"] == summ["best_generation"]
+    np.testing.assert_array_equal(loaded.policy.coeffs, summ["best_x"])
+    kw = dict(config=cfg.eval_config, overrides=list(cfg.eval_overrides), sizes=list(cfg.sizes))
+    kw.update(seeds=[5, 6], baselines=[{"name": "marginal", "lam": 0.01}])
+    a = score(str(out), label="folder", **kw).row("folder")
+    b = score(PolyFamily().policy(np.array(summ["best_x"]), 0.1), label="x", **kw).row("x")
+    assert a["reward"] == b["reward"] and a["reward_se"] == b["reward_se"]

@@ -365,3 +365,26 @@ def test_policy_jobs_batch_only_with_the_same_burn_in_and_layout(tmp_path):
     groups = batches([pol[0], other], 8)
     assert groups == [[0], [1]]
     assert batches(pol, 8, max_n=10) == [[0], [1]]  # more birds than max_n: alone
+
+
+def test_a_baseline_spec_is_the_builtin_law_through_the_policy_path(tmp_path):
+    # baseline:linear:g=1 as a policy, no burn-in, from its own warm start: the built-in
+    # run bit for bit (as the importable linear helper above), under its own label.
+    spec = "baseline:linear:g=1"
+    assert spec_kind(spec) == "baseline"
+    cfg = tiny(tmp_path, "thermalize.policy_time=0", policies=[spec])
+    records = run_all(cfg, progress=False)
+    builtin, policy = by_label(records, "linear g=1"), by_label(records, "linear g=1 (policy)")
+    assert len(policy) == 2 and {r["kind"] for r in policy} == {"baseline"}
+    for a, b in zip(builtin, policy, strict=True):
+        assert {k: a[k] for k in MEASURED} == {k: b[k] for k in MEASURED}
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [("baseline:nope", "controller name"), ("baseline:linear:k=1", "k"), ("baseline:", "NAME")],
+)
+def test_a_bad_baseline_spec_is_a_config_error_naming_it(spec, match):
+    with pytest.raises(ConfigError, match=match) as info:
+        parse_policy(spec)
+    assert spec in str(info.value)
