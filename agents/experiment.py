@@ -2,9 +2,9 @@ r"""Does learning find marginal control? One config, one command (``flockenv exp
 
 Runs, in order, under the env's default reward:
 
-1. ``train``: PPO with one shared policy across flock sizes (:mod:`agents.train_ppo`);
+1. ``train``: PPO with one shared policy across flock sizes (:mod:`agents.train`);
 2. ``search``: CMA-ES searches of parametric speed laws, one per config listed
-   (:mod:`agents.search_law`: the polynomial family ``sum_k c_k v (v0^2 - v^2)^k``
+   (:mod:`agents.search`: the polynomial family ``sum_k c_k v (v0^2 - v^2)^k``
    and a small MLP of the bird's own speed);
 3. ``analyze``: :mod:`agents.analyze` on the PPO model and every searched law,
    beside the baselines: the probed force ``f(v)``, the marginality index, the
@@ -138,8 +138,8 @@ def _stage_errors(stage: str, errors: tuple[type[BaseException], ...]) -> Iterat
 def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = False) -> Path:
     """Run the stages; returns ``output/analysis/analysis.json``.
 
-    Each stage calls its tool's function (:func:`agents.train_ppo.train`,
-    :func:`agents.search_law.run_search`, :func:`agents.analyze.run`) with the stage's
+    Each stage calls its tool's function (:func:`agents.train.run.train`,
+    :func:`agents.search.run_search`, :func:`agents.analyze.run`) with the stage's
     config file and overrides, its output folder under ``cfg.output`` and progress bars
     unless ``quiet``; the tools' reports are printed as their commands print them
     (``quiet``: one line per stage instead).
@@ -148,7 +148,9 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
         RuntimeError: a stage failed on its input (bad config, unreadable file, a
             controller that cannot be loaded); the message names the stage.
     """
-    from agents import analyze, search_law, train_ppo
+    from agents import analyze, search
+    from agents.train import config as train_config
+    from agents.train import run as train_run
 
     out = Path(cfg.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -177,11 +179,11 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
     if "train" in stages:
         t0 = time.perf_counter()
         with _stage_errors("train", (ConfigError,)):
-            tcfg = train_ppo.load_config(
+            tcfg = train_config.load_config(
                 _resolve(cfg.train.config), [*cfg.train.overrides, f"output={model_dir}"]
             )
-            model = train_ppo.train(tcfg, progress=progress)
-        say("train", train_ppo.report(model), model, time.perf_counter() - t0)
+            model = train_run.train(tcfg, progress=progress)
+        say("train", train_run.report(model), model, time.perf_counter() - t0)
         done("train", t0)
     law_paths = []
     for spec in cfg.search:
@@ -190,12 +192,12 @@ def run(cfg: ExperimentConfig, stages: Sequence[str] = STAGES, quiet: bool = Fal
         if "search" in stages:
             t0 = time.perf_counter()
             with _stage_errors(f"search:{spec.name}", (ConfigError, OSError)):
-                scfg = search_law.load_config(
-                    _resolve(spec.config or search_law.DEFAULT_CONFIG),
+                scfg = search.load_config(
+                    _resolve(spec.config or search.DEFAULT_CONFIG),
                     [*spec.overrides, f"output={sdir}"],
                 )
-                summary = search_law.run_search(scfg, progress=progress)
-            report = search_law.format_report(summary, sdir)
+                summary = search.run_search(scfg, progress=progress)
+            report = search.format_report(summary, sdir)
             say(f"search:{spec.name}", report, sdir, time.perf_counter() - t0)
             done(f"search:{spec.name}", t0)
     adir = cfg.stage_dir("analysis")
@@ -244,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 when the stages ran, 1 when one failed, 2 for a bad config, 130 when SIGINT or
         SIGTERM stopped the training stage (after its checkpoint: rerun to resume).
     """
-    from agents.train_ppo import EXIT_INTERRUPTED, TrainInterrupted
+    from agents.train.run import EXIT_INTERRUPTED, TrainInterrupted
 
     args = build_parser().parse_args(argv)
     if args.config is not None and "=" in args.config and not Path(args.config).exists():

@@ -1,4 +1,4 @@
-r"""Parametric speed-control laws: the search space of :mod:`agents.search_law`.
+r"""Parametric speed-control laws: the search space of :mod:`agents.search`.
 
 A law is a scalar force ``f(|v|)`` along the bird's own velocity
 (``F_sc = f v_hat``, the env's action), a function of the bird's own speed only.

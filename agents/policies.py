@@ -9,8 +9,8 @@ spec                                  controller
 ``baseline:marginal:lam=1``           :class:`baselines.controllers.MarginalController`
 ``baseline:quartic:g=0.1``            :class:`baselines.controllers.QuarticController`
 ``baseline:zero``                     :class:`baselines.controllers.ZeroController`
-``path/to/law.json``                  a law of :mod:`agents.laws` (``search_law`` output)
-``path/to/run`` or ``.../model.zip``  an SB3 PPO model written by :mod:`agents.train_ppo`
+``path/to/law.json``                  a law of :mod:`agents.laws` (``search-law`` output)
+``path/to/run`` or ``.../model.zip``  an SB3 PPO model written by :mod:`agents.train`
 ``runs/es/x`` (with ``summary.json``)  the best validated incumbent of an ES run
                                       (:mod:`agents.es`, :func:`load_es`)
 ====================================  ===================================================
@@ -101,7 +101,7 @@ def _ppo_paths(path: Path) -> tuple[Path, Path]:
         for name in ("model.zip", "final_model.zip"):
             if (path / name).exists():
                 return path / name, path
-        raise ValueError(f"{path}: a run directory must hold model.zip (agents/train_ppo.py)")
+        raise ValueError(f"{path}: a run directory must hold model.zip (agents/train/run.py)")
     return path, path.parent
 
 

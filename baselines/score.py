@@ -4,7 +4,7 @@ r"""Score any policy on a task's protocol from Python, beside the baselines: :fu
 function ``obs (N, k) -> forces (N, 1)``, a factory ``make(env)`` returning one, a
 ``module:callable``, a PPO run folder or a law file; :mod:`baselines.policy_spec`) runs
 on the task's sizes and seeds beside its baseline controllers, under the same protocol
-(:mod:`baselines.eval_run`): it starts from the reference controller's warm-start snapshot,
+(:mod:`baselines.evaluate.run`): it starts from the reference controller's warm-start snapshot,
 burns in under itself, then runs the measured episode. The result is the leaderboard:
 reward ± seed noise over sizes, per size, and the difference from the reference on the
 same seeds with its seed noise paired by seed,
@@ -34,15 +34,15 @@ from pathlib import Path
 from typing import Any
 
 from baselines.controllers import controller_label
-from baselines.eval_config import EvalConfig
-from baselines.eval_report import (
+from baselines.evaluate.config import EvalConfig
+from baselines.evaluate.report import (
     aggregate,
     leaderboard,
     leaderboard_markdown,
     summarize,
     write_reports,
 )
-from baselines.eval_run import run_all
+from baselines.evaluate.run import run_all
 from baselines.policy_spec import PolicyError, PolicySpec
 from flockenv.config import ConfigError, apply_overrides, load_yaml_mapping, resolve_config
 
@@ -61,7 +61,7 @@ class Leaderboard:
 
     Attributes:
         rows: one entry per controller and policy, best first
-            (:func:`baselines.eval_report.leaderboard`: ``rank, label, kind, reward,
+            (:func:`baselines.evaluate.report.leaderboard`: ``rank, label, kind, reward,
             reward_se, sizes, diff, se_paired, pairs, burn_in_time, is_reference``).
         records: the run records (one per controller or policy, size and seed).
         config: the evaluation that ran.

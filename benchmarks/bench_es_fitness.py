@@ -9,9 +9,9 @@ episode; :mod:`agents.es.fitness`). Three timings, the warm starts computed firs
 not counted:
 
 * ``3^3 per job``: a few (candidate, seed) runs one by one
-  (:func:`baselines.eval_run.run_policy`), as the ES ran them before lock-step batches;
+  (:func:`baselines.evaluate.run.run_policy`), as the ES ran them before lock-step batches;
 * ``3^3 lock step``: all ``candidates x seeds`` runs of 3^3 as one batch
-  (:func:`baselines.eval_run.run_policy_batch`, what the ES runs now), per run;
+  (:func:`baselines.evaluate.run.run_policy_batch`, what the ES runs now), per run;
 * ``64x4x4 per job``: one run of the long box (one per worker);
 
 each beside ``engine raw``: the built-in marginal law stepping the same flock for the
@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from agents.es.fitness import Evaluator, PolyFamily, warm_start  # noqa: E402
-from baselines import eval_run  # noqa: E402
+from baselines.evaluate import run as eval_run  # noqa: E402
 from flockenv.env.config import FlockEnvConfig  # noqa: E402
 from flockenv.parallel import set_numba_threads  # noqa: E402
 from flockenv.sim import Simulation  # noqa: E402

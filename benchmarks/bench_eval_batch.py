@@ -2,9 +2,9 @@
 
 The N = 27 runs of ``configs/eval/flock_v1_confirm256.yaml`` (both controllers, the
 first ``--seeds`` seeds, episodes cut to ``--steps`` env steps), through
-:func:`baselines.eval_run.run_all` in this process with 1 numba thread: ``batch=1`` (the
-baseline: :func:`baselines.eval_run.run_one` per run) and ``batch=B`` (lock-step batches,
-:func:`baselines.eval_run.run_batch`). The warm starts are cached before the timed runs,
+:func:`baselines.evaluate.run.run_all` in this process with 1 numba thread: ``batch=1`` (the
+baseline: :func:`baselines.evaluate.run.run_one` per run) and ``batch=B`` (lock-step batches,
+:func:`baselines.evaluate.run.run_batch`). The warm starts are cached before the timed runs,
 so the wall times are the episodes'. The two variants alternate for ``reps``
 repetitions and are summarised by the median (the machine may be shared). The records
 must agree bitwise (wall times aside).
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines import eval_run
-from baselines.eval_config import load_config
+from baselines.evaluate import run as eval_run
+from baselines.evaluate.config import load_config
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "flock_v1_confirm256.yaml"
 

@@ -3,7 +3,7 @@
 One population of candidate laws (the first ``popsize`` candidates CMA-ES asks for on
 the chosen search config; default ``configs/search/default.yaml``: sizes 3, 4, 6,
 500-step episodes, ``substeps = 10``) is evaluated on the episodes of one generation by
-:class:`agents.search_law.Evaluator` with ``workers = 1`` (in-process) and ``workers =
+:class:`agents.search.Evaluator` with ``workers = 1`` (in-process) and ``workers =
 2`` (spawned pool), in the same run, interleaved ``--repeats`` times; the best rate of
 each is reported with the speedup 2 workers / 1 worker. Pool start-up and warm-start
 snapshots are excluded (a warm-up round per evaluator loads the JIT caches and builds
@@ -30,7 +30,7 @@ import numpy as np
 # `agents` and `baselines` are top-level folders of the repository: importable from its root.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents import search_law as sl  # noqa: E402
+from agents import search as sl  # noqa: E402
 
 DEFAULT = Path(__file__).resolve().parents[1] / "configs" / "search" / "default.yaml"
 QUICK = [

@@ -3,7 +3,7 @@
 The episodes of one generation of ``configs/search/default.yaml`` at its N = 27
 size (``popsize`` candidates plus the incumbent, ``seeds_per_size`` episodes each,
 ``max_cycles`` steps from warm-start snapshots), run by an in-process
-:class:`agents.search_eval.Evaluator` with 1 numba thread: ``batched=False`` (the
+:class:`agents.search.eval.Evaluator` with 1 numba thread: ``batched=False`` (the
 baseline: one :func:`flockenv.rollout.run_episode` per episode) and ``batched=True``
 (one lock-step batch, :func:`flockenv.rollout.run_episodes_batched`). The two
 variants alternate for ``reps`` repetitions, each run after a warm-up run in the
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents import search_law as sl
-from agents.search_eval import Evaluator
+from agents import search as sl
+from agents.search.eval import Evaluator
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "search" / "default.yaml"
 

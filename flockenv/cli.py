@@ -27,8 +27,8 @@ DELEGATED = {
     "sweep": "flockenv.sweep.cli",
     "reproduce": "flockenv.paper.reproduce",
     "evaluate": "baselines.evaluate",
-    "train": "agents.train_ppo",
-    "search-law": "agents.search_law",
+    "train": "agents.train",
+    "search-law": "agents.search",
     "search-es": "agents.es",
     "analyze": "agents.analyze",
     "frontier": "agents.frontier",
@@ -301,16 +301,16 @@ def _load_evaluate() -> ModuleType:
 
 def _load_train() -> ModuleType:
     _own_agents()
-    from agents import train_ppo
+    from agents import train
 
-    return train_ppo
+    return train
 
 
 def _load_search_law() -> ModuleType:
     _own_agents()
-    from agents import search_law
+    from agents import search
 
-    return search_law
+    return search
 
 
 def _load_search_es() -> ModuleType:

@@ -11,6 +11,8 @@ way:
   string).
 * :func:`load_yaml_mapping`, :func:`parse_overrides`, :func:`apply_overrides` -- YAML
   files and the command lines' ``key=value`` overrides (dotted keys reach sections).
+* :func:`load_dataclass_config` -- the one loader of the workflows' configs (train,
+  search, analyze, frontier, evaluate): a YAML file plus overrides into a config class.
 * :func:`yaml_load` -- the one YAML reader behind both: PyYAML's safe loader plus YAML
   1.2's spellings of floats (``1e-3``, ``1E5``, ``+2e3``, ``.5``), which PyYAML (YAML 1.1)
   reads as strings. They become floats wherever they appear (top level, sections, lists);
@@ -49,10 +51,10 @@ import os
 import re
 import sys
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 #: YAML 1.2 (core schema) floats, plus YAML 1.1's sexagesimal and special values: a
 #: mantissa with a dot or an exponent (``1e-3``, ``1E5``, ``+2e3``, ``.5``, ``5.``,
@@ -378,6 +380,54 @@ def apply_overrides(
     return data
 
 
+_C = TypeVar("_C")
+
+
+def load_dataclass_config(
+    cls: type[_C],
+    path: str | Path | None = None,
+    overrides: Sequence[str] | Mapping[str, Any] = (),
+    *,
+    prepare: Callable[[dict[str, Any]], None] | None = None,
+    validate: Callable[[_C], None] | None = None,
+) -> _C:
+    """Read a config YAML plus ``key=value`` overrides into the config class ``cls``.
+
+    The one loader behind the workflows' ``load_config`` functions: the file's mapping
+    (:func:`load_yaml_mapping`; ``path=None``: an empty one, i.e. the class defaults),
+    the overrides applied in place (:func:`apply_overrides`: dotted keys reach sections,
+    numbers index lists), then ``cls.from_dict`` (or :func:`dataclass_from_dict` for a
+    class without one). ``path`` is read as given: a caller that takes paths as the docs
+    write them passes it through :func:`resolve_config` first.
+
+    Args:
+        cls: the config class.
+        path: the YAML file, or ``None``.
+        overrides: ``key=value`` strings or a mapping.
+        prepare: called with the mapping after the overrides, before ``cls`` sees it
+            (e.g. to append the command line's extra entries to a list).
+        validate: called with the built config; raises on a config that is valid key
+            by key but not as a whole.
+
+    Returns:
+        The config.
+
+    Raises:
+        ConfigError: a bad key or value (the class's message, naming it), a malformed
+            override or file.
+        FileNotFoundError: no such file (``OSError`` for other read errors).
+    """
+    data = load_yaml_mapping(path) if path is not None else {}
+    apply_overrides(data, overrides)
+    if prepare is not None:
+        prepare(data)
+    from_dict = getattr(cls, "from_dict", None)
+    cfg = from_dict(data) if from_dict is not None else dataclass_from_dict(cls, data)
+    if validate is not None:
+        validate(cfg)
+    return cfg
+
+
 # ------------------------------------------------------------- command-line spellings
 #: The deprecated spellings of the convention: old flag -> new flag.
 DEPRECATED_SPELLINGS: dict[str, str] = {
@@ -500,6 +550,7 @@ __all__ = [
     "dataclass_from_dict",
     "deprecation_message",
     "field_names",
+    "load_dataclass_config",
     "load_yaml_mapping",
     "parse_overrides",
     "resolve_config",

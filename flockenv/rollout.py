@@ -546,7 +546,7 @@ def run_episodes_batched(
         # so it no longer aliases the batch's buffers (as after run_episode).
         for b, env in enumerate(envs):
             env.sim = physics._own_sim(b)
-            env._speed_avg = np.array(env._speed_avg)
+            env.share_speed_averages(None)
     records = [push(b).result() for b in range(n_envs)]
     if halves:
         for b, rec in enumerate(records):

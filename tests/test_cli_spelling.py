@@ -30,13 +30,13 @@ def _reproduce():
 
 
 def _train():
-    from agents.train_ppo import build_parser
+    from agents.train import build_parser
 
     return build_parser()
 
 
 def _search_law():
-    from agents.search_law import build_parser
+    from agents.search import build_parser
 
     return build_parser()
 
@@ -60,7 +60,7 @@ def _experiment():
 
 
 def _credit():
-    from agents.credit_diagnostics import build_parser
+    from agents.diagnostics.credit import build_parser
 
     return build_parser()
 
@@ -127,7 +127,7 @@ COMMANDS = {
         _credit,
         [],
         "parse_args",
-        "python -m agents.credit_diagnostics",
+        "python -m agents.diagnostics.credit",
         [("--output", "--out", "d")],
     ),
 }
@@ -215,21 +215,22 @@ def test_old_spelling_end_to_end_sweep_dry_run(capsys, tmp_path):
 
 
 def test_old_restart_spelling_reaches_train(monkeypatch, capsys, tmp_path):
-    from agents import train_ppo
+    from agents import train
+    from agents.train import run as train_run
 
     seen = {}
 
     def fake_train(cfg, progress=True, resume=True, handle_signals=True):
         seen["resume"] = resume
-        raise train_ppo.ConfigError("stop here")
+        raise train_run.ConfigError("stop here")
 
-    monkeypatch.setattr(train_ppo, "train", fake_train)
+    monkeypatch.setattr(train_run, "train", fake_train)
     smoke = str(ROOT / "configs" / "train" / "smoke.yaml")
     with pytest.warns(DeprecationWarning):
-        rc = train_ppo.main([smoke, "--no-resume", "--output", str(tmp_path / "t"), "--quiet"])
+        rc = train.main([smoke, "--no-resume", "--output", str(tmp_path / "t"), "--quiet"])
     assert rc == 2 and seen == {"resume": False}
     err = capsys.readouterr().err
     assert "flockenv train: --no-resume is deprecated, use --restart" in err
     assert "flockenv train: --output is deprecated, use --out" in err
-    assert train_ppo.main([smoke, "--out", str(tmp_path / "u"), "--quiet"]) == 2
+    assert train.main([smoke, "--out", str(tmp_path / "u"), "--quiet"]) == 2
     assert seen == {"resume": True}

@@ -59,7 +59,7 @@ def test_empty_list_says_so():
 
 
 def test_eval_config_one_controller_overridden():
-    from baselines.eval_config import load_config
+    from baselines.evaluate.config import load_config
 
     path = ROOT / "configs" / "eval" / "flock_v1.yaml"
     base = load_config(path)

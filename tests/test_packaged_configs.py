@@ -22,17 +22,18 @@ def _pyproject():
 
 def command_defaults() -> set[str]:
     """Every config a command reads when not given one, as the docs name it."""
-    from agents import analyze, experiment, frontier, search_law, train_config
-    from agents.analyze_config import DEFAULT_CONFIG as ANALYZE_MODULE_DEFAULT
-    from agents.frontier_config import DEFAULT_CONFIG as FRONTIER_MODULE_DEFAULT
-    from agents.search_config import DEFAULT_CONFIG as SEARCH_MODULE_DEFAULT
-    from baselines.eval_config import DEFAULT_CONFIG as EVAL_DEFAULT
+    from agents import analyze, experiment, frontier, search
+    from agents.analyze.config import DEFAULT_CONFIG as ANALYZE_MODULE_DEFAULT
+    from agents.frontier.config import DEFAULT_CONFIG as FRONTIER_MODULE_DEFAULT
+    from agents.search.config import DEFAULT_CONFIG as SEARCH_MODULE_DEFAULT
+    from agents.train import config as train_config
+    from baselines.evaluate.config import DEFAULT_CONFIG as EVAL_DEFAULT
     from flockenv.paper.reproduce import SCALES
 
     names = {
         train_config.DEFAULT_CONFIG_NAME,
         experiment.DEFAULT_CONFIG_NAME,
-        search_law.DEFAULT_CONFIG_NAME,
+        search.DEFAULT_CONFIG_NAME,
         analyze.DEFAULT_CONFIG_NAME,
         frontier.EXAMPLE_CONFIG,
         *(f"configs/paper/{scale}.yaml" for scale in SCALES),
@@ -146,14 +147,15 @@ def test_command_defaults_go_through_resolve_config(installed):
     (installed / "experiment" / "default.yaml").write_text(
         (CONFIGS / "experiment" / "default.yaml").read_text() + "\noutput: from-the-copy\n"
     )
-    from agents import analyze, experiment, search_law, train_config
+    from agents import analyze, experiment, search
+    from agents.train import config as train_config
     from flockenv.paper.reproduce import default_config
 
     assert train_config.load_config().seed == 99
     assert experiment.load_config().output == "from-the-copy"
     assert train_config.load_config("configs/train/smoke.yaml").output == "runs/train/smoke"
     assert default_config("quick") == installed / "paper" / "quick.yaml"
-    search_default = search_law.build_parser().parse_intermixed_args([]).config
+    search_default = search.build_parser().parse_intermixed_args([]).config
     analyze_default = analyze.build_parser().parse_intermixed_args(["baseline:zero"]).config
     assert resolve_config(search_default) == installed / "search" / "default.yaml"
     assert resolve_config(analyze_default) == installed / "analyze" / "default.yaml"

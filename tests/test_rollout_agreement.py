@@ -11,9 +11,10 @@ refreshed, where the callers used to disagree (0.0 against the reset value).
 import numpy as np
 import pytest
 
-from agents import analyze_eval, search_eval
+from agents.analyze import eval as analyze_eval
+from agents.search import eval as search_eval
 from baselines.controllers import make_controller
-from baselines.eval_run import run_one
+from baselines.evaluate.run import run_one
 from flockenv.env import FlockEnvConfig, FlockParallelEnv
 from flockenv.rollout import HalfMeans, SpeedHistogram, run_episode
 from flockenv.wrappers import FlockVecEnv

@@ -16,7 +16,7 @@ The policy of a parameter vector ``x`` (:class:`ActorNet`, numpy, picklable) is
 
 with ``o`` the observation row of a bird (columns ``speed, ref_speed, *features``),
 ``c, s`` the per-column center and scale of
-:func:`agents.train_config.observation_standardisation` (the training flocks' warm-start
+:func:`agents.train.config.observation_standardisation` (the training flocks' warm-start
 rows; ``obs_norm: none``: ``c = 0``, ``s = 1``), ``m`` the actor mask and
 ``a_scale`` the config's ``action_scale`` (force units per action unit). This is SB3's
 deterministic action (the Gaussian's mean) times the action scale; the env clips the
@@ -152,7 +152,7 @@ class ActorFamily:
 
     def __post_init__(self) -> None:
         from agents.ctde import actor_mask
-        from agents.train_config import load_config, observation_standardisation
+        from agents.train.config import load_config, observation_standardisation
 
         cfg = load_config(self.train_config)
         kwargs = dict(cfg.ppo_kwargs.get("policy_kwargs") or {})

@@ -2,21 +2,21 @@ r"""The fitness of an ES candidate is the task's evaluation; the families it sea
 
 **Fitness.** A candidate ``x`` of a :class:`Family` becomes one shared policy
 ``family.policy(x, v0)`` applied to every bird, and is scored by the evaluation's own
-policy path (:func:`baselines.eval_run.run_policy`: the reference law's warm-start
+policy path (:func:`baselines.evaluate.run.run_policy`: the reference law's warm-start
 snapshot of that size and seed, a burn-in under the candidate itself, then the measured
 episode), on the task's evaluation config (``configs/eval/flock_v2.yaml`` by default, with
 the ES config's ``eval_overrides``) and on the generation's seeds at every size. Its
 fitness is the evaluation's reward of it: the mean over sizes of the seed-mean episode
-reward (:func:`baselines.eval_report.aggregate` / ``summarize``), exactly what
+reward (:func:`baselines.evaluate.report.aggregate` / ``summarize``), exactly what
 :func:`baselines.score.score` reports for the same policy on the same seeds (tested).
 Nothing of the protocol is re-implemented here: the jobs are
-:func:`baselines.eval_run.make_jobs`'s, run through :func:`run_policy`.
+:func:`baselines.evaluate.run.make_jobs`'s, run through :func:`run_policy`.
 
 **Lock step.** The runs of the flocks of at most :data:`flockenv.env.batch.BATCH_MAX_N`
 birds (3^3) of one call -- every candidate on every seed -- run as one lock-step batch
-per worker (:func:`baselines.eval_run.run_policy_batch`: one batched physics call per
+per worker (:func:`baselines.evaluate.run.run_policy_batch`: one batched physics call per
 step for all of them, burn-ins together, then episodes); the long boxes run one job
-each. The records are bitwise those of one :func:`baselines.eval_run.run_policy` per job
+each. The records are bitwise those of one :func:`baselines.evaluate.run.run_policy` per job
 (tested), so batching changes only the wall time (``benchmarks/bench_es_fitness.py``).
 
 **Paired ranking.** Every candidate of a generation runs on the same seeds (common
@@ -55,10 +55,10 @@ import numpy as np
 
 from agents.es.actor import ActorFamily
 from agents.laws import PolynomialLaw
-from baselines import eval_run
 from baselines.controllers import controller_label
-from baselines.eval_config import EvalConfig
-from baselines.eval_report import aggregate, summarize
+from baselines.evaluate import run as eval_run
+from baselines.evaluate.config import EvalConfig
+from baselines.evaluate.report import aggregate, summarize
 from flockenv.config import apply_overrides, load_yaml_mapping, resolve_config
 from flockenv.env.batch import BATCH_MAX_N
 from flockenv.env.config import FlockEnvConfig
@@ -244,8 +244,8 @@ class Evaluator:
         workers: processes (a :class:`~flockenv.parallel.JobPool`, open across calls
             inside ``with``).
         batched: run the small flocks of a call in lock step (:meth:`groups`,
-            :func:`baselines.eval_run.run_policy_batch`); ``False``: one
-            :func:`baselines.eval_run.run_policy` per job. The records are bitwise the
+            :func:`baselines.evaluate.run.run_policy_batch`); ``False``: one
+            :func:`baselines.evaluate.run.run_policy` per job. The records are bitwise the
             same either way (tested); only the wall times differ.
     """
 
@@ -312,7 +312,7 @@ class Evaluator:
         return out
 
     def groups(self, jobs: Sequence[Mapping[str, Any]]) -> list[list[int]]:
-        """Indices of ``jobs`` as the pool runs them (:func:`baselines.eval_run.batches`).
+        """Indices of ``jobs`` as the pool runs them (:func:`baselines.evaluate.run.batches`).
 
         Flocks of at most :data:`flockenv.env.batch.BATCH_MAX_N` birds run in lock step,
         split into one batch per worker (all candidates x seeds of a size at once when
@@ -368,8 +368,8 @@ def warm_start(env: Mapping[str, Any]) -> None:
 def run_candidates(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """One job (:func:`run_candidate`) or a lock-step batch of one size's jobs.
 
-    The batch is :func:`baselines.eval_run.run_policy_batch` (records bitwise
-    :func:`baselines.eval_run.run_policy`'s but the wall times).
+    The batch is :func:`baselines.evaluate.run.run_policy_batch` (records bitwise
+    :func:`baselines.evaluate.run.run_policy`'s but the wall times).
     """
     if len(group) == 1:
         return [run_candidate(group[0])]
@@ -380,7 +380,7 @@ def run_candidates(group: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 
 def run_candidate(job: Mapping[str, Any]) -> dict[str, Any]:
-    """:func:`baselines.eval_run.run_policy` of one job, then forget the resolved policy.
+    """:func:`baselines.evaluate.run.run_policy` of one job, then forget the resolved policy.
 
     ``eval_run`` keeps every resolved policy of a process; candidates are used once.
     """

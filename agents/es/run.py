@@ -47,7 +47,7 @@ import numpy as np
 
 from agents.es.config import ESConfig
 from agents.es.fitness import Evaluator, make_family
-from agents.search_cma import (
+from agents.search.cma import (
     global_numpy_state,  # the law search's: cma draws from NumPy's global generator
 )
 from flockenv.config import ConfigError

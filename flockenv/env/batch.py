@@ -27,7 +27,12 @@ infos. Every value is computed with the env's own expressions in the env's order
 (per-flock means of bird arrays with NumPy's own row means, which are bitwise its
 1-D means), so the outputs are bitwise those of ``step_array``; the tests compare
 them over many steps, episode ends and ``xi`` refreshes. ``xi`` itself is
-refreshed by the env's own ``_refresh_xi`` (every ``corr_every`` steps).
+refreshed by the env's own ``refresh_xi`` (every ``corr_every`` steps). The
+bookkeeping reads and writes the env through its lock-step interface only
+(:mod:`flockenv.env.flock`, "Driving many envs in lock step"): its
+:class:`~flockenv.env.flock.EpisodeState`, held from the start and written by plain
+assignment, its :meth:`~flockenv.env.flock.FlockParallelEnv.step_constants`, and its
+moving averages, kept in the bookkeeping's flat buffer.
 
 It serves the flocks :func:`vectorised_support` accepts. The others -- difference
 or impulse credit (per-bird counterfactual rewards), a ``render_mode`` (the env's
@@ -466,13 +471,14 @@ class LockstepBookkeeping:
     """The post-physics part of every served env's ``step_array``, for all flocks at once.
 
     See the module docstring. The env objects stay the source of their state: the
-    counters (``_cycle``, ``_xi_age``), ``xi`` refreshes, the moving averages (the
-    env's ``_speed_avg`` becomes a view of a flat buffer here), the unstable reason
-    and the end of an episode are written to the env, so it continues exactly as
-    after its own ``step_array``. Not written: the env's scratch of the step (its
-    ``_s``, ``_phi``, ``_last_info``, feature buffer), which the env recomputes before
-    any use -- ``_last_info`` is read by ``render`` only, and rendering envs are
-    not served.
+    counters (``env.episode.cycle``, ``xi_age``), ``xi`` refreshes
+    (``env.refresh_xi()``), the moving averages (``env.share_speed_averages`` moves
+    them into a flat buffer here), the unstable reason and the end of an episode
+    (``env.end_episode``) are written to the env, so it continues exactly as after its
+    own ``step_array``. Not written: the env's scratch of the step (group speed and
+    polarisation, last info, feature buffer, per-bird penalties), which the env
+    recomputes before any use -- the last info is read by ``render`` only, and
+    rendering envs are not served.
 
     Args:
         physics: the batch of the envs (after :meth:`LockstepPhysics.attach_all`).
@@ -495,8 +501,9 @@ class LockstepBookkeeping:
         e0 = self.envs[0]
         # SHARED_FIELDS of the collector: one layout for every flock.
         self._cols = np.array([OBS_CODES.get(f, -1) for f in e0.layout.features], np.int64)
-        self._lo = e0._lo
-        self._hi = e0._hi
+        k0 = e0.step_constants()
+        self._lo = k0.obs_low
+        self._hi = k0.obs_high
         self._local = bool(e0.layout.needs_neighbours)
         self._speed = np.zeros(n_tot)
         self._feat = np.zeros((n_tot, len(COLUMNS)))
@@ -505,9 +512,10 @@ class LockstepBookkeeping:
         for b, env in enumerate(self.envs):
             # The env's moving averages live in the flat buffer (the env updates them
             # in place, at its resets too), so the kernel reads and writes them there.
-            sl = slice(int(off[b]), int(off[b + 1]))
-            self._speed_avg[sl] = env._speed_avg
-            env._speed_avg = self._speed_avg[sl]
+            env.share_speed_averages(self._speed_avg[int(off[b]) : int(off[b + 1])])
+        # The envs' episode objects (never replaced), so that a step reads and writes
+        # their counters by plain attribute access, without a call per flock.
+        self._episodes = [env.episode for env in self.envs]
         f = np.zeros
         self._cfg: list[Any] = [None] * n_flocks
         self.unsupported: list[tuple[str, str] | None] = [None] * n_flocks
@@ -565,7 +573,8 @@ class LockstepBookkeeping:
         self._power[b] = c.drift_power
         self._use_avg[b] = c.drift_tau > 0
         self._reference[b] = c.corr_norm == "reference"
-        self._avg_rate[b] = env._avg_rate
+        k = env.step_constants()
+        self._avg_rate[b] = k.avg_rate
         self._v0_ref[b] = c.v0
         self._w_corr[b] = c.w_corr
         self._w_drift[b] = c.w_drift
@@ -575,8 +584,8 @@ class LockstepBookkeeping:
         self._xi_norm[b] = env.xi_norm
         # The env's feature radius (r_c of its init config); whether the list is a
         # topological table comes from the batch's physics (_batch_arrays).
-        feats = env._features
-        self._r2[b] = feats.r_c2 if feats is not None else math.inf
+        self._r2[b] = k.feature_r2 if k.feature_r2 is not None else math.inf
+        self._v0_bar[b] = k.v0_bar  # the episode's (1.0 before the env's first reset)
 
     def sync(self, b: int) -> None:
         """Re-read env ``b``'s parameters, counters, ``xi`` and ``v0_bar``.
@@ -584,13 +593,12 @@ class LockstepBookkeeping:
         Called after the env's reset (its physics or config may have changed) and after
         a step it took through its own ``step_array``.
         """
-        env = self.envs[b]
         self._load_params(b)
-        self._cycle[b] = env._cycle
-        self._xi_age[b] = env._xi_age
-        self._xi[b] = env._xi
-        self._xi_lower[b] = env._xi_lower
-        self._v0_bar[b] = getattr(env, "_v0_bar", 1.0)  # set by the env's first reset
+        ep = self._episodes[b]
+        self._cycle[b] = ep.cycle
+        self._xi_age[b] = ep.xi_age
+        self._xi[b] = ep.xi
+        self._xi_lower[b] = ep.xi_lower
 
     def served(self) -> list[int]:
         """The flocks the next :meth:`step` serves (the others need their ``step_array``)."""
@@ -600,14 +608,14 @@ class LockstepBookkeeping:
         out = []
         cfgs, unsupported = self._cfg, self.unsupported
         cycles, pend = self._cycle.tolist(), pending.tolist()  # Python scalars: cheap reads
-        for b, (env, view) in enumerate(zip(self.envs, views, strict=True)):
+        for b, (env, view, ep) in enumerate(zip(self.envs, views, self._episodes, strict=True)):
             if env.config is not cfgs[b] or "step_array" in env.__dict__:
                 # A new config (e.g. set_attr("max_cycles", ...)), or a step_array
                 # wrapped on the instance: re-check what can be served.
                 self._load_params(b)
-            if env._cycle != cycles[b]:  # the env stepped on its own (its step_array)
+            if ep.cycle != cycles[b]:  # the env stepped on its own (its step_array)
                 self.sync(b)
-            if unsupported[b] is None and env.sim is view and pend[b] and not env._done:
+            if unsupported[b] is None and env.sim is view and pend[b] and not ep.done:
                 out.append(b)
         return out
 
@@ -645,25 +653,27 @@ class LockstepBookkeeping:
             failed = [b for b in errors if b in served]
         else:
             failed = []
+        reasons: dict[int, str] = {}  # the envs' record of why (end_episode)
         for b in failed:
             term[b] = True
-            envs[b]._unstable_reason = errors.pop(b)  # the env's record of why
+            reasons[b] = errors.pop(b)
         cycle, age = self._cycle, self._xi_age
         cycle[fl] += 1
         age[fl] += 1
         trunc = ~term & (cycle >= self._max_cycles)
         due = fl[cycle[fl] % self._corr_every[fl] == 0]
+        episodes = self._episodes
         for b in due.tolist():  # the env's own xi (every corr_every steps)
-            env = envs[b]
-            env._cycle = int(cycle[b])
-            env._refresh_xi()
-            self._xi[b] = env._xi
-            self._xi_lower[b] = env._xi_lower
-            age[b] = env._xi_age
+            ep = episodes[b]
+            ep.cycle = int(cycle[b])
+            envs[b].refresh_xi()
+            self._xi[b] = ep.xi
+            self._xi_lower[b] = ep.xi_lower
+            age[b] = ep.xi_age
         for b, c, a in zip(flocks, cycle[fl].tolist(), age[fl].tolist(), strict=True):
-            env = envs[b]
-            env._cycle = c
-            env._xi_age = a
+            ep = episodes[b]
+            ep.cycle = c
+            ep.xi_age = a
         if self._local:
             batch.refresh_neighbours(fl)  # what each env's sim.neighbours would build
         dt, r2, fuse = self._batch_arrays()
@@ -695,7 +705,6 @@ class LockstepBookkeeping:
             for b in fl[self._w_ind[fl] > 0].tolist():
                 sl = slice(int(self._off[b]), int(self._off[b + 1]))
                 ind = R.individual_penalty(self._speed[sl], batch._v0[sl])
-                envs[b]._last_individual = ind
                 rew[sl] -= self._w_ind[b] * ind
                 ind_mean[b] = float(ind.mean())
             columns = {
@@ -719,8 +728,7 @@ class LockstepBookkeeping:
                 "corr": corr,
             }
         for b in fl[(term | trunc)[fl]].tolist():
-            envs[b]._done = True
-            envs[b].agents = []
+            envs[b].end_episode(reasons.get(b))
         return StepInfos(fl, term, trunc, self._row_means(rew), columns, self._reference.copy())
 
     @property

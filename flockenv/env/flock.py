@@ -241,6 +241,30 @@ argument               default        flock_v2          meaning
 ``render_size``        320            320               image side (pixels)
 =====================  =============  ================  ============================================
 
+Driving many envs in lock step
+------------------------------
+A collector that steps many flocks at once (:class:`flockenv.wrappers.sb3.FlockVecEnv`,
+:func:`flockenv.rollout.run_episodes_batched`) runs their physics in one
+:class:`~flockenv.sim.BatchSimulation` call and, for the flocks it can serve, does the rest
+of ``step_array`` for all of them at once (:mod:`flockenv.env.batch`). Such a driver uses
+the env through this interface only (``tests/env/test_batch_interface.py`` holds those
+modules to it), and the env continues exactly as after its own ``step_array``:
+
+* ``env.sim``: the driver may install a view of its batch (after each reset, which builds
+  the env a fresh ``Simulation``).
+* ``env.episode`` (:class:`EpisodeState`): the counters ``cycle``, ``xi_age``, ``done``
+  and ``xi``, one object for the env's life. The driver holds it from the start and
+  advances ``cycle`` and ``xi_age`` by plain assignment: sharing costs no call per step.
+* :meth:`~FlockParallelEnv.step_constants`: clip bounds, averaging rate, feature radius
+  and ``v0_bar``, read after each reset.
+* :meth:`~FlockParallelEnv.share_speed_averages`: the moving averages move into the
+  driver's flat buffer once; the env and the driver update them there in place.
+* :meth:`~FlockParallelEnv.refresh_xi` on the steps due, and
+  :meth:`~FlockParallelEnv.end_episode` on the step that ends the episode.
+
+The step's scratch (group speed and polarisation, last info, feature buffer, per-bird
+penalties) is not shared: the env recomputes it before any use.
+
 Version History
 ---------------
 * v0: initial release (flockenv 0.1.0).
@@ -320,7 +344,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.utils import EzPickle, seeding
@@ -357,7 +381,69 @@ ObsArray = NDArray[np.floating]
 _LOG = logging.getLogger("flockenv.env")
 
 
-__all__ = ["FlockParallelEnv", "env", "parallel_env", "raw_env"]
+__all__ = ["EpisodeState", "FlockParallelEnv", "StepConstants", "env", "parallel_env", "raw_env"]
+
+
+class EpisodeState:
+    """The counters and ``xi`` of an env's episode (:attr:`FlockParallelEnv.episode`).
+
+    One object per env, created with it and updated in place by its resets and steps,
+    never replaced: a lock-step driver (:class:`flockenv.env.batch.LockstepBookkeeping`,
+    behind :class:`flockenv.wrappers.sb3.FlockVecEnv` and
+    :func:`flockenv.rollout.run_episodes_batched`) holds it from the start and reads
+    and writes plain attributes, so that sharing it costs no call per step. The values
+    are Python scalars (they go into the infos as they are).
+
+    Attributes:
+        cycle: env steps taken in the episode (``info["cycle"]``). A driver that does
+            the env's post-physics step in its stead advances it, with ``xi_age``.
+        done: no episode is running (before the first reset, and once the episode
+            has ended); written by the env only (:meth:`FlockParallelEnv.end_episode`).
+        xi: the correlation length in force (``info["xi"]``), written by
+            :meth:`FlockParallelEnv.refresh_xi`.
+        xi_lower: ``xi`` is only a lower bound (``info["xi_lower_bound"]``).
+        xi_age: env steps since ``xi`` was computed (0 on the step that refreshed it).
+    """
+
+    __slots__ = ("cycle", "done", "xi", "xi_age", "xi_lower")
+
+    def __init__(self) -> None:
+        self.cycle = 0
+        self.done = True
+        self.xi = 0.0
+        self.xi_lower = False
+        self.xi_age = 0
+
+    def __repr__(self) -> str:
+        return (
+            f"EpisodeState(cycle={self.cycle}, done={self.done}, xi={self.xi!r}, "
+            f"xi_lower={self.xi_lower}, xi_age={self.xi_age})"
+        )
+
+
+class StepConstants(NamedTuple):
+    """What the env's post-physics step reads that stays fixed within an episode.
+
+    :meth:`FlockParallelEnv.step_constants` returns it; a lock-step driver reads it
+    after every reset and whenever the env's config object changes. The arrays are the
+    env's own (read them, do not write them).
+
+    Attributes:
+        obs_low: ``(k,)`` float64 lower clip of the observation columns.
+        obs_high: ``(k,)`` float64 upper clip.
+        avg_rate: ``alpha = 1 - exp(-substeps dt / drift_tau)`` of the moving averages
+            (from the config the env was built with; 1.0 without averaging).
+        feature_r2: squared radius of the neighbour features (``r_c`` of the config
+            the env was built with), ``None`` when the observation has none.
+        v0_bar: the flock's mean reference speed ``v0_bar`` of the drift penalty (1.0
+            before the first reset).
+    """
+
+    obs_low: np.ndarray
+    obs_high: np.ndarray
+    avg_rate: float
+    feature_r2: float | None
+    v0_bar: float
 
 
 class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
@@ -371,8 +457,12 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
     Attributes:
         config: the validated configuration.
         layout: the observation layout (:class:`~flockenv.env.spaces.ObservationLayout`).
-        sim: the running :class:`~flockenv.sim.Simulation` (after ``reset``).
+        sim: the running :class:`~flockenv.sim.Simulation` (after ``reset``); a
+            lock-step driver may install a view of its batch instead
+            (:class:`~flockenv.env.batch.LockstepFlock`).
         n_birds: ``N``.
+        episode: the episode's counters and ``xi`` (:class:`EpisodeState`), one
+            object for the env's life, shared with lock-step drivers.
     """
 
     metadata: dict[str, Any] = {
@@ -413,11 +503,10 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             else None
         )
         self.sim: Simulation | None = None
-        self._cycle = 0
-        self._done = True
-        self._xi = 0.0
-        self._xi_lower = False
-        self._xi_age = 0
+        # The episode's counters and xi: one object for the env's life, updated in
+        # place, so that a lock-step driver may hold it (module doc, "Driving many
+        # envs in lock step").
+        self.episode = EpisodeState()
         self._xi_loo = np.zeros(self.n_birds)  # credit="difference": xi without bird i
         # credit="impulse": the speed each bird's control has put into the flock since the
         # reset, sum_t f_i h (length/time), and its moving average (drift_tau > 0).
@@ -429,6 +518,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._speed_avg = np.zeros(self.n_birds)
         h = c.substeps * c.dt
         self._avg_rate = -math.expm1(-h / c.drift_tau) if c.drift_tau > 0 else 1.0
+        self._v0_bar = 1.0  # the flock's mean v0_i, set by every reset
         self._viewer: HumanViewer | None = None
         self._np_random: np.random.Generator | None = None
         self._last_info: dict[str, Any] = {}
@@ -520,8 +610,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._force[:] = 0.0
         self._impulse[:] = 0.0
         self._impulse_avg[:] = 0.0
-        self._cycle = 0
-        self._done = False
+        self.episode.cycle = 0
+        self.episode.done = False
         self.agents = list(self.possible_agents)
         if self._features is not None:
             self._features.invalidate()
@@ -584,7 +674,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             ValueError: wrong shape or a non-finite action (naming the bird).
             RuntimeError: no episode running (call ``reset``).
         """
-        if self.sim is None or self._done:
+        ep = self.episode
+        if self.sim is None or ep.done:
             raise RuntimeError("step: no episode is running; call reset() first")
         reject_none(actions, self.possible_agents)
         a = np.asarray(actions, dtype=np.float64)
@@ -603,8 +694,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         except SimulationUnstableError as exc:
             terminated = True
             self._unstable_reason = str(exc)
-        self._cycle += 1
-        truncated = not terminated and self._cycle >= self.config.max_cycles
+        ep.cycle += 1
+        truncated = not terminated and ep.cycle >= self.config.max_cycles
         speed = self._speeds()
         if self.config.credit == "impulse":
             # The held force f_i changed |v_i| by f_i h over the step (F = f_i v_hat_i); the
@@ -614,19 +705,19 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
                 self._impulse_avg += self._avg_rate * (self._impulse - self._impulse_avg)
         if self.config.drift_tau > 0:
             self._speed_avg += self._avg_rate * (speed - self._speed_avg)
-        self._xi_age += 1
-        if self._cycle % self.config.corr_every == 0:
+        ep.xi_age += 1
+        if ep.cycle % self.config.corr_every == 0:
             self._refresh_xi()
         obs = self._observe(speed)
         rew, info = self._rewards(speed, terminated)
         self._last_info = info
         if terminated or truncated:
-            self._done = True
+            ep.done = True
             self.agents = []
         return obs, rew, terminated, truncated, info
 
     def _actions_from_dict(self, actions: Mapping[AgentID, Any]) -> np.ndarray:
-        if self._done and isinstance(actions, Mapping):
+        if self.episode.done and isinstance(actions, Mapping):
             raise RuntimeError("step: no episode is running; call reset() first")
         return actions_from_dict(actions, self.agents, self._possible_set)
 
@@ -661,7 +752,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             elif name == "polarization":
                 out[:, k] = self._phi
             elif name == "time":
-                out[:, k] = self._cycle / c.max_cycles
+                out[:, k] = self.episode.cycle / c.max_cycles
         np.clip(out, self._lo, self._hi, out=out)
         return out.astype(self.layout.dtype, copy=False)
 
@@ -674,8 +765,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             cc = R.correlation_credit(
                 self.sim.pos, self.sim.vel, self.box, c.corr_dr, c.corr_min_pairs
             )
-            self._xi, self._xi_lower, self._xi_loo = cc.xi, cc.xi_lower_bound, cc.xi_loo
-            self._xi_age = 0
+            ep = self.episode
+            ep.xi, ep.xi_lower, self._xi_loo = cc.xi, cc.xi_lower_bound, cc.xi_loo
+            ep.xi_age = 0
             return
         method = c.corr_method
         if method == "auto":
@@ -692,12 +784,14 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         np.divide(num, cnt, out=C, where=cnt > 0)
         min_pairs = max(1, math.ceil(c.corr_min_pairs * self.n_birds))
         xi, r0 = correlation_length(0.5 * (edges[:-1] + edges[1:]), C, cnt, min_pairs)
-        self._xi = float(xi) if math.isfinite(xi) else 0.0
-        self._xi_lower = bool(not math.isfinite(r0))
-        self._xi_age = 0
+        ep = self.episode
+        ep.xi = float(xi) if math.isfinite(xi) else 0.0
+        ep.xi_lower = bool(not math.isfinite(r0))
+        ep.xi_age = 0
 
     def _rewards(self, speed: np.ndarray, terminated: bool) -> tuple[np.ndarray, dict[str, Any]]:
         c = self.config
+        ep = self.episode
         s = self._s
         # The speeds the drift penalty is charged on: instantaneous, or moving averages.
         drift_speed, drift_s = speed, s
@@ -705,8 +799,8 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             drift_speed = self._speed_avg
             drift_s = float(drift_speed.mean())
         drift = R.drift_penalty(drift_s, self._v0_bar, c.drift_power)
-        xi_l = R.correlation_term(self._xi, self.length)
-        corr = R.correlation_term(self._xi, self.xi_norm)
+        xi_l = R.correlation_term(ep.xi, self.length)
+        corr = R.correlation_term(ep.xi, self.xi_norm)
         team = R.team_reward(corr, drift, c.w_corr, c.w_drift)
         if terminated:
             team -= c.unstable_penalty
@@ -746,14 +840,14 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             ind_mean = float(ind.mean())
         info = {
             "t": self.sim.t,
-            "cycle": self._cycle,
+            "cycle": ep.cycle,
             "mean_speed": s,
             "s_over_v0": s / self._v0_bar,
             "polarization": self._phi,
-            "xi": self._xi,
+            "xi": ep.xi,
             "xi_over_L": xi_l,
-            "xi_lower_bound": self._xi_lower,
-            "xi_age": self._xi_age,
+            "xi_lower_bound": ep.xi_lower,
+            "xi_age": ep.xi_age,
             "drift_speed": drift_s,
             "corr_term": c.w_corr * corr,
             "drift_penalty": drift,
@@ -764,6 +858,81 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             **extra,
         }
         return rew, info
+
+    # ------------------------------------------------------ lock-step drivers
+    def step_constants(self) -> StepConstants:
+        """The values of the post-physics step that stay fixed within the episode.
+
+        For lock-step drivers (module doc, "Driving many envs in lock step"): read
+        after every reset (``v0_bar`` is the episode's) and when :attr:`config` is
+        replaced; the other fields are fixed at construction.
+        """
+        feats = self._features
+        return StepConstants(
+            self._lo,
+            self._hi,
+            self._avg_rate,
+            feats.r_c2 if feats is not None else None,
+            self._v0_bar,
+        )
+
+    def share_speed_averages(self, buffer: np.ndarray | None) -> None:
+        """Keep the per-bird moving averages of ``|v_i|`` (``drift_tau > 0``) in ``buffer``.
+
+        For lock-step drivers: ``buffer`` (typically this flock's slice of a flat
+        buffer over all flocks) receives the current averages and from then on is
+        the env's own storage, which its steps and resets update in place. A driver
+        that does the env's step in its stead
+        (:class:`~flockenv.env.batch.LockstepBookkeeping`) updates the same memory,
+        and the env continues from it. Call it once per driver, not per step.
+
+        Args:
+            buffer: ``(N,)`` float64 array, or ``None``: the env takes back storage
+                of its own, a copy of the current values (so it no longer aliases a
+                driver's buffer once the driver is done with it).
+
+        Raises:
+            ValueError: ``buffer`` is not an ``(N,)`` float64 array.
+        """
+        if buffer is None:
+            self._speed_avg = np.array(self._speed_avg)
+            return
+        if (
+            not isinstance(buffer, np.ndarray)
+            or buffer.shape != (self.n_birds,)
+            or buffer.dtype != np.float64
+        ):
+            raise ValueError(
+                f"share_speed_averages: expected an ({self.n_birds},) float64 array, got "
+                f"{getattr(buffer, 'shape', None)} {getattr(buffer, 'dtype', type(buffer))}"
+            )
+        buffer[:] = self._speed_avg
+        self._speed_avg = buffer
+
+    def refresh_xi(self) -> None:
+        """Recompute ``xi`` from the current flock, as the step does every ``corr_every`` steps.
+
+        Writes :attr:`episode`'s ``xi``, ``xi_lower`` and ``xi_age`` (0). For lock-step
+        drivers, on the steps where :attr:`episode`'s ``cycle`` (already advanced)
+        is a multiple of ``corr_every``.
+        """
+        self._refresh_xi()
+
+    def end_episode(self, unstable_reason: str | None = None) -> None:
+        """End the running episode as the env's own step does: every agent leaves.
+
+        For lock-step drivers, on the step that terminated or truncated the episode;
+        :meth:`step_array` raises until the next reset.
+
+        Args:
+            unstable_reason: the instability that terminated it (the message of the
+                :class:`~flockenv.sim.SimulationUnstableError`), kept as the env's
+                record of why; ``None`` for a truncation.
+        """
+        if unstable_reason is not None:
+            self._unstable_reason = unstable_reason
+        self.episode.done = True
+        self.agents = []
 
     # -------------------------------------------------------------- rendering
     def frame(self) -> np.ndarray:
@@ -809,13 +978,14 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         # then the running episode, if any, is restored exactly.
         d = {"_ezpickle_args": (self.config,), "_ezpickle_kwargs": {}}
         if self.sim is not None:
+            e = self.episode
             d["_episode"] = {
                 "state": self.sim.get_state(),
                 "np_random": self._np_random,
-                "cycle": self._cycle,
-                "done": self._done,
+                "cycle": e.cycle,
+                "done": e.done,
                 "agents": list(self.agents),
-                "xi": (self._xi, self._xi_lower, self._xi_age),
+                "xi": (e.xi, e.xi_lower, e.xi_age),
                 "xi_loo": self._xi_loo.copy(),
                 "speed_avg": self._speed_avg.copy(),
                 "impulse": (self._impulse.copy(), self._impulse_avg.copy()),
@@ -830,8 +1000,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             return
         self.sim = Simulation(self._sim_config, state=ep["state"])
         self._np_random = ep["np_random"]
-        self._cycle, self._done, self.agents = ep["cycle"], ep["done"], ep["agents"]
-        self._xi, self._xi_lower, self._xi_age = ep["xi"]
+        e = self.episode
+        e.cycle, e.done, self.agents = ep["cycle"], ep["done"], ep["agents"]
+        e.xi, e.xi_lower, e.xi_age = ep["xi"]
         self._xi_loo = np.array(ep.get("xi_loo", np.zeros(self.n_birds)))
         self._sim_seed = ep["sim_seed"]
         if "speed_avg" in ep:

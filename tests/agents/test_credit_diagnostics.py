@@ -1,11 +1,11 @@
-"""Credit diagnostics (agents.credit_diagnostics): kick response, spread, memory, gradients."""
+"""Credit diagnostics (agents.diagnostics.credit): kick response, spread, memory, gradients."""
 
 import math
 
 import numpy as np
 import pytest
 
-from agents.credit_diagnostics import (
+from agents.diagnostics.credit import (
     credit_autocorrelation,
     credit_spread,
     gradient_check,
@@ -61,7 +61,7 @@ def test_credit_spread_of_a_flock_at_v0_is_not_zero_mean():
 
 
 def test_start_speed_sets_the_group_speed_and_keeps_the_rest():
-    from agents.credit_diagnostics import ENV_DEFAULTS, _reset
+    from agents.diagnostics.credit import ENV_DEFAULTS, _reset
     from flockenv import flock_v1
 
     env = flock_v1.parallel_env(**{**ENV_DEFAULTS, "box": (3, 3, 3)})
@@ -86,7 +86,7 @@ def test_credit_spread_rejects_team_credit():
 def test_discounted_returns_match_the_definition():
     import numpy as np
 
-    from agents.credit_diagnostics import _discounted
+    from agents.diagnostics.credit import _discounted
 
     r = np.random.default_rng(0).normal(size=(7, 3))
     for gamma in (1.0, 0.9):
@@ -102,7 +102,7 @@ def test_discounted_returns_match_the_definition():
 def _uniform_mode_fd_bias(decisions):
     # -(w/v0) mean_t EMA_t(t_elapsed): the drift term's response to a shared force bias
     # in the gradient check's env, for a flock above v0 throughout.
-    from agents.credit_diagnostics import GRADIENT_ENV
+    from agents.diagnostics.credit import GRADIENT_ENV
     from flockenv import flock_v1
 
     env = flock_v1.parallel_env(**{**GRADIENT_ENV, "box": (3, 3, 3), "w_corr": 0.0})
@@ -221,7 +221,7 @@ def test_credit_autocorrelation_rejects_bad_arguments(kw):
 
 
 def test_gradient_cli_skips_a_size_with_no_episodes_and_takes_the_episode_length(tmp_path):
-    from agents.credit_diagnostics import main
+    from agents.diagnostics.credit import main
 
     args = ["--only", "gradient", "--gradient-seeds", "2", "0", "--gradient-decisions", "4"]
     args += ["--gradient-credits", "team", "--gradient-w-corr", "1", "--out", str(tmp_path)]

@@ -13,7 +13,7 @@ from agents.es import main
 from agents.es import run as es_run
 from agents.es.config import check_seeds, eval_seed_sets, load_config
 from agents.es.fitness import Evaluator, MLPFamily, PolyFamily, make_family
-from baselines.eval_run import make_jobs
+from baselines.evaluate.run import make_jobs
 from baselines.score import score
 from flockenv.config import ConfigError
 

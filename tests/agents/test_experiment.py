@@ -97,11 +97,11 @@ def test_stage_config_error_exits_1_naming_the_stage(tmp_path, capsys):
 
 
 def test_search_stage_calls_run_search_in_process(tmp_path, monkeypatch, capsys):
-    """The stage runs agents.search_law.run_search (not its CLI) and writes what it writes."""
-    from agents import search_law as sl
+    """The stage runs agents.search.run_search (not its CLI) and writes what it writes."""
+    from agents import search as sl
 
     def no_cli(argv=None):
-        raise AssertionError("experiment must not call search_law.main")
+        raise AssertionError("experiment must not call agents.search.main")
 
     monkeypatch.setattr(sl, "main", no_cli)
     snap = f"env.snapshot_dir={tmp_path / 'snapshots'}"

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import agents.frontier as F
-import agents.frontier_run as FR
-from agents.frontier_config import ConfigError, FrontierConfig, load_config
-from agents.frontier_report import (
+import agents.frontier.runs as FR
+from agents.frontier.config import ConfigError, FrontierConfig, load_config
+from agents.frontier.report import (
     CSV_COLUMNS,
     batch_mean_se,
     combine_seeds,
@@ -363,7 +363,7 @@ def test_theory_curves_use_the_lattice_theory(monkeypatch):
     # ratio to the massless xi, eq. 6 at g; for marginal the theory's marginal_drift at the
     # N_min box) is what is checked here.
     import flockenv.theory as th
-    from agents.frontier_report import linear_mean, theory_curves
+    from agents.frontier.report import linear_mean, theory_curves
 
     calls = []
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import search_eval
-from agents import search_law as sl
+from agents import search as sl
+from agents.search import eval as search_eval
 
 REPO = Path(__file__).resolve().parents[2]
 SMOKE = REPO / "configs" / "search" / "smoke.yaml"

@@ -1,4 +1,4 @@
-"""Tests of the CMA-ES law search (agents/search_law.py) on tiny configs."""
+"""Tests of the CMA-ES law search (agents/search/) on tiny configs."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import search_law as sl
+from agents import search as sl
 from agents.laws import PolynomialLaw, load_law
 from agents.policies import load_policy
 from flockenv.env.flock import FlockParallelEnv
@@ -277,7 +277,7 @@ def test_crash_mid_generation_loses_only_that_generation(fresh4, tmp_path, snapd
 
 def _cli(*args):
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
-    return [sys.executable, "-m", "agents.search_law", *map(str, args)], env
+    return [sys.executable, "-m", "agents.search", *map(str, args)], env
 
 
 def test_sigkill_then_resume(fresh4, tmp_path, snapdir):
@@ -322,7 +322,10 @@ def test_mlp_family_search(tmp_path, snapdir):
 
 # ------------------------------------------------------------------ module layout
 def test_search_law_reexports_the_split_modules():
-    from agents import search_cma, search_config, search_eval, search_report
+    from agents.search import cma as search_cma
+    from agents.search import config as search_config
+    from agents.search import eval as search_eval
+    from agents.search import report as search_report
 
     for name in sl.__all__:
         assert hasattr(sl, name), name
@@ -336,7 +339,7 @@ def test_search_law_reexports_the_split_modules():
 def test_evaluator_in_process_pool_sets_and_restores_numba_threads(tmp_path, snapdir):
     import numba
 
-    from agents import search_eval
+    from agents.search import eval as search_eval
 
     cfg = smoke(tmp_path, snapdir)
     ev = sl.Evaluator(cfg, workers=1)

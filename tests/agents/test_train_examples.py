@@ -81,7 +81,7 @@ def test_recipe_record_gif(tmp_path, monkeypatch, capsys):
 
 
 def test_cli_and_tensorboard_lines(tmp_path, capsys):
-    from agents import train_ppo
+    from agents import train
 
     bash = re.search(r"```bash\n(.*?)\n```", RECIPES.read_text(), re.DOTALL).group(1)
     train_line, tb_line = bash.splitlines()
@@ -90,6 +90,6 @@ def test_cli_and_tensorboard_lines(tmp_path, capsys):
     folder = args[args.index("--out") + 1]
     assert tb_line == f"tensorboard --logdir {folder}/tb"
     args[args.index("--out") + 1] = str(tmp_path / "smoke")
-    assert train_ppo.main([str(ROOT / a) if a.endswith(".yaml") else a for a in args[2:]]) == 0
+    assert train.main([str(ROOT / a) if a.endswith(".yaml") else a for a in args[2:]]) == 0
     assert "agent-steps" in capsys.readouterr().out
     assert len(list((tmp_path / "smoke" / "tb").glob("events.out.tfevents*"))) == 1

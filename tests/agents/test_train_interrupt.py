@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from agents import train_ppo
+from agents.train import run as train_run
 from flockenv import cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,7 +21,7 @@ ROLLOUT = 630
 
 def _signal_after_first_rollout(monkeypatch, sig):
     """Send ``sig`` to this process when the first rollout has ended (a real signal)."""
-    make = train_ppo._make_callback
+    make = train_run._make_callback
     sent = []
 
     def wrapped(*args, **kwargs):
@@ -37,7 +37,7 @@ def _signal_after_first_rollout(monkeypatch, sig):
         callback._on_rollout_end = on_rollout_end
         return callback
 
-    monkeypatch.setattr(train_ppo, "_make_callback", wrapped)
+    monkeypatch.setattr(train_run, "_make_callback", wrapped)
     return sent
 
 
@@ -79,9 +79,9 @@ def test_signal_writes_a_checkpoint_exits_130_and_rerun_resumes(tmp_path, monkey
 
 def test_without_signal_handling_ctrl_c_is_a_keyboard_interrupt(tmp_path, monkeypatch):
     _signal_after_first_rollout(monkeypatch, signal.SIGINT)
-    cfg = train_ppo.load_config(SMOKE, ["total_timesteps=1890", f"output={tmp_path / 'r'}"])
+    cfg = train_run.load_config(SMOKE, ["total_timesteps=1890", f"output={tmp_path / 'r'}"])
     with pytest.raises(KeyboardInterrupt):
-        train_ppo.train(cfg, progress=False, handle_signals=False)
+        train_run.train(cfg, progress=False, handle_signals=False)
 
 
 @pytest.mark.slow
@@ -147,9 +147,9 @@ def test_experiment_reports_an_interrupted_training_stage(tmp_path, monkeypatch,
     ckpt = tmp_path / "x" / "train" / "checkpoints" / "ckpt_630.zip"
 
     def stopped(cfg, progress=True, resume=True, handle_signals=True):
-        raise train_ppo.TrainInterrupted(630, ckpt)
+        raise train_run.TrainInterrupted(630, ckpt)
 
-    monkeypatch.setattr(train_ppo, "train", stopped)
+    monkeypatch.setattr(train_run, "train", stopped)
     cfg = ROOT / "configs" / "experiment" / "smoke.yaml"
     rc = experiment.main([str(cfg), "--out", str(tmp_path / "x"), "--quiet"])
     err = capsys.readouterr().err.strip()

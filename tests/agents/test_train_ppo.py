@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from agents import train_ppo
+from agents import train
 from agents.policies import load_policy
+from agents.train import run as train_run
 from flockenv.sim import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,26 +22,26 @@ SMOKE = ROOT / "configs" / "train" / "smoke.yaml"
 
 
 def _cfg(tmp_path, name="run", extra=()):
-    return train_ppo.load_config(SMOKE, [f"output={tmp_path / name}", *extra])
+    return train_run.load_config(SMOKE, [f"output={tmp_path / name}", *extra])
 
 
 def test_every_train_yaml_loads():
     for path in sorted((ROOT / "configs" / "train").glob("*.yaml")):
-        cfg = train_ppo.load_config(path)
+        cfg = train_run.load_config(path)
         assert cfg.torch_threads == 1 and len(cfg.env_configs()) == len(cfg.sizes)
 
 
 def test_bad_config_names_the_key():
     with pytest.raises(ConfigError, match="total_timestep"):
-        train_ppo.load_config(SMOKE, ["total_timestep=3"])
+        train_run.load_config(SMOKE, ["total_timestep=3"])
     with pytest.raises(ConfigError, match="n_step"):
-        train_ppo.load_config(SMOKE, ["ppo.n_step=3"])
+        train_run.load_config(SMOKE, ["ppo.n_step=3"])
     with pytest.raises(ConfigError, match="seed"):  # reserved: set by the trainer
-        train_ppo.load_config(SMOKE, ["ppo.seed=3"])
+        train_run.load_config(SMOKE, ["ppo.seed=3"])
     with pytest.raises(ConfigError, match="T"):
-        train_ppo.load_config(SMOKE, ["env.T=-1"])
+        train_run.load_config(SMOKE, ["env.T=-1"])
     with pytest.raises(ConfigError, match="sizes"):
-        train_ppo.load_config(SMOKE, ["sizes=[]"])
+        train_run.load_config(SMOKE, ["sizes=[]"])
 
 
 def _params(path):
@@ -51,13 +52,13 @@ def _params(path):
 
 
 def test_same_seed_same_model_and_outputs(tmp_path):
-    a = train_ppo.train(_cfg(tmp_path, "a"), progress=False)
-    b = train_ppo.train(_cfg(tmp_path, "b"), progress=False)
+    a = train_run.train(_cfg(tmp_path, "a"), progress=False)
+    b = train_run.train(_cfg(tmp_path, "b"), progress=False)
     pa, pb = _params(a), _params(b)
     assert pa.keys() == pb.keys()
     for k in pa:
         np.testing.assert_array_equal(pa[k], pb[k])
-    c = train_ppo.train(_cfg(tmp_path, "c", ["seed=1"]), progress=False)
+    c = train_run.train(_cfg(tmp_path, "c", ["seed=1"]), progress=False)
     assert any(not np.array_equal(pa[k], v) for k, v in _params(c).items())
 
     meta = json.loads((a.parent / "run.json").read_text())
@@ -80,20 +81,20 @@ def test_same_seed_same_model_and_outputs(tmp_path):
 
 def test_resume_continues_and_finished_run_is_a_noop(tmp_path):
     cfg = _cfg(tmp_path, "r", ["total_timesteps=600"])
-    train_ppo.train(cfg, progress=False)
+    train_run.train(cfg, progress=False)
     first = json.loads((tmp_path / "r" / "run.json").read_text())["timesteps_done"]
     # Asking for more continues from the checkpoint (does not start over).
     longer = _cfg(tmp_path, "r", ["total_timesteps=1260"])
-    train_ppo.train(longer, progress=False)
+    train_run.train(longer, progress=False)
     meta = json.loads((tmp_path / "r" / "run.json").read_text())
     assert meta["timesteps_done"] >= 1260 > first
     steps = sorted(int(p.stem.split("_")[1]) for p in (tmp_path / "r/checkpoints").glob("*.zip"))
     assert steps[0] == first
     mtime = (tmp_path / "r" / "model.zip").stat().st_mtime_ns
-    train_ppo.train(longer, progress=False)  # finished: returns at once
+    train_run.train(longer, progress=False)  # finished: returns at once
     assert (tmp_path / "r" / "model.zip").stat().st_mtime_ns == mtime
     with pytest.raises(ConfigError, match="env.T"):
-        train_ppo.train(_cfg(tmp_path, "r", ["total_timesteps=1260", "env.T=0.02"]))
+        train_run.train(_cfg(tmp_path, "r", ["total_timesteps=1260", "env.T=0.02"]))
 
 
 def test_cli_smoke_subprocess(tmp_path):
@@ -123,7 +124,7 @@ def test_cli_smoke_subprocess(tmp_path):
 def test_report_reads_run_json(tmp_path):
     meta = {"timesteps_done": 1260, "wall_time": 12.4, "flock_sizes": [27, 36]}
     (tmp_path / "run.json").write_text(json.dumps(meta))
-    line = train_ppo.report(tmp_path / "model.zip")
+    line = train_run.report(tmp_path / "model.zip")
     assert line == f"wrote {tmp_path / 'model.zip'} (1260 agent-steps, 12 s; sizes N = [27, 36])"
 
 
@@ -131,14 +132,14 @@ def test_report_reads_run_json(tmp_path):
 def test_ppo_numbers_are_typed_and_converted():
     # YAML 1.1 reads 3e-4 as a string; as a string or a float it reaches PPO as a float.
     for value in ("3e-4", 3e-4):
-        cfg = train_ppo.load_config(SMOKE, {"ppo.learning_rate": value})
+        cfg = train_run.load_config(SMOKE, {"ppo.learning_rate": value})
         assert cfg.ppo["learning_rate"] == 3e-4 and type(cfg.ppo["learning_rate"]) is float
         assert cfg.ppo_kwargs["learning_rate"] == 3e-4
-    cfg = train_ppo.load_config(SMOKE, ["ppo.ent_coef=1e-3", "ppo.gamma=1", "ppo.n_epochs=2.0"])
+    cfg = train_run.load_config(SMOKE, ["ppo.ent_coef=1e-3", "ppo.gamma=1", "ppo.n_epochs=2.0"])
     assert cfg.ppo["ent_coef"] == 1e-3 and type(cfg.ppo["ent_coef"]) is float
     assert cfg.ppo["gamma"] == 1.0 and type(cfg.ppo["gamma"]) is float
     assert cfg.ppo["n_epochs"] == 2 and type(cfg.ppo["n_epochs"]) is int
-    cfg = train_ppo.load_config(
+    cfg = train_run.load_config(
         SMOKE,
         {"ppo.target_kl": None, "ppo.clip_range_vf": "0.1", "ppo.policy_kwargs.log_std_init": "-1"},
     )
@@ -179,26 +180,26 @@ def test_ppo_numbers_are_typed_and_converted():
 )
 def test_bad_ppo_value_names_key_and_type(override, message):
     with pytest.raises(ConfigError, match=f"^{message}$"):
-        train_ppo.load_config(SMOKE, [override])
+        train_run.load_config(SMOKE, [override])
 
 
 def test_bad_ppo_value_writes_nothing(tmp_path, capsys):
     out = tmp_path / "bad"
-    assert train_ppo.main([str(SMOKE), "ppo.n_steps=abc", "--out", str(out), "--quiet"]) == 2
+    assert train.main([str(SMOKE), "ppo.n_steps=abc", "--out", str(out), "--quiet"]) == 2
     assert "ppo.n_steps='abc': must be an integer > 0" in capsys.readouterr().err
     assert not out.exists()  # nothing written before validation
 
 
 def test_string_ppo_values_train_and_corrected_rerun_is_not_refused(tmp_path):
     # ent_coef as the string YAML 1.1 makes of 1e-3: used to fail inside PPO.train().
-    cfg = train_ppo.load_config(SMOKE, {"output": str(tmp_path / "s"), "ppo.ent_coef": "1e-3"})
-    path = train_ppo.train(cfg, progress=False)
+    cfg = train_run.load_config(SMOKE, {"output": str(tmp_path / "s"), "ppo.ent_coef": "1e-3"})
+    path = train_run.train(cfg, progress=False)
     meta = json.loads((path.parent / "run.json").read_text())
     assert meta["config"]["ppo"]["ent_coef"] == 1e-3 and meta["ppo"]["ent_coef"] == 1e-3
     # The same run spelt with a float: the same config, so a finished no-op.
     mtime = path.stat().st_mtime_ns
-    fixed = train_ppo.load_config(SMOKE, {"output": str(tmp_path / "s"), "ppo.ent_coef": 1e-3})
-    assert train_ppo.train(fixed, progress=False) == path
+    fixed = train_run.load_config(SMOKE, {"output": str(tmp_path / "s"), "ppo.ent_coef": 1e-3})
+    assert train_run.train(fixed, progress=False) == path
     assert path.stat().st_mtime_ns == mtime
 
 
@@ -212,7 +213,7 @@ def test_run_without_checkpoint_starts_over_despite_stale_run_json(tmp_path):
     (out / "run.json").write_text(json.dumps({"config": stale, "timesteps_done": 0}))
     (out / "episodes.csv").write_text("timesteps,flock\n630,0\n")
     cfg = _cfg(tmp_path, "stale", ["ppo.ent_coef=1e-3", "total_timesteps=600"])
-    train_ppo.train(cfg, progress=False)
+    train_run.train(cfg, progress=False)
     meta = json.loads((out / "run.json").read_text())
     assert meta["config"]["ppo"]["ent_coef"] == 1e-3
     rows = list(csv.DictReader(open(out / "episodes.csv")))
@@ -222,7 +223,7 @@ def test_run_without_checkpoint_starts_over_despite_stale_run_json(tmp_path):
 # ------------------------------------------- tensorboard stream (newcomer's path, item 2)
 def _promised_scalars(sizes):
     """The tensorboard tags the module docstring promises (``size_N`` for each size)."""
-    doc = train_ppo.__doc__
+    doc = train_run.__doc__
     section = doc[doc.index("* ``tb/``") : doc.index("**Resume.**")]
     tags = set(re.findall(r"``((?:train|time|rollout|size_N)/\w+)``", section))
     tags.discard("train/clip_range_vf")  # only with ppo.clip_range_vf
@@ -246,7 +247,7 @@ def _scalars(folder):
 
 
 def test_tensorboard_one_events_file_with_every_promised_scalar(tmp_path):
-    path = train_ppo.train(_cfg(tmp_path, "tb"), progress=False)  # 2 chunks of 630
+    path = train_run.train(_cfg(tmp_path, "tb"), progress=False)  # 2 chunks of 630
     assert len(list((path.parent / "checkpoints").glob("ckpt_*.zip"))) == 2
     files = list((path.parent / "tb").rglob("*"))
     assert len(files) == 1 and files[0].name.startswith("events.out.tfevents"), files
@@ -260,12 +261,12 @@ def test_tensorboard_one_events_file_with_every_promised_scalar(tmp_path):
 
 
 def test_resumed_run_appends_to_the_same_tensorboard_folder(tmp_path):
-    train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False)
-    train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=1260"]), progress=False)
+    train_run.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False)
+    train_run.train(_cfg(tmp_path, "rs", ["total_timesteps=1260"]), progress=False)
     tb = tmp_path / "rs" / "tb"
     assert all(p.is_file() for p in tb.iterdir()) and len(list(tb.iterdir())) == 2
     assert _scalars(tb)["train/loss"] == [630, 1260]
-    train_ppo.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False, resume=False)
+    train_run.train(_cfg(tmp_path, "rs", ["total_timesteps=600"]), progress=False, resume=False)
     assert len(list(tb.iterdir())) == 1 and _scalars(tb)["train/loss"] == [630]
 
 
@@ -278,9 +279,9 @@ def test_obs_norm_snapshots_standardises_with_constants_from_the_reset_states(tm
         f"env.snapshot_dir={tmp_path / 'snaps'}",
     ]
     cfg = _cfg(tmp_path, "norm", ["obs_norm=snapshots", *warm])
-    center, scale = train_ppo.observation_standardisation(cfg)
-    assert center == train_ppo.observation_standardisation(cfg)[0]  # deterministic
-    path = train_ppo.train(cfg, progress=False)
+    center, scale = train_run.observation_standardisation(cfg)
+    assert center == train_run.observation_standardisation(cfg)[0]  # deterministic
+    path = train_run.train(cfg, progress=False)
     meta = json.loads((path.parent / "run.json").read_text())
     assert meta["config"]["obs_norm"] == "snapshots"
     assert meta["obs_center"] == center and meta["obs_scale"] == scale
@@ -304,10 +305,10 @@ def test_obs_norm_snapshots_standardises_with_constants_from_the_reset_states(tm
 def test_init_policy_starts_from_a_trained_runs_weights(tmp_path):
     from stable_baselines3 import PPO
 
-    a = train_ppo.train(_cfg(tmp_path, "a", ["total_timesteps=600"]), progress=False)
-    fresh = train_ppo.train(_cfg(tmp_path, "fresh", ["total_timesteps=600", "seed=5"]), False)
+    a = train_run.train(_cfg(tmp_path, "a", ["total_timesteps=600"]), progress=False)
+    fresh = train_run.train(_cfg(tmp_path, "fresh", ["total_timesteps=600", "seed=5"]), False)
     model = PPO.load(fresh, device="cpu")
-    train_ppo.load_policy_weights(model, tmp_path / "a")  # a run folder
+    train_run.load_policy_weights(model, tmp_path / "a")  # a run folder
     pa = _params(a)
     for k, v in model.policy.state_dict().items():
         np.testing.assert_array_equal(v.detach().numpy(), pa[k])
@@ -315,7 +316,7 @@ def test_init_policy_starts_from_a_trained_runs_weights(tmp_path):
     # learning rate 1e-5 move each weight by at most ~5 Adam steps of ~lr from the source,
     # while a fresh initialisation differs from it by O(0.1).
     lr = ["total_timesteps=600", "ppo.learning_rate=1e-5"]
-    b = train_ppo.train(_cfg(tmp_path, "b", [*lr, f"init_policy={a}"]), progress=False)
+    b = train_run.train(_cfg(tmp_path, "b", [*lr, f"init_policy={a}"]), progress=False)
     pb, pf = _params(b), _params(fresh)
     assert max(np.abs(pb[k] - pa[k]).max() for k in pa) < 5 * 1e-5 * 3
     assert max(np.abs(pf[k] - pa[k]).max() for k in pa) > 0.05
@@ -325,14 +326,14 @@ def test_init_policy_starts_from_a_trained_runs_weights(tmp_path):
 
 
 def test_init_policy_mismatch_or_missing_names_the_option(tmp_path):
-    train_ppo.train(_cfg(tmp_path, "a", ["total_timesteps=600"]), progress=False)
+    train_run.train(_cfg(tmp_path, "a", ["total_timesteps=600"]), progress=False)
     other_net = ["total_timesteps=600", "ppo.policy_kwargs.net_arch=[4]"]
     with pytest.raises(ConfigError, match="init_policy.*networks differ"):
-        train_ppo.train(
+        train_run.train(
             _cfg(tmp_path, "b", [*other_net, f"init_policy={tmp_path / 'a'}"]), progress=False
         )
     with pytest.raises(ConfigError, match="init_policy.*no model.zip"):
-        train_ppo.train(
+        train_run.train(
             _cfg(tmp_path, "c", ["total_timesteps=600", f"init_policy={tmp_path / 'nope'}"]),
             progress=False,
         )
@@ -350,7 +351,7 @@ def test_flock_exploration_trains_with_one_noise_matrix_per_flock(tmp_path, monk
 
     monkeypatch.setattr(MaskedActorPolicy, "reset_noise", spy)
     flock = ["exploration=flock", "ppo.use_sde=true"]
-    a = train_ppo.train(_cfg(tmp_path, "a", flock), progress=False)
+    a = train_run.train(_cfg(tmp_path, "a", flock), progress=False)
     rollout = [m for n, m in seen if n == 27 + 36]  # the rollouts' resets (smoke: N = 27, 36)
     assert rollout
     for m in rollout:
@@ -360,22 +361,22 @@ def test_flock_exploration_trains_with_one_noise_matrix_per_flock(tmp_path, monk
     meta = json.loads((a.parent / "run.json").read_text())
     assert meta["config"]["exploration"] == "flock"
     # A resumed run shares the noise too (the policy is rebuilt from its checkpoint).
-    train_ppo.train(_cfg(tmp_path, "r", [*flock, "total_timesteps=600"]), progress=False)
+    train_run.train(_cfg(tmp_path, "r", [*flock, "total_timesteps=600"]), progress=False)
     seen.clear()
-    train_ppo.train(_cfg(tmp_path, "r", [*flock, "total_timesteps=1260"]), progress=False)
+    train_run.train(_cfg(tmp_path, "r", [*flock, "total_timesteps=1260"]), progress=False)
     resumed = [m for n, m in seen if n == 63]
     assert resumed and all(
         torch.equal(m[0], m[26]) and not torch.equal(m[0], m[27]) for m in resumed
     )
     assert "exploration" not in _cfg(tmp_path, "plain").to_dict()  # older runs resume
-    b = train_ppo.train(_cfg(tmp_path, "b", flock), progress=False)
+    b = train_run.train(_cfg(tmp_path, "b", flock), progress=False)
     pa, pb = _params(a), _params(b)
     for k in pa:
         np.testing.assert_array_equal(pa[k], pb[k])
     # A policy trained without gSDE starts a gSDE run: its networks, a fresh log_std.
     masked = ["critic_features=[nbr_speed, alignment]"]  # both runs: MaskedActorPolicy
-    plain = train_ppo.train(_cfg(tmp_path, "plain_run", masked), progress=False)
-    c = train_ppo.train(
+    plain = train_run.train(_cfg(tmp_path, "plain_run", masked), progress=False)
+    c = train_run.train(
         _cfg(tmp_path, "c", [*flock, *masked, "total_timesteps=600", "ppo.learning_rate=1e-6",
                              f"init_policy={plain}"]),
         progress=False,

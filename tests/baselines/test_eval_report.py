@@ -4,8 +4,8 @@ import csv
 import math
 from pathlib import Path
 
-from baselines import eval_report
-from baselines.eval_config import load_config
+from baselines.evaluate import report as eval_report
+from baselines.evaluate.config import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
 

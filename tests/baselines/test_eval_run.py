@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from baselines import eval_run
-from baselines.eval_config import load_config
+from baselines.evaluate import run as eval_run
+from baselines.evaluate.config import load_config
 from flockenv.env.config import FlockEnvConfig
 from flockenv.env.flock import FlockParallelEnv
 

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from baselines.eval_config import EpisodeSpec, ThermalizeSpec, load_config
-from baselines.eval_run import make_jobs, run_all
+from baselines.evaluate.config import EpisodeSpec, ThermalizeSpec, load_config
+from baselines.evaluate.run import make_jobs, run_all
 from flockenv import flock_v2
 from flockenv.env.config import FLOCK_V2_EPISODE, FLOCK_V2_THERMALIZE
 

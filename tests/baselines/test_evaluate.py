@@ -91,7 +91,9 @@ def test_output_flag_is_a_deprecated_alias_of_out(tmp_path):
 
 
 def test_every_public_name_is_reexported():
-    from baselines import eval_config, eval_report, eval_run
+    from baselines.evaluate import config as eval_config
+    from baselines.evaluate import report as eval_report
+    from baselines.evaluate import run as eval_run
 
     for mod in (eval_config, eval_run, eval_report):
         for name in mod.__all__:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from baselines import evaluate
-from baselines.eval_config import load_config
-from baselines.eval_run import batches, make_jobs, run_all
+from baselines.evaluate.config import load_config
+from baselines.evaluate.run import batches, make_jobs, run_all
 from baselines.policy_spec import (
     CheckedPolicy,
     PolicyError,

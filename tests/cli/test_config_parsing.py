@@ -148,3 +148,53 @@ def test_train_gets_float_learning_rate_and_ent_coef_from_overrides(tmp_path, ca
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert (tmp_path / "t" / "model.zip").exists()
+
+
+# ------------------------------------------------------------ one loader for the workflows
+def test_load_dataclass_config_reads_a_file_plus_overrides(tmp_path):
+    from dataclasses import dataclass, field
+
+    from flockenv.config import load_dataclass_config
+
+    @dataclass(frozen=True)
+    class Plain:  # no from_dict: dataclass_from_dict builds it
+        lr: float = 1.0
+        env: dict = field(default_factory=dict)
+        names: tuple = ()
+
+    path = tmp_path / "c.yaml"
+    path.write_text("lr: 1e-3\nenv: {T: 0.01}\n")
+    assert load_dataclass_config(Plain) == Plain()  # no file: the defaults
+    cfg = load_dataclass_config(Plain, path, ["env.T=0.02"])
+    assert cfg == Plain(lr=1e-3, env={"T": 0.02})
+    seen = []
+    cfg = load_dataclass_config(
+        Plain,
+        path,
+        {"lr": 2},
+        prepare=lambda d: d.update(names=("a",)),
+        validate=seen.append,
+    )
+    assert cfg == Plain(lr=2.0, env={"T": 0.01}, names=("a",)) and seen == [cfg]
+    with pytest.raises(ConfigError, match=r"unknown config key\(s\) \['bogus'\]"):
+        load_dataclass_config(Plain, path, ["bogus=1"])
+    with pytest.raises(FileNotFoundError):
+        load_dataclass_config(Plain, tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        "agents.train.config",
+        "agents.search.config",
+        "agents.analyze.config",
+        "agents.frontier.config",
+        "baselines.evaluate.config",
+    ],
+)
+def test_every_workflow_config_loads_through_the_one_loader(module):
+    import importlib
+    import inspect
+
+    source = inspect.getsource(importlib.import_module(module).load_config)
+    assert "load_dataclass_config(" in source and "load_yaml_mapping" not in source

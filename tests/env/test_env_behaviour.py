@@ -294,5 +294,5 @@ def test_sparse_correlation_bins_are_ignored():
     env.reset(seed=0, options={"state": state})
     plain = parallel_env(L=6, corr_min_pairs=0.0)
     plain.reset(seed=0, options={"state": state})
-    assert plain._xi == 0.0  # the artefact
-    assert env._xi > 0.3
+    assert plain.episode.xi == 0.0  # the artefact
+    assert env.episode.xi > 0.3

@@ -83,7 +83,7 @@ def test_v2_defaults_are_v1_plus_the_protocol():
 
 
 def test_the_protocol_constants_are_the_flock_v1_evaluations_in_steps_of_ten():
-    from baselines.eval_config import load_config
+    from baselines.evaluate.config import load_config
 
     v1 = load_config("configs/eval/flock_v1.yaml")
     ratio = FLOCK_V2_DEFAULTS["substeps"]

@@ -289,7 +289,7 @@ def test_unknown_tasks_raise():
     v1 = task_defaults("flock_v1")
     assert v1 == FLOCK_V1_DEFAULTS and v1 is not FLOCK_V1_DEFAULTS
 
-    from baselines.eval_config import EvalConfig
+    from baselines.evaluate.config import EvalConfig
 
     with pytest.raises(ConfigError, match="task='nope'"):
         EvalConfig(task="nope", controllers=({"name": "zero"},), sizes=(3,))

@@ -106,7 +106,7 @@ def test_flocks_auto_reset_independently_with_terminal_observation():
                     assert not np.shares_memory(term_obs, obs)
                 # The returned rows are the new episode's first observation.
                 np.testing.assert_array_equal(obs[sl], rec.resets[-1][2][0])
-                assert venv.envs[j]._cycle == 0
+                assert venv.envs[j].episode.cycle == 0
             else:
                 assert all(infos[i] is NO_INFO for i in range(sl.start, sl.stop))
                 np.testing.assert_array_equal(obs[sl], last_obs)
@@ -263,11 +263,11 @@ def test_bad_actions_raise_and_do_not_step():
     bad[3, 0] = -np.inf
     with pytest.raises(ValueError, match=r"slot 3 \(flock 0, bird_3\)"):
         venv.step(bad)
-    assert [e._cycle for e in venv.envs] == [0, 0]
+    assert [e.episode.cycle for e in venv.envs] == [0, 0]
     with pytest.raises(RuntimeError, match="step_async"):
         venv.step_wait()
     venv.step(np.zeros(20))  # still usable
-    assert [e._cycle for e in venv.envs] == [1, 1]
+    assert [e.episode.cycle for e in venv.envs] == [1, 1]
 
 
 @pytest.mark.parametrize(

@@ -207,7 +207,8 @@ def run_pair(ref, fast, steps, seed, push_flock=None):
     for e1, e2 in zip(ref.envs, fast.envs, strict=True):
         s1, s2 = e1.sim.get_state(), e2.sim.get_state()
         assert np.array_equal(s1.pos, s2.pos) and np.array_equal(s1.vel, s2.vel)
-        assert (e1._cycle, e1._xi, e1._xi_age) == (e2._cycle, e2._xi, e2._xi_age)
+        ep1, ep2 = e1.episode, e2.episode
+        assert (ep1.cycle, ep1.xi, ep1.xi_age) == (ep2.cycle, ep2.xi, ep2.xi_age)
         assert np.array_equal(e1._speed_avg, e2._speed_avg)
     return ends, done_ref
 

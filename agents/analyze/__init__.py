@@ -40,14 +40,14 @@ Modules
 ===========================  ===============================================================
 :mod:`agents.analyze`        this overview, the CLI (:func:`main`), :func:`run` and
                              :func:`analyze`; re-exports the public names of the others
-:mod:`agents.analyze_config` :class:`AnalyzeConfig` and its sections, :func:`load_config`,
+:mod:`agents.analyze.config` :class:`AnalyzeConfig` and its sections, :func:`load_config`,
                              :func:`load` (a controller, errors naming the spec)
-:mod:`agents.analyze_shape`  the probe of ``f(v)``, feature sensitivity, the fits and
+:mod:`agents.analyze.shape`  the probe of ``f(v)``, feature sensitivity, the fits and
                              AIC/BIC, the shape numbers and the marginality index
                              (**Definitions**)
-:mod:`agents.analyze_eval`   the evaluation at unseen sizes: plan, episode jobs,
+:mod:`agents.analyze.eval`   the evaluation at unseen sizes: plan, episode jobs,
                              aggregation (**Evaluation**)
-:mod:`agents.analyze_report` ``analysis.json`` (**JSON**: every key), ``analysis.md``, the
+:mod:`agents.analyze.report` ``analysis.json`` (**JSON**: every key), ``analysis.md``, the
                              figures, the output-path check
 ===========================  ===============================================================
 
@@ -68,7 +68,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.analyze_config import (
+from agents.analyze.config import (
     DEFAULT_CONFIG,
     ROOT,
     AnalyzeConfig,
@@ -81,7 +81,7 @@ from agents.analyze_config import (
     load_config,
     policy_env,
 )
-from agents.analyze_eval import (
+from agents.analyze.eval import (
     OBS_ONLY_KEYS,
     aggregate_runs,
     episode_job,
@@ -89,7 +89,7 @@ from agents.analyze_eval import (
     plan_evaluation,
     snapshot_job,
 )
-from agents.analyze_report import (
+from agents.analyze.report import (
     FORMAT,
     check_output_paths,
     markdown_report,
@@ -97,7 +97,7 @@ from agents.analyze_report import (
     plot_forces,
     write_json,
 )
-from agents.analyze_shape import (
+from agents.analyze.shape import (
     MODELS,
     TYPICAL_QUANTILES,
     _weights,  # noqa: F401 - re-exported (tests)
@@ -131,7 +131,7 @@ def analyze(
         progress: progress bars on stderr.
 
     Returns:
-        One JSON-ready object per controller (keys: :mod:`agents.analyze_report`).
+        One JSON-ready object per controller (keys: :mod:`agents.analyze.report`).
 
     Raises:
         ValueError: a spec cannot be loaded (the message names it).
@@ -336,6 +336,3 @@ __all__ = [
     "typical_observations",
     "write_json",
 ]
-
-if __name__ == "__main__":
-    raise SystemExit(main())

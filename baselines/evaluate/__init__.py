@@ -13,7 +13,7 @@ importable ``module:callable`` (a function ``obs (N, k) -> forces (N, 1)``, or a
 whose first parameter is named ``env``, called with each run's env;
 :mod:`baselines.policy_spec`). A policy starts from the reference controller's warm
 start and burns in under itself before the measured episode (the protocol in
-:mod:`baselines.eval_run`). The printed report has the leaderboard: reward ± seed noise,
+:mod:`baselines.evaluate.run`). The printed report has the leaderboard: reward ± seed noise,
 per size, and the difference from the reference paired by seed. In Python,
 :func:`baselines.score.score` does the same for one policy::
 
@@ -21,27 +21,27 @@ per size, and the difference from the reference paired by seed. In Python,
 
 The evaluation is split by reason to change:
 
-==============================  ==========================================================
-:mod:`baselines.eval_config`    what runs: :class:`EvalConfig` (controllers and policies
-                                x sizes x seeds), :class:`EpisodeSpec`,
-                                :class:`ThermalizeSpec`, :class:`SizeSpec`,
-                                :func:`load_config`
-:mod:`baselines.policy_spec`    what a policy is: specs (PPO run, law file,
-                                ``module:callable``), loading, output checks
-:mod:`baselines.eval_run`       how it runs: :func:`make_jobs`, :func:`run_one` (warm start
-                                + one :func:`flockenv.rollout.run_episode`),
-                                :func:`run_batch` / :func:`batches` (episodes of one size
-                                in lock step, ``batch:``), :func:`run_policy` (a policy's
-                                start, burn-in and episode), :func:`run_all`
-                                (:func:`flockenv.parallel.run_jobs`); the protocol of one
-                                run is in its docstring
-:mod:`baselines.eval_report`    what it reports: :func:`aggregate`, :func:`summarize`,
-                                :func:`reference_checks`, :func:`leaderboard`,
-                                :func:`weight_window`, :func:`markdown_report`,
-                                :func:`plot`, :func:`write_reports` (the output files)
-:mod:`baselines.score`          :func:`~baselines.score.score`: the same from Python
-:mod:`baselines.evaluate`       the command line (:func:`main`); re-exports the names above
-==============================  ==========================================================
+=================================  ==============================================================
+:mod:`baselines.evaluate.config`   what runs: :class:`EvalConfig` (controllers and policies x
+                                   sizes x seeds), :class:`EpisodeSpec`,
+                                   :class:`ThermalizeSpec`, :class:`SizeSpec`,
+                                   :func:`load_config`
+:mod:`baselines.policy_spec`       what a policy is: specs (PPO run, law file,
+                                   ``module:callable``), loading, output checks
+:mod:`baselines.evaluate.run`      how it runs: :func:`make_jobs`, :func:`run_one` (warm start
+                                   + one :func:`flockenv.rollout.run_episode`),
+                                   :func:`run_batch` / :func:`batches` (episodes of one size
+                                   in lock step, ``batch:``), :func:`run_policy` (a policy's
+                                   start, burn-in and episode), :func:`run_all`
+                                   (:func:`flockenv.parallel.run_jobs`); the protocol of one
+                                   run is in its docstring
+:mod:`baselines.evaluate.report`   what it reports: :func:`aggregate`, :func:`summarize`,
+                                   :func:`reference_checks`, :func:`leaderboard`,
+                                   :func:`weight_window`, :func:`markdown_report`,
+                                   :func:`plot`, :func:`write_reports` (the output files)
+:mod:`baselines.score`             :func:`~baselines.score.score`: the same from Python
+:mod:`baselines.evaluate`          the command line (:func:`main`); re-exports the names above
+=================================  ==============================================================
 
 ``--output`` is a deprecated alias of ``--out`` (it still works, with a
 ``DeprecationWarning`` and one line on stderr).
@@ -57,7 +57,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from baselines.eval_config import (
+from baselines.evaluate.config import (
     DEFAULT_CONFIG,
     EpisodeSpec,
     EvalConfig,
@@ -65,7 +65,7 @@ from baselines.eval_config import (
     ThermalizeSpec,
     load_config,
 )
-from baselines.eval_report import (
+from baselines.evaluate.report import (
     SUMMARY_KEYS,
     TABLE_KEYS,
     aggregate,
@@ -78,7 +78,7 @@ from baselines.eval_report import (
     weight_window,
     write_reports,
 )
-from baselines.eval_run import (
+from baselines.evaluate.run import (
     batches,
     clear_policy_cache,
     make_jobs,
@@ -208,6 +208,3 @@ __all__ = [
     "weight_window",
     "write_reports",
 ]
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,7 +1,7 @@
 r"""Correlation against control: families of speed-control laws on one grid of sizes and seeds.
 
 ``flockenv frontier CONFIG`` (or ``python -m agents.frontier CONFIG``) runs every
-family of :mod:`agents.frontier_config` -- ``linear`` (parameter ``g``), ``quartic``
+family of :mod:`agents.frontier.config` -- ``linear`` (parameter ``g``), ``quartic``
 (``g``) and ``marginal`` (``lam``), each a list of values -- and any learned
 controllers over the same boxes and seeds, and asks the paper's question in its
 strongest form: *at equal correlation, which law drifts less?* For each controller it
@@ -26,7 +26,7 @@ laws separate, ~15 CPU minutes; ``configs/frontier/smoke.yaml``: seconds, for te
 ``key=value`` overrides are dotted for sections
 (``seeds=[0]``, ``families.linear=[0.01,0.1]``, ``reference.kind=simulated``). ``--out``
 (default: the config's ``out``) receives ``frontier.csv`` (one row per controller and
-parameter: :data:`agents.frontier_report.CSV_COLUMNS`), ``frontier.png``,
+parameter: :data:`agents.frontier.report.CSV_COLUMNS`), ``frontier.png``,
 ``frontier.json`` (rows, reference, dominance verdicts, theory curves, config) and
 ``frontier.md``; the family runs go to the sweep store (``store``, default
 ``OUT/store``), the learned episodes to ``OUT/learned/``. Everything resumes: rerun the
@@ -38,12 +38,12 @@ controller spec that does not load.
 
 Modules
 -------
-===========================  ===============================================================
-:mod:`agents.frontier`        this overview, :func:`main` and :func:`run`
-:mod:`agents.frontier_config` :class:`FrontierConfig`, :func:`load_config`
-:mod:`agents.frontier_run`    the family sweep and the learned episodes (resumable)
-:mod:`agents.frontier_report` rows, error bars, stationarity, the dominance verdict, files
-===========================  ===============================================================
+=============================  =============================================================
+:mod:`agents.frontier`         this overview, :func:`main` and :func:`run`
+:mod:`agents.frontier.config`  :class:`FrontierConfig`, :func:`load_config`
+:mod:`agents.frontier.runs`    the family sweep and the learned episodes (resumable)
+:mod:`agents.frontier.report`  rows, error bars, stationarity, the dominance verdict, files
+=============================  =============================================================
 """
 
 from __future__ import annotations
@@ -56,8 +56,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from agents.frontier_config import ConfigError, FrontierConfig, load_config
-from agents.frontier_report import (
+from agents.frontier.config import ConfigError, FrontierConfig, load_config
+from agents.frontier.report import (
     frontier_rows,
     markdown,
     reference_xi,
@@ -66,7 +66,7 @@ from agents.frontier_report import (
     verdicts,
     write_outputs,
 )
-from agents.frontier_run import family_records, run_families, run_learned
+from agents.frontier.runs import family_records, run_families, run_learned
 
 #: Exit status of a frontier stopped by SIGINT / SIGTERM (as ``flockenv sweep``).
 EXIT_INTERRUPTED = 130
@@ -282,6 +282,3 @@ __all__ = [
     "run",
     "with_out",
 ]
-
-if __name__ == "__main__":
-    raise SystemExit(main())
