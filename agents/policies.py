@@ -11,7 +11,7 @@ spec                                  controller
 ``baseline:zero``                     :class:`baselines.controllers.ZeroController`
 ``path/to/law.json``                  a law of :mod:`agents.laws` (``search-law`` output)
 ``path/to/run`` or ``.../model.zip``  an SB3 PPO model written by :mod:`agents.train`
-``runs/es/x`` (with ``summary.json``)  the best validated incumbent of an ES run
+``runs/es/x`` (``summary.json``)      the best validated incumbent of an ES run
                                       (:mod:`agents.es`, :func:`load_es`)
 ====================================  ===================================================
 
