@@ -52,8 +52,7 @@ from typing import Any
 
 from flockenv.config import (
     ConfigError,
-    apply_overrides,
-    dataclass_from_dict,
+    load_dataclass_config,
     load_yaml_mapping,
     resolve_config,
 )
@@ -169,14 +168,15 @@ def check_seeds(cfg: ESConfig, generations: int | None = None) -> None:
 
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> ESConfig:
     """Read ``configs/es/*.yaml`` plus ``key=value`` overrides; check its seeds."""
-    data = load_yaml_mapping(resolve_config(path))
-    apply_overrides(data, list(overrides))
-    for key in ("eval_overrides", "validation_seeds"):
-        if key in data and data[key] is not None:
-            data[key] = tuple(data[key])
-    cfg = dataclass_from_dict(ESConfig, data)
-    check_seeds(cfg)
-    return cfg
+
+    def as_tuples(data: dict[str, Any]) -> None:
+        for key in ("eval_overrides", "validation_seeds"):
+            if key in data and data[key] is not None:
+                data[key] = tuple(data[key])
+
+    return load_dataclass_config(
+        ESConfig, resolve_config(path), list(overrides), prepare=as_tuples, validate=check_seeds
+    )
 
 
 __all__ = ["ESConfig", "check_seeds", "eval_seed_sets", "load_config", "replace"]

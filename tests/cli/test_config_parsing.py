@@ -190,6 +190,7 @@ def test_load_dataclass_config_reads_a_file_plus_overrides(tmp_path):
         "agents.analyze.config",
         "agents.frontier.config",
         "baselines.evaluate.config",
+        "agents.es.config",
     ],
 )
 def test_every_workflow_config_loads_through_the_one_loader(module):
