@@ -55,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--candidates", type=int, default=8, help="candidates (popsize)")
     p.add_argument("--seeds", type=int, default=4, help="seeds per size (k_seeds)")
     p.add_argument("--per-job", type=int, default=2, help="3^3 runs timed one by one")
+    p.add_argument("--full", action="store_true", help="as the default (run_all.py passes it)")
     p.add_argument("--quick", action="store_true", help="4 candidates x 2 seeds, short episodes")
     a = p.parse_args(argv)
     set_numba_threads(1)

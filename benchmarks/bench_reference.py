@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=200, help="steps per timing window")
     p.add_argument("--repeats", type=int, default=5, help="windows per code")
     p.add_argument("--settle", type=int, default=1000, help="engine steps before timing")
+    p.add_argument("--full", action="store_true", help="as the default (run_all.py passes it)")
     p.add_argument("--quick", action="store_true", help="smaller flock, short windows")
     a = p.parse_args(argv)
     numba.set_num_threads(a.threads)
