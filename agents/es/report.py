@@ -16,6 +16,55 @@ from flockenv.provenance import code_version
 HISTORY_COLUMNS = ("generation", "best", "mean", "sigma", "validated", "validated_se", "wall_s")
 
 
+def compare(
+    records: Sequence[Mapping[str, Any]], base: str, labels: Sequence[str] | None = None
+) -> list[dict[str, Any]]:
+    """The final evaluation's statistic: each law's reward minus ``base``'s, paired by seed.
+
+    ``configs/eval/flock_v1_es_final.yaml`` pre-registers it: every ES run's best incumbent
+    against ``linear g=0.1 (policy)`` and ``marginal lam=0.01 (policy)`` on the same seeds.
+    ``records`` are an evaluation's run records (``runs.jsonl``). Each row: ``label``,
+    ``diff`` (the size-averaged reward difference, :func:`baselines.evaluate.report.summarize`'s
+    ``reward``), ``se_paired`` and ``pairs`` (:func:`baselines.evaluate.report.paired_se`),
+    ``se`` (the two rewards' seed noises independent) and ``z_paired = diff / se_paired``.
+
+    Args:
+        records: run records.
+        base: the label every other law is compared with.
+        labels: the laws (default: every label but ``base``, in first-seen order).
+
+    Raises:
+        ValueError: ``base`` or a label has no records.
+    """
+    from baselines.evaluate.report import aggregate, paired_se, summarize
+
+    seen = list(dict.fromkeys(r["label"] for r in records))
+    labels = [x for x in seen if x != base] if labels is None else list(labels)
+    missing = [x for x in [base, *labels] if x not in seen]
+    if missing:
+        raise ValueError(f"compare: no records of {missing} (labels: {seen})")
+    sizes = list(dict.fromkeys(r["size"] for r in records))
+    rows = aggregate(records, sizes, [base, *labels])
+    summ = {s["label"]: s for s in summarize(rows, [base, *labels])}
+    out = []
+    for lab in labels:
+        a, b = summ[lab], summ[base]
+        se_p, pairs = paired_se(records, lab, base)
+        diff = a["reward"] - b["reward"]
+        out.append(
+            {
+                "label": lab,
+                "base": base,
+                "diff": diff,
+                "se_paired": se_p,
+                "pairs": pairs,
+                "se": math.hypot(a["reward_se"], b["reward_se"]),
+                "z_paired": diff / se_p if se_p > 0 else math.nan,
+            }
+        )
+    return out
+
+
 def write_history(path: Path, history: Sequence[Mapping[str, Any]]) -> None:
     """``history.csv``: one row per generation (:data:`HISTORY_COLUMNS`)."""
     buf = io.StringIO()

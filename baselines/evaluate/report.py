@@ -179,6 +179,11 @@ def _paired_se(records: Sequence[Mapping[str, Any]], ref: str, other: str) -> tu
     return float(math.sqrt(sum(terms)) / len(terms)), pairs
 
 
+def paired_se(records: Sequence[Mapping[str, Any]], ref: str, other: str) -> tuple[float, int]:
+    """Public name of :func:`_paired_se` (``(se, pairs)`` of ``ref - other``, paired by seed)."""
+    return _paired_se(records, ref, other)
+
+
 def reference_checks(
     summary: Sequence[Mapping[str, Any]],
     reference: str,
@@ -617,6 +622,7 @@ def write_reports(
 
 
 __all__ = [
+    "paired_se",
     "SUMMARY_KEYS",
     "TABLE_KEYS",
     "aggregate",

@@ -12,7 +12,8 @@
 #   as a check of the protocol (they are not the comparison).
 # Statistic, per ES run: the difference of the size-averaged reward against
 #   "linear g=0.1 (policy)" and against "marginal lam=0.01 (policy)", paired by seed
-#   (sqrt(sum_z Var(d_z) / n_z) / n_sizes, as the evaluation's leaderboard pairs), with the
+#   (sqrt(sum_z Var(d_z) / n_z) / n_sizes, as the evaluation's leaderboard pairs: computed by
+#   agents.es.report.compare(records, "linear g=0.1 (policy)") on runs.jsonl), with the
 #   unpaired seed noise too. Target (issue #26): the best shape-free law (mlp or actor) beats
 #   linear g = 0.1 by >= 3 paired sigma in >= 2 of 3 optimiser seeds. Reported whatever it says.
 # Run (after the ES runs; each folder one --policy):

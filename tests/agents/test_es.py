@@ -77,6 +77,19 @@ def test_lock_step_batches_score_bitwise_as_one_run_per_job(tmp_path):
     (one, *a), (many, *b) = out
     assert one == [1] * 16 and many == [8, 8]
     assert repr(a) == repr(b)
+    # The final evaluation's statistic on these records: each candidate minus c0.
+    from agents.es.report import compare
+    from baselines.evaluate.report import paired_se
+
+    _, fit, se, records = out[1]
+    rows = compare(records, "c0")
+    assert [r["label"] for r in rows] == ["c1", "c2", "c3"]
+    for i, r in enumerate(rows, start=1):
+        assert r["diff"] == fit[i] - fit[0] and r["se"] == math.hypot(se[i], se[0])
+        assert (r["se_paired"], r["pairs"]) == paired_se(records, f"c{i}", "c0")
+        assert r["pairs"] == 4 and r["z_paired"] == r["diff"] / r["se_paired"]
+    with pytest.raises(ValueError, match="no records"):
+        compare(records, "linear g=0.1 (policy)")
 
 
 def test_seed_scheme(tmp_path):
