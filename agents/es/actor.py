@@ -65,8 +65,19 @@ def actor_shapes(n_in: int, net_arch: Sequence[int]) -> list[tuple[int, int]]:
     return [(dims[i + 1], dims[i]) for i in range(len(dims) - 1)]
 
 
-def unpack(x: np.ndarray, shapes: Sequence[tuple[int, int]]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``x`` as ``[(W, b), ...]`` (module docstring's packing).
+def unpack(
+    x: np.ndarray,
+    shapes: Sequence[tuple[int, int]],
+    what: str = "actor",
+    detail: str | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``x`` as ``[(W, b), ...]`` (module docstring's packing; the ``mlp`` family's too).
+
+    Args:
+        x: packed parameters.
+        shapes: ``(out, in)`` of every layer (:func:`actor_shapes`).
+        what, detail: the family and its architecture in the error message (default
+            detail: the layers).
 
     Raises:
         ValueError: ``x`` has the wrong length for ``shapes``.
@@ -78,7 +89,8 @@ def unpack(x: np.ndarray, shapes: Sequence[tuple[int, int]]) -> list[tuple[np.nd
         out.append((w, x[i : i + o]))
         i += o
     if i != len(x):
-        raise ValueError(f"actor: {len(x)} parameters, expected {i} for layers {list(shapes)}")
+        detail = f"layers {list(shapes)}" if detail is None else detail
+        raise ValueError(f"{what}: {len(x)} parameters, expected {i} for {detail}")
     return out
 
 

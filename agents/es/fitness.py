@@ -53,7 +53,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from agents.es.actor import ActorFamily
+from agents.es.actor import ActorFamily, actor_shapes, unpack
 from agents.laws import PolynomialLaw
 from baselines.controllers import controller_label
 from baselines.evaluate import run as eval_run
@@ -147,21 +147,12 @@ class SpeedMLP:
 
 def mlp_shapes(hidden: Sequence[int]) -> list[tuple[int, int]]:
     """(out, in) of every layer of ``1 -> hidden... -> 1``."""
-    dims = [1, *[int(h) for h in hidden], 1]
-    return [(dims[i + 1], dims[i]) for i in range(len(dims) - 1)]
+    return actor_shapes(1, hidden)
 
 
 def unpack_mlp(x: np.ndarray, hidden: Sequence[int]) -> list[tuple[np.ndarray, np.ndarray]]:
     """``x`` as ``[(W, b), ...]``, packed layer by layer as ``W (row-major), b``."""
-    out, i = [], 0
-    for o, n in mlp_shapes(hidden):
-        w = x[i : i + o * n].reshape(o, n)
-        i += o * n
-        out.append((w, x[i : i + o]))
-        i += o
-    if i != len(x):
-        raise ValueError(f"mlp: {len(x)} parameters, expected {i} for hidden={list(hidden)}")
-    return out
+    return unpack(x, mlp_shapes(hidden), what="mlp", detail=f"hidden={list(hidden)}")
 
 
 @dataclass(frozen=True)
