@@ -77,6 +77,20 @@ def test_signal_writes_a_checkpoint_exits_130_and_rerun_resumes(tmp_path, monkey
     assert meta["timesteps_done"] == 3 * ROLLOUT and (out / "model.zip").exists()
 
 
+@pytest.fixture
+def python_sigint_handler():
+    """Python's own SIGINT handler (``KeyboardInterrupt``) for one test, then the old one.
+
+    A process started as a background job of a shell without job control (``cmd &`` in a
+    script, as a CI runner may start the tests) inherits SIGINT *ignored*, and Python then
+    installs no handler of its own: a SIGINT is dropped and nothing raises.
+    """
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+@pytest.mark.usefixtures("python_sigint_handler")
 def test_without_signal_handling_ctrl_c_is_a_keyboard_interrupt(tmp_path, monkeypatch):
     _signal_after_first_rollout(monkeypatch, signal.SIGINT)
     cfg = train_run.load_config(SMOKE, ["total_timesteps=1890", f"output={tmp_path / 'r'}"])
