@@ -1,7 +1,7 @@
 """Baseline evaluation: N = 27 episodes in lock step (``batch: B``) vs one at a time.
 
-The N = 27 runs of ``configs/eval/flock_v1_confirm256.yaml`` (both controllers, the
-first ``--seeds`` seeds, episodes cut to ``--steps`` env steps), through
+The N = 27 runs of ``docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm256.yaml``
+(both controllers, the first ``--seeds`` seeds, episodes cut to ``--steps`` env steps), through
 :func:`baselines.evaluate.run.run_all` in this process with 1 numba thread: ``batch=1`` (the
 baseline: :func:`baselines.evaluate.run.run_one` per run) and ``batch=B`` (lock-step batches,
 :func:`baselines.evaluate.run.run_batch`). The warm starts are cached before the timed runs,
@@ -27,7 +27,8 @@ import numpy as np
 from baselines.evaluate import run as eval_run
 from baselines.evaluate.config import load_config
 
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "eval" / "flock_v1_confirm256.yaml"
+STUDY = Path(__file__).resolve().parents[1] / "docs" / "studies" / "flock_v1_evaluation"
+CONFIG = STUDY / "configs" / "eval" / "flock_v1_confirm256.yaml"
 
 
 def _strip(records: list[dict]) -> str:

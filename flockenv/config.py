@@ -108,6 +108,74 @@ def shipped_configs_dirs() -> list[Path]:
     return out
 
 
+#: Configs that left ``configs/`` (issue #28, "studies carry their own configs"): a study's
+#: record is in its folder (``docs/studies/<name>/configs/``), a smoke config that only the
+#: tests use in ``tests/configs/``. :func:`resolve_config` names the new place when it is
+#: given an old path that is no longer a file.
+_LEARNING = "docs/studies/learning/configs/"
+_FLOCK_V1 = "docs/studies/flock_v1_evaluation/configs/"
+MOVED_CONFIGS: dict[str, str] = {
+    **{
+        f"configs/{name}": _LEARNING + name
+        for name in (
+            *(
+                f"train/{run}.yaml"
+                for run in (
+                    "difference",
+                    "individual",
+                    "flock_v1_difference",
+                    "flock_v1_drift_difference",
+                    "flock_v1_flock_explore",
+                    "flock_v1_impulse",
+                    "flock_v1_impulse_drift",
+                    "flock_v1_impulse_drift_balanced",
+                    "flock_v1_impulse_drift_linstart",
+                    "flock_v1_impulse_norm",
+                    "flock_v1_individual",
+                    "flock_v1_team",
+                )
+            ),
+            "es/flock_v1_poly.yaml",
+            "es/flock_v1_mlp.yaml",
+            "es/flock_v1_actor.yaml",
+            "eval/flock_v1_es_final.yaml",
+            "search/flock_v1.yaml",
+            "analyze/flock_v1.yaml",
+            "experiment/flock_v1.yaml",
+        )
+    },
+    **{
+        f"configs/{name}": _FLOCK_V1 + name
+        for name in (
+            "eval/flock_v1_confirm.yaml",
+            "eval/flock_v1_confirm64.yaml",
+            "eval/flock_v1_confirm256.yaml",
+        )
+    },
+    "docs/figures/eval_v1_fresh/config.yaml": _FLOCK_V1 + "eval/flock_v1_fresh.yaml",
+    **{
+        f"configs/{name}": f"tests/configs/{name}"
+        for name in (
+            "analyze/smoke.yaml",
+            "experiment/smoke.yaml",
+            "frontier/smoke.yaml",
+            "eval/quick.yaml",
+        )
+    },
+}
+
+
+def _moved_to(p: Path) -> str | None:
+    """The new path of a config that moved (:data:`MOVED_CONFIGS`), else ``None``."""
+    if p.is_absolute():
+        try:
+            p = p.resolve().relative_to(Path(__file__).resolve().parents[1])
+        except ValueError:
+            return None
+    key = p.as_posix()
+    return MOVED_CONFIGS.get(key) or MOVED_CONFIGS.get(f"configs/{key}")
+
+
 def resolve_config(path: str | Path) -> Path:
     """The config file that a path as written in the docs names.
 
@@ -126,7 +194,8 @@ def resolve_config(path: str | Path) -> Path:
         ``path`` itself if it is a file, else the shipped file.
 
     Raises:
-        ConfigError: neither exists; the message names the path and where it looked.
+        ConfigError: neither exists; the message names the path and where it looked, or,
+            for a config that moved out of ``configs/`` (:data:`MOVED_CONFIGS`), its new path.
     """
     p = Path(path).expanduser()
     if p.is_file():
@@ -148,6 +217,13 @@ def resolve_config(path: str | Path) -> Path:
         if candidate.is_file():
             return candidate
         looked.append(str(candidate))
+    moved = _moved_to(p)
+    if moved is not None:
+        raise ConfigError(
+            f"config file {str(path)!r} not found: it moved to {moved} (run from the "
+            "repository root; a study's configs are in docs/studies/<name>/configs/, the "
+            "tests' smoke configs in tests/configs/)"
+        ) from FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
     raise ConfigError(
         f"config file {str(path)!r} not found (No such file); looked for "
         f"{' and '.join(looked)}; give the path of an existing YAML file (flockenv ships "

@@ -219,3 +219,27 @@ def test_wheel_ships_the_configs_and_a_plain_install_resolves_them(tmp_path):
         env={"PATH": "/usr/bin:/bin"},
     ).stdout.strip()
     assert out == str(site / "flockenv" / "configs" / "eval" / "flock_v1.yaml")
+
+
+def test_a_moved_config_names_its_new_place(installed):
+    # Issue #28 moved the studies' configs to docs/studies/<name>/configs/ and the tests'
+    # smoke configs to tests/configs/: an old path says where the file is now.
+    for old in ("configs/es/flock_v1_poly.yaml", "es/flock_v1_poly.yaml"):
+        with pytest.raises(ConfigError) as exc:
+            resolve_config(old)
+        msg = str(exc.value)
+        assert f"{old!r} not found" in msg
+        assert "moved to docs/studies/learning/configs/es/flock_v1_poly.yaml" in msg
+    with pytest.raises(ConfigError, match="moved to tests/configs/eval/quick.yaml"):
+        resolve_config(ROOT / "configs" / "eval" / "quick.yaml")
+    # Not moved: the plain message.
+    with pytest.raises(ConfigError, match=r"not found \(No such file\)"):
+        resolve_config("configs/es/flock_v1_nope.yaml")
+
+
+def test_moved_configs_resolve_at_their_new_place_from_the_checkout(monkeypatch):
+    from flockenv.config import MOVED_CONFIGS
+
+    monkeypatch.chdir(ROOT)
+    for new in MOVED_CONFIGS.values():
+        assert resolve_config(new) == Path(new)

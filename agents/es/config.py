@@ -39,8 +39,9 @@ Generation ``g`` (1, 2, ...) scores every candidate on the seeds
 numbers: the same warm starts and noise for every candidate of the generation; a fresh set
 each generation). The validation seeds are fixed for the whole run. :func:`check_seeds`
 rejects a config whose training stream (up to ``max_generations``) or validation seeds
-meet each other or any seed set of ``configs/eval/*.yaml`` (evaluation and confirmation
-seeds are never trained or validated on).
+meet each other or any seed set of ``configs/eval/*.yaml`` or of a study's
+``docs/studies/*/configs/eval/*.yaml`` (evaluation and confirmation seeds are never trained or
+validated on).
 """
 
 from __future__ import annotations
@@ -57,7 +58,10 @@ from flockenv.config import (
     resolve_config,
 )
 
-EVAL_CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs" / "eval"
+ROOT = Path(__file__).resolve().parents[2]
+EVAL_CONFIGS_DIR = ROOT / "configs" / "eval"
+#: The studies' evaluation configs (the flock_v1 confirmations, the final ES evaluation).
+STUDY_EVAL_CONFIGS = "docs/studies/*/configs/eval/*.yaml"
 FAMILY_NAMES = ("poly", "mlp", "actor")
 STARTS = ("zero", "linear")
 
@@ -133,16 +137,28 @@ class ESConfig:
         return out
 
 
-def eval_seed_sets(folder: Path = EVAL_CONFIGS_DIR) -> dict[str, set[int]]:
-    """Every seed of every ``configs/eval/*.yaml`` (top-level ``seeds`` and per size)."""
+def eval_seed_sets(folder: Path | None = None) -> dict[str, set[int]]:
+    """Every seed of every evaluation config (top-level ``seeds`` and per size).
+
+    ``folder``'s ``*.yaml``; by default ``configs/eval/*.yaml`` and every study's
+    ``docs/studies/*/configs/eval/*.yaml``. Keyed by the path (relative to the checkout).
+    """
+    if folder is None:
+        paths = sorted(EVAL_CONFIGS_DIR.glob("*.yaml")) + sorted(ROOT.glob(STUDY_EVAL_CONFIGS))
+    else:
+        paths = sorted(Path(folder).glob("*.yaml"))
     out: dict[str, set[int]] = {}
-    for path in sorted(folder.glob("*.yaml")):
+    for path in paths:
         data = load_yaml_mapping(path)
         seeds = {int(s) for s in data.get("seeds") or ()}
         for size in data.get("sizes") or ():
             if isinstance(size, dict):
                 seeds |= {int(s) for s in size.get("seeds") or ()}
-        out[path.name] = seeds
+        try:
+            name = path.resolve().relative_to(ROOT).as_posix()
+        except ValueError:
+            name = str(path)
+        out[name] = seeds
     return out
 
 
@@ -161,9 +177,7 @@ def check_seeds(cfg: ESConfig, generations: int | None = None) -> None:
         for what, mine in (("training", train), ("validation", val)):
             hit = mine & seeds
             if hit:
-                raise ConfigError(
-                    f"{what} seeds {sorted(hit)[:5]} are evaluation seeds of configs/eval/{name}"
-                )
+                raise ConfigError(f"{what} seeds {sorted(hit)[:5]} are evaluation seeds of {name}")
 
 
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> ESConfig:

@@ -21,8 +21,9 @@ def compare(
 ) -> list[dict[str, Any]]:
     """The final evaluation's statistic: each law's reward minus ``base``'s, paired by seed.
 
-    ``configs/eval/flock_v1_es_final.yaml`` pre-registers it: every ES run's best incumbent
-    against ``linear g=0.1 (policy)`` and ``marginal lam=0.01 (policy)`` on the same seeds.
+    ``docs/studies/learning/configs/eval/flock_v1_es_final.yaml`` pre-registers it: every ES
+    run's best incumbent against ``linear g=0.1 (policy)`` and ``marginal lam=0.01 (policy)``
+    on the same seeds.
     ``records`` are an evaluation's run records (``runs.jsonl``). Each row: ``label``,
     ``diff`` (the size-averaged reward difference, :func:`baselines.evaluate.report.summarize`'s
     ``reward``), ``se_paired`` and ``pairs`` (:func:`baselines.evaluate.report.paired_se`),

@@ -22,7 +22,7 @@ CLI
                              [--address ADDR] [--quiet] [key=value ...]
 
 ``CONFIG`` is a frontier YAML (``configs/frontier/quick.yaml``: the regime where the
-laws separate, ~15 CPU minutes; ``configs/frontier/smoke.yaml``: seconds, for tests);
+laws separate, ~15 CPU minutes; ``tests/configs/frontier/smoke.yaml``: seconds, for tests);
 ``key=value`` overrides are dotted for sections
 (``seeds=[0]``, ``families.linear=[0.01,0.1]``, ``reference.kind=simulated``). ``--out``
 (default: the config's ``out``) receives ``frontier.csv`` (one row per controller and

@@ -1,4 +1,4 @@
-# configs/train/flock_v1_impulse_drift_balanced.yaml with one change: the policy's inputs
+# docs/studies/learning/configs/train/flock_v1_impulse_drift_balanced.yaml with one change: the policy's inputs
 # standardised (obs_norm: snapshots; fixed per-column constants from the training flocks'
 # warm-start states, stored in the policy). Raw, the speed column varies by ~0.1 around 1
 # and the neighbour count by ~1 around 7, so a restoring force of the paper's size

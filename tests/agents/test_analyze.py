@@ -14,7 +14,7 @@ from agents.laws import MLPLaw, PolynomialLaw, save_law
 from agents.policies import load_policy
 
 ROOT = Path(__file__).resolve().parents[2]
-SMOKE = ROOT / "configs" / "analyze" / "smoke.yaml"
+SMOKE = ROOT / "tests" / "configs" / "analyze" / "smoke.yaml"
 DELTA = 0.2
 
 REQUIRED_KEYS = {

@@ -20,7 +20,7 @@ from flockenv.config import ConfigError
 REPO = Path(__file__).resolve().parents[2]
 SMOKE = REPO / "configs" / "es" / "smoke.yaml"
 REAL = [
-    REPO / "configs" / "es" / n
+    REPO / "docs" / "studies" / "learning" / "configs" / "es" / n
     for n in ("flock_v1_poly.yaml", "flock_v1_mlp.yaml", "flock_v1_actor.yaml")
 ]
 
@@ -202,6 +202,19 @@ def test_cli_writes_outputs(tmp_path, capsys):
     assert summ["family"] == "poly" and len(summ["best_x"]) == 3
     assert "flockenv" in summ["code_version"]
     assert main([str(SMOKE), f"output={out}", "popsize=3"]) == 2  # odd: not mirrored pairs
+
+
+def test_the_studies_evaluation_seeds_are_held_out():
+    # The confirmations and the final ES evaluation moved into their studies (issue #28):
+    # their seeds are still evaluation seeds.
+    sets = eval_seed_sets()
+    assert "configs/eval/flock_v2.yaml" in sets
+    confirm = "docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm256.yaml"
+    final = "docs/studies/learning/configs/eval/flock_v1_es_final.yaml"
+    assert sets[confirm] and sets[final]
+    seed = min(sets[final])
+    with pytest.raises(ConfigError, match=f"are evaluation seeds of {final}$"):
+        load_config(SMOKE, [f"validation_seeds=[{seed}]"])
 
 
 @pytest.mark.parametrize("path", REAL)

@@ -12,7 +12,7 @@ from agents import experiment
 from flockenv.sim import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
-SMOKE = ROOT / "configs" / "experiment" / "smoke.yaml"
+SMOKE = ROOT / "tests" / "configs" / "experiment" / "smoke.yaml"
 
 
 def test_experiment_configs_load():
@@ -78,7 +78,7 @@ def _experiment_yaml(tmp_path, search_overrides=(), train_overrides=()):
                 "overrides": list(search_overrides),
             }
         ],
-        "analyze": {"config": "configs/analyze/smoke.yaml"},
+        "analyze": {"config": "tests/configs/analyze/smoke.yaml"},
     }
     path = tmp_path / "experiment.yaml"
     path.write_text(json.dumps(cfg))  # JSON is YAML

@@ -26,7 +26,7 @@ from agents.laws import PolynomialLaw, save_law
 from flockenv import cli
 
 ROOT = Path(__file__).resolve().parents[2]
-SMOKE = ROOT / "configs" / "frontier" / "smoke.yaml"
+SMOKE = ROOT / "tests" / "configs" / "frontier" / "smoke.yaml"
 QUICK = ROOT / "configs" / "frontier" / "quick.yaml"
 
 #: A smaller smoke grid for the runs of this file (seconds).

@@ -164,7 +164,7 @@ def test_experiment_reports_an_interrupted_training_stage(tmp_path, monkeypatch,
         raise train_run.TrainInterrupted(630, ckpt)
 
     monkeypatch.setattr(train_run, "train", stopped)
-    cfg = ROOT / "configs" / "experiment" / "smoke.yaml"
+    cfg = ROOT / "tests" / "configs" / "experiment" / "smoke.yaml"
     rc = experiment.main([str(cfg), "--out", str(tmp_path / "x"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert rc == 130

@@ -60,7 +60,7 @@ def records(seeds_of_size):
 
 
 def report(recs, cfg=None):
-    cfg = cfg or load_config(ROOT / "configs/eval/quick.yaml")
+    cfg = cfg or load_config(ROOT / "tests/configs/eval/quick.yaml")
     labels = [c[0] for c in CONTROLLERS]
     rows = eval_report.aggregate(recs, [s[0] for s in SIZES], labels)
     summary = eval_report.summarize(rows, labels)
@@ -93,7 +93,7 @@ def test_two_seeds_per_size_give_a_verdict_with_its_noise():
 
 def test_write_reports_follows_the_config_order_and_leaves_no_temp_files(tmp_path):
     cfg = load_config(
-        ROOT / "configs/eval/quick.yaml",
+        ROOT / "tests/configs/eval/quick.yaml",
         [
             f"output={tmp_path}",
             "controllers=[{name: linear, g: 0.01}, {name: linear, g: 0.1},"
@@ -146,7 +146,7 @@ def test_paired_seed_noise_is_the_noise_of_the_per_seed_differences():
     assert check["se_paired"] < check["se"] / 5  # the shared part is gone
     assert math.isclose(check["diff"], 0.05 + mean, rel_tol=1e-12)
     text = eval_report.markdown_report(
-        load_config(ROOT / "configs/eval/quick.yaml"), rows, summary, [check], 1.0
+        load_config(ROOT / "tests/configs/eval/quick.yaml"), rows, summary, [check], 1.0
     )
     assert f"paired by seed ± {check['se_paired']:.4f}" in text
 
@@ -163,6 +163,6 @@ def test_no_paired_noise_without_matched_seeds():
     (bare,) = eval_report.reference_checks(summary, "marginal")
     assert math.isnan(bare["se_paired"])
     text = eval_report.markdown_report(
-        load_config(ROOT / "configs/eval/quick.yaml"), rows, summary, [check], 1.0
+        load_config(ROOT / "tests/configs/eval/quick.yaml"), rows, summary, [check], 1.0
     )
     assert "paired" not in text

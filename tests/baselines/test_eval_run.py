@@ -11,7 +11,7 @@ from flockenv.env.config import FlockEnvConfig
 from flockenv.env.flock import FlockParallelEnv
 
 ROOT = Path(__file__).resolve().parents[2]
-QUICK = ROOT / "configs/eval/quick.yaml"
+QUICK = ROOT / "tests/configs/eval/quick.yaml"
 
 RECORD_KEYS = [
     "label",

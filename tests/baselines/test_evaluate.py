@@ -19,13 +19,13 @@ def test_every_eval_yaml_loads():
 
 def test_bad_eval_config_names_the_key():
     with pytest.raises(ConfigError, match="wrkers"):
-        evaluate.load_config(ROOT / "configs/eval/quick.yaml", ["wrkers=2"])
+        evaluate.load_config(ROOT / "tests/configs/eval/quick.yaml", ["wrkers=2"])
     with pytest.raises(ConfigError, match="min_step"):
-        evaluate.load_config(ROOT / "configs/eval/quick.yaml", ["episode.min_step=3"])
+        evaluate.load_config(ROOT / "tests/configs/eval/quick.yaml", ["episode.min_step=3"])
     with pytest.raises(ConfigError, match="controller"):
-        evaluate.load_config(ROOT / "configs/eval/quick.yaml", ["controllers=[{name: pid}]"])
+        evaluate.load_config(ROOT / "tests/configs/eval/quick.yaml", ["controllers=[{name: pid}]"])
     with pytest.raises(ConfigError, match="T"):
-        evaluate.load_config(ROOT / "configs/eval/quick.yaml", ["env.T=-1"])
+        evaluate.load_config(ROOT / "tests/configs/eval/quick.yaml", ["env.T=-1"])
 
 
 def test_episode_and_warm_start_lengths():
@@ -44,7 +44,7 @@ def test_quick_evaluation_end_to_end(tmp_path):
     out = tmp_path / "eval"
     rc = evaluate.main(
         [
-            str(ROOT / "configs/eval/quick.yaml"),
+            str(ROOT / "tests/configs/eval/quick.yaml"),
             f"output={out}",
             "--quiet",
             f"cache_dir={tmp_path / 'cache'}",
@@ -72,7 +72,7 @@ TINY = [
 
 def test_out_flag_names_the_output_folder(tmp_path, recwarn):
     out = tmp_path / "eval"
-    argv = [str(ROOT / "configs/eval/quick.yaml"), *TINY, f"cache_dir={tmp_path / 'c'}"]
+    argv = [str(ROOT / "tests/configs/eval/quick.yaml"), *TINY, f"cache_dir={tmp_path / 'c'}"]
     assert evaluate.main([*argv, "--out", str(out), "--quiet"]) == 0
     assert not [w for w in recwarn if issubclass(w.category, FutureWarning)]
     for name in ("baselines.md", "baselines.csv", "runs.csv", "baselines.png", "runs.jsonl"):
@@ -84,7 +84,7 @@ def test_out_flag_names_the_output_folder(tmp_path, recwarn):
 
 def test_output_flag_is_a_deprecated_alias_of_out(tmp_path):
     out = tmp_path / "old"
-    argv = [str(ROOT / "configs/eval/quick.yaml"), *TINY, f"cache_dir={tmp_path / 'c'}"]
+    argv = [str(ROOT / "tests/configs/eval/quick.yaml"), *TINY, f"cache_dir={tmp_path / 'c'}"]
     with pytest.warns(DeprecationWarning, match="--output is deprecated, use --out"):
         assert evaluate.main([*argv, "--output", str(out), "--quiet"]) == 0
     assert (out / "baselines.md").stat().st_size > 0

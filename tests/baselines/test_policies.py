@@ -22,7 +22,7 @@ from flockenv.config import ConfigError
 from tests.baselines import policy_helpers as helpers
 
 ROOT = Path(__file__).resolve().parents[2]
-QUICK = ROOT / "configs/eval/quick.yaml"
+QUICK = ROOT / "tests/configs/eval/quick.yaml"
 HELPERS = "tests.baselines.policy_helpers"
 LINEAR = f"{HELPERS}:linear"
 #: The measured quantities of a run record (what must agree between two runs of one law).

@@ -12,7 +12,7 @@ from baselines.score import TASK_EVAL_CONFIGS, Leaderboard, score
 from flockenv.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
-QUICK = ROOT / "configs/eval/quick.yaml"
+QUICK = ROOT / "tests/configs/eval/quick.yaml"
 LINEAR = "tests.baselines.policy_helpers:linear"
 #: Two-sided test level of the consistency checks: a false alarm in 1 run of 1000.
 ALPHA = 1e-3

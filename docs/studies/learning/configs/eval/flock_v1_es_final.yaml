@@ -1,5 +1,5 @@
 # PRE-REGISTRATION (committed before any ES run has finished; issue #26)
-# Question: does a group-level learner's law (the ES runs of configs/es/flock_v1_{poly,mlp,actor}.yaml)
+# Question: does a group-level learner's law (the ES runs of docs/studies/learning/configs/es/flock_v1_{poly,mlp,actor}.yaml)
 #   beat the best linear law, and how does it stand against the marginal law, on flock_v1's
 #   task (protocol flock_v2) -- on 128 fresh seeds per size, never trained, validated or
 #   evaluated on before (3000000 .. 3000127; the ES streams are 1000000 + 1000 g + k,
@@ -17,7 +17,7 @@
 #   unpaired seed noise too. Target (issue #26): the best shape-free law (mlp or actor) beats
 #   linear g = 0.1 by >= 3 paired sigma in >= 2 of 3 optimiser seeds. Reported whatever it says.
 # Run (after the ES runs; each folder one --policy):
-#   flockenv evaluate configs/eval/flock_v1_es_final.yaml \
+#   flockenv evaluate docs/studies/learning/configs/eval/flock_v1_es_final.yaml \
 #     --policy runs/es/flock_v1_poly_s0 --policy runs/es/flock_v1_poly_s1 --policy runs/es/flock_v1_poly_s2 \
 #     --policy runs/es/flock_v1_mlp_s0 --policy runs/es/flock_v1_mlp_s1 --policy runs/es/flock_v1_mlp_s2 \
 #     --policy runs/es/flock_v1_mlp_linstart \

@@ -1,7 +1,7 @@
-# configs/train/flock_v1_difference.yaml under team credit (env.credit: team): every bird
+# docs/studies/learning/configs/train/flock_v1_difference.yaml under team credit (env.credit: team): every bird
 # gets the team reward G = xi/xi_ref - 2.5 |s_avg/v0 - 1|. The reference row of the PPO
 # comparison on flock_v1 (team credit failed on flock_v0). Same budget and settings.
-#   flockenv train configs/train/flock_v1_team.yaml seed=S output=runs/train/v1_team_sS
+#   flockenv train docs/studies/learning/configs/train/flock_v1_team.yaml seed=S output=runs/train/v1_team_sS
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~28 500 env steps (2 850 time units) per flock

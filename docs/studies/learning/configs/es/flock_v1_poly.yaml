@@ -30,9 +30,9 @@
 #   starts) took 55 s, ~17 s per candidate-seed: ~5 min per generation on 2 workers,
 #   ~2.5 h for 30 generations (the estimate above was taken under a load of ~2).
 # Runs (issue #26: 3 optimiser seeds from zero force per family):
-#   python -m agents.es configs/es/flock_v1_poly.yaml seed=0 output=runs/es/flock_v1_poly_s0
-#   python -m agents.es configs/es/flock_v1_poly.yaml seed=1 output=runs/es/flock_v1_poly_s1
-#   python -m agents.es configs/es/flock_v1_poly.yaml seed=2 output=runs/es/flock_v1_poly_s2
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_poly.yaml seed=0 output=runs/es/flock_v1_poly_s0
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_poly.yaml seed=1 output=runs/es/flock_v1_poly_s1
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_poly.yaml seed=2 output=runs/es/flock_v1_poly_s2
 family: poly
 family_options: {degree: 3}
 start: zero

@@ -1,7 +1,7 @@
 # Controller analysis on the flock_v1 task (flockenv analyze SPEC ... --config
-# configs/analyze/flock_v1.yaml): the env is flock_v1's (flockenv.env.config.FLOCK_V1_DEFAULTS,
+# docs/studies/learning/configs/analyze/flock_v1.yaml): the env is flock_v1's (flockenv.env.config.FLOCK_V1_DEFAULTS,
 # spelled out: tau = 0.05, reward xi/xi_ref - 2.5 |s_avg/v0 - 1|) with the training env's
-# substeps and xi cadence (configs/train/flock_v1_difference.yaml); the evaluation runs the
+# substeps and xi cadence (docs/studies/learning/configs/train/flock_v1_difference.yaml); the evaluation runs the
 # task's two sizes on seeds no training or search used.
 env:
   v0: 0.1

@@ -1,8 +1,10 @@
-# PPO with difference credit on the flock_v1 task (flockenv.env.config.FLOCK_V1_DEFAULTS:
-# tau = 0.05, reward xi/xi_ref - 2.5 |s_avg/v0 - 1|), trained on its two sizes together: the
-# drift end N = 27 and the correlation end 64x4x4. Everything else as configs/train/difference.yaml
-# (same budget), with the force scale moved with v0 = 0.1 (forces scale with v0).
-#   flockenv train configs/train/flock_v1_difference.yaml seed=S output=runs/train/v1_diff_sS
+# Ablation of docs/studies/learning/configs/train/flock_v1_impulse.yaml: the correlation term switched off
+# (env.w_corr = 0), as docs/studies/learning/configs/train/flock_v1_drift_difference.yaml does for difference
+# credit. The pair separates the two suspects: the removal counterfactual of the drift term
+# (replaced here by the bird's control impulse) and the bird-to-bird noise of the
+# correlation part (absent here). The optimum of this reward is the stiffest law that
+# keeps s = v0.
+#   flockenv train docs/studies/learning/configs/train/flock_v1_impulse_drift.yaml seed=S output=runs/train/v1_impd_sS
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~28 500 env steps (2 850 time units) per flock
@@ -15,11 +17,10 @@ env:
   features: [nbr_speed, speed_diff, alignment, nbr_count, mean_speed, polarization]
   warm_start: marginal      # episodes start from thermalised flocks
   warm_start_lam: 0.01
-  warm_start_time: 200.0     # its 8 snapshots: s/v0 0.75-1.16 at N = 27 (marginal P(s) is wide
-                            # there), 0.950 +- 0.050 at 64x4x4 (stationary: 0.965; not fully
-                            # thermalised)
+  warm_start_time: 200.0
   n_snapshots: 8
-  credit: difference
+  credit: impulse
+  w_corr: 0.0               # the ablation: drift term only
 ppo:
   learning_rate: 3.0e-5
   n_steps: 64               # x 1051 birds = 67 264 agent-steps per rollout
@@ -38,4 +39,4 @@ critic_features: [mean_speed, polarization]
 torch_threads: 1
 numba_threads: 1
 checkpoint_every: 2.0e6
-output: runs/train/flock_v1_difference
+output: runs/train/flock_v1_impulse_drift

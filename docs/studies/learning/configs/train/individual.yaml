@@ -2,7 +2,7 @@
 # in every bird's reward (w_ind = 3: -3 ((|v_i| - v0_i) / v0_i)^2). It gives each bird credit
 # for its own action, which the shared team reward does not; a restoring force learned here
 # and not under the team reward locates PPO's difficulty in credit assignment.
-# flockenv train configs/train/individual.yaml   (~8 min)
+# flockenv train docs/studies/learning/configs/train/individual.yaml   (~8 min)
 seed: 0
 total_timesteps: 3.0e7
 sizes: [3, 4, [32, 4, 4]]

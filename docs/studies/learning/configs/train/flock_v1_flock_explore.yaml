@@ -1,10 +1,10 @@
 # The flock_v1 task (w_corr = 1) under the team reward, with the inputs and size mix of
-# configs/train/flock_v1_impulse_norm.yaml and one change: exploration shared by a flock
+# docs/studies/learning/configs/train/flock_v1_impulse_norm.yaml and one change: exploration shared by a flock
 # (gSDE, one noise matrix W per flock and rollout, agents.ctde). Every bird of a flock
 # then explores the same perturbation of the law for 64 decisions (6.4 time units), so
 # the team reward sees it at O(1) instead of each bird's independent noise at O(1/N):
 # the per-flock perturbations of a law search (CMA-ES), inside PPO.
-#   flockenv train configs/train/flock_v1_flock_explore.yaml output=runs/train/v1_flockx_s0
+#   flockenv train docs/studies/learning/configs/train/flock_v1_flock_explore.yaml output=runs/train/v1_flockx_s0
 #   ... init_policy=runs/train/v1_impd_norm_1e8_s0 output=runs/train/v1_flockx_init_s0
 #       (started from the 1e8-step drift-term policy; its log_std starts fresh)
 task: flock_v1

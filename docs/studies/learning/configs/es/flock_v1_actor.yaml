@@ -32,9 +32,9 @@
 #   features make a candidate ~1.5x a poly law's. On a quiet machine ~1.5 x 8.5 s per
 #   candidate-seed: 64 per generation on 2 workers ~7 min, ~5 h for 40 generations.
 # Runs (issue #26: 3 optimiser seeds from zero force):
-#   flockenv search-es configs/es/flock_v1_actor.yaml seed=0 --out runs/es/flock_v1_actor_s0
-#   flockenv search-es configs/es/flock_v1_actor.yaml seed=1 --out runs/es/flock_v1_actor_s1
-#   flockenv search-es configs/es/flock_v1_actor.yaml seed=2 --out runs/es/flock_v1_actor_s2
+#   flockenv search-es docs/studies/learning/configs/es/flock_v1_actor.yaml seed=0 --out runs/es/flock_v1_actor_s0
+#   flockenv search-es docs/studies/learning/configs/es/flock_v1_actor.yaml seed=1 --out runs/es/flock_v1_actor_s1
+#   flockenv search-es docs/studies/learning/configs/es/flock_v1_actor.yaml seed=2 --out runs/es/flock_v1_actor_s2
 family: actor
 family_options:
   train_config: configs/train/flock_v1_impulse_drift_norm.yaml

@@ -6,4 +6,4 @@ search:
   - name: poly
     config: configs/search/smoke.yaml
 analyze:
-  config: configs/analyze/smoke.yaml
+  config: tests/configs/analyze/smoke.yaml

@@ -31,10 +31,10 @@
 #   starts) took 55 s, ~17 s per candidate-seed: ~7.5 min per generation on 2 workers,
 #   ~5 h for 40 generations (the estimate above was taken under a load of ~2).
 # Runs (issue #26: 3 optimiser seeds from zero force per family, plus one from linear g = 0.1 for the MLP):
-#   python -m agents.es configs/es/flock_v1_mlp.yaml seed=0 output=runs/es/flock_v1_mlp_s0
-#   python -m agents.es configs/es/flock_v1_mlp.yaml seed=1 output=runs/es/flock_v1_mlp_s1
-#   python -m agents.es configs/es/flock_v1_mlp.yaml seed=2 output=runs/es/flock_v1_mlp_s2
-#   python -m agents.es configs/es/flock_v1_mlp.yaml seed=0 start=linear output=runs/es/flock_v1_mlp_linstart
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_mlp.yaml seed=0 output=runs/es/flock_v1_mlp_s0
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_mlp.yaml seed=1 output=runs/es/flock_v1_mlp_s1
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_mlp.yaml seed=2 output=runs/es/flock_v1_mlp_s2
+#   python -m agents.es docs/studies/learning/configs/es/flock_v1_mlp.yaml seed=0 start=linear output=runs/es/flock_v1_mlp_linstart
 family: mlp
 family_options: {hidden: [8, 8], a_scale: 0.02, input_scale: 2.0}
 start: zero

@@ -2,7 +2,7 @@
 # ran: the reference (marginal lam = 0.01) against the best linear law of that evaluation
 # (g = 0.1), 16 seeds per size (the first run's 64x4x4 seed noise of the marginal law,
 # 0.089 per episode, limited it to 2.4 sigma). Reported whatever it says.
-#   flockenv evaluate configs/eval/flock_v1_confirm.yaml
+#   flockenv evaluate docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm.yaml
 task: flock_v1
 env:
   features: []

@@ -1,10 +1,12 @@
-# The flock_v1 task itself (w_corr = 1: the reward xi/xi_ref - 2.5 |s_avg/v0 - 1|) with
-# the two changes that made PPO learn a restoring force on its drift term alone
-# (configs/train/flock_v1_impulse_drift_norm.yaml): both sizes weigh alike in the batch
-# (38 flocks of 27 beside the 64x4x4 box) and standardised policy inputs (obs_norm:
-# snapshots). Impulse credit: its score-function gradient matches the team objective's
-# finite differences (python -m agents.credit_diagnostics --only gradient).
-#   flockenv train configs/train/flock_v1_impulse_norm.yaml output=runs/train/v1_imp_norm_s0
+# configs/train/flock_v1_impulse_drift_norm.yaml (drift term only, impulse credit, sizes
+# alike, standardised inputs) continued from its 1e8-step policy with one change: the
+# episodes start from snapshots thermalised under linear g = 0.1 instead of marginal
+# lambda = 0.01. Marginal control holds the group speed of the long box below v0 (its
+# snapshots: s/v0 = 0.86-1.00, mean 0.95), so every episode there began slow and the
+# 50-unit average rewarded a positive force bias; the 1e8-step policy carries one
+# (+4e-4, i.e. s/v0 ~ 1 + b / (|f'| v0) = 1.04 at its slope f' = -0.109). Linear g = 0.1
+# holds s/v0 at 1.02 / 1.00 (3^3 / 64x4x4) in the evaluation.
+#   flockenv train docs/studies/learning/configs/train/flock_v1_impulse_drift_linstart.yaml
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~14 600 env steps (1 460 time units) per flock
@@ -15,11 +17,12 @@ env:
   corr_every: 10            # xi every time unit
   corr_method: exact
   features: [nbr_speed, speed_diff, alignment, nbr_count, mean_speed, polarization]
-  warm_start: marginal      # episodes start from thermalised flocks
-  warm_start_lam: 0.01
+  warm_start: linear        # the change: snapshots thermalised under linear g = 0.1
+  warm_start_g: 0.1
   warm_start_time: 200.0
   n_snapshots: 8
   credit: impulse
+  w_corr: 0.0               # the ablation: drift term only
 ppo:
   learning_rate: 3.0e-5
   n_steps: 64               # x 2050 birds = 131 200 agent-steps per rollout
@@ -32,11 +35,12 @@ ppo:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -0.7
-obs_norm: snapshots         # the one change
+obs_norm: snapshots
 action_scale: 0.002         # = 0.02 v0: difference.yaml's 0.02 at v0 = 1
 actor_features: [nbr_speed, speed_diff, alignment, nbr_count]
 critic_features: [mean_speed, polarization]
 torch_threads: 1
 numba_threads: 1
 checkpoint_every: 2.0e6
-output: runs/train/flock_v1_impulse_drift
+output: runs/train/flock_v1_impulse_drift_linstart
+init_policy: runs/train/v1_impd_norm_1e8_s0   # the 1e8-step drift-term policy

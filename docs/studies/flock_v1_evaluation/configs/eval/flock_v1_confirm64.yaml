@@ -1,13 +1,13 @@
 # Second confirmation of configs/eval/flock_v1.yaml's verdict, fixed (and committed) before it
 # ran, on 64 fresh seeds per size (200-263; never used before). The test: the reference
 # (marginal lam = 0.01) against the best linear law of the first evaluation (g = 0.1), the
-# same task, sizes and episodes as configs/eval/flock_v1_confirm.yaml. That run measured
+# same task, sizes and episodes as docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm.yaml. That run measured
 # +0.035 +- 0.013 (16 seeds per size); the seed noise of the difference scales as
 # 1/sqrt(seeds), so 64 seeds give a standard error near 0.0064 and the target of the frontier
 # work (marginal ahead of the best linear law by >= 5 sigma) is met only if the margin holds
 # at >= 0.032. The verdict is reported whatever it says; this run is not pooled with
 # the earlier ones (their seeds chose the comparison).
-#   flockenv evaluate configs/eval/flock_v1_confirm64.yaml
+#   flockenv evaluate docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm64.yaml
 task: flock_v1
 env:
   features: []

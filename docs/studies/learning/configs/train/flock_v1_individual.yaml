@@ -1,10 +1,8 @@
-# Ablation of configs/train/flock_v1_impulse.yaml: the correlation term switched off
-# (env.w_corr = 0), as configs/train/flock_v1_drift_difference.yaml does for difference
-# credit. The pair separates the two suspects: the removal counterfactual of the drift term
-# (replaced here by the bird's control impulse) and the bird-to-bird noise of the
-# correlation part (absent here). The optimum of this reward is the stiffest law that
-# keeps s = v0.
-#   flockenv train configs/train/flock_v1_impulse_drift.yaml seed=S output=runs/train/v1_impd_sS
+# Diagnostic, not the task: docs/studies/learning/configs/train/flock_v1_team.yaml plus an individual speed term in
+# every bird's reward (w_ind = 2.5, the task's drift weight: -2.5 ((|v_i| - v0)/v0)^2), as
+# docs/studies/learning/configs/train/individual.yaml does on flock_v0. It gives each bird credit for its own
+# action but changes the objective (it rewards stiff control).
+#   flockenv train docs/studies/learning/configs/train/flock_v1_individual.yaml seed=S output=runs/train/v1_ind_sS
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~28 500 env steps (2 850 time units) per flock
@@ -19,8 +17,8 @@ env:
   warm_start_lam: 0.01
   warm_start_time: 200.0
   n_snapshots: 8
-  credit: impulse
-  w_corr: 0.0               # the ablation: drift term only
+  credit: team
+  w_ind: 2.5                # the only change to flock_v1_team.yaml
 ppo:
   learning_rate: 3.0e-5
   n_steps: 64               # x 1051 birds = 67 264 agent-steps per rollout
@@ -39,4 +37,4 @@ critic_features: [mean_speed, polarization]
 torch_threads: 1
 numba_threads: 1
 checkpoint_every: 2.0e6
-output: runs/train/flock_v1_impulse_drift
+output: runs/train/flock_v1_individual

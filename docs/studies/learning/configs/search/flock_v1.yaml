@@ -1,7 +1,7 @@
 # CMA-ES search of a degree-4 polynomial speed law on the flock_v1 task (the regime where the
 # law families separate: tau = 0.05, the drift end N = 27 and the correlation end 64x4x4;
 # reward xi/xi_ref - 2.5 |s_avg/v0 - 1|, flockenv.env.config.FLOCK_V1_DEFAULTS).
-#   flockenv search-law configs/search/flock_v1.yaml seed=0 output=runs/search/flock_v1_s0
+#   flockenv search-law docs/studies/learning/configs/search/flock_v1.yaml seed=0 output=runs/search/flock_v1_s0
 # Budget (small: a 64x4x4 episode costs ~4 s): 12 generations x 7 candidates (6 + the
 # incumbent) x 2 sizes x 1 episode of 100 time units, then 6 fresh episodes per size; about
 # 10 min per seed on one core. Its law is then placed on the frontier as a learned

@@ -1,6 +1,6 @@
 # Third confirmation of configs/eval/flock_v1.yaml's verdict, fixed (and committed) before it
 # ran, on 256 fresh seeds per size (1000-1255; never used before). The test is the one of
-# configs/eval/flock_v1_confirm64.yaml: the reference (marginal lam = 0.01) against the best
+# docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm64.yaml: the reference (marginal lam = 0.01) against the best
 # linear law of the first evaluation (g = 0.1), same task, sizes and episodes.
 #
 # Why g = 0.1 stands for "the best linear g": a parabola in log10(g) through the first
@@ -19,7 +19,7 @@
 #
 # batch: 32 steps 32 episodes of N = 27 in lock step (bitwise the records of one at a time;
 # 64 x 4 x 4 runs one at a time, batch_max_n). About an hour on 2 cores.
-#   flockenv evaluate configs/eval/flock_v1_confirm256.yaml
+#   flockenv evaluate docs/studies/flock_v1_evaluation/configs/eval/flock_v1_confirm256.yaml
 task: flock_v1
 env:
   features: []

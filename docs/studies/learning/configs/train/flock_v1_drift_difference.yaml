@@ -1,4 +1,4 @@
-# Ablation of configs/train/flock_v1_difference.yaml: the same PPO run with the correlation
+# Ablation of docs/studies/learning/configs/train/flock_v1_difference.yaml: the same PPO run with the correlation
 # term switched off (env.w_corr = 0), so every bird is rewarded with the drift part of N D_i
 # only. Why: on thermalised flock_v1 flocks the correlation part of N D_i varies across birds
 # with a standard deviation of 5.6 (N = 27) and 2.1 (64x4x4) against 0.16 and 0.29 for the
@@ -7,9 +7,9 @@
 # Original header:
 # PPO with difference credit on the flock_v1 task (flockenv.env.config.FLOCK_V1_DEFAULTS:
 # tau = 0.05, reward xi/xi_ref - 2.5 |s_avg/v0 - 1|), trained on its two sizes together: the
-# drift end N = 27 and the correlation end 64x4x4. Everything else as configs/train/difference.yaml
+# drift end N = 27 and the correlation end 64x4x4. Everything else as docs/studies/learning/configs/train/difference.yaml
 # (same budget), with the force scale moved with v0 = 0.1 (forces scale with v0).
-#   flockenv train configs/train/flock_v1_drift_difference.yaml seed=S output=runs/train/v1_drift_sS
+#   flockenv train docs/studies/learning/configs/train/flock_v1_drift_difference.yaml seed=S output=runs/train/v1_drift_sS
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~28 500 env steps (2 850 time units) per flock

@@ -1,7 +1,7 @@
 # Issue #24's check: the 64x4x4 rows of configs/eval/flock_v1.yaml (linear g = 0.1, marginal
 # lam = 0.01, seeds 40-44) rerun with an empty snapshot cache by the present code (ziggurat
-# noise, code-keyed snapshots), against docs/figures/eval_v1/ (computed before the noise change).
-#   FLOCKENV_CACHE=$(mktemp -d) flockenv evaluate docs/figures/eval_v1_fresh/config.yaml
+# noise, code-keyed snapshots), against docs/studies/flock_v1_evaluation/figures/eval_v1/ (computed before the noise change).
+#   FLOCKENV_CACHE=$(mktemp -d) flockenv evaluate docs/studies/flock_v1_evaluation/configs/eval/flock_v1_fresh.yaml
 cache_dir: null
 controllers:
 - g: 0.1
@@ -15,7 +15,7 @@ episode:
   max_steps: 200000
   min_steps: 20000
   particle_steps: 20500000.0
-output: docs/figures/eval_v1_fresh
+output: docs/studies/flock_v1_evaluation/figures/eval_v1_fresh
 reference: marginal lam=0.01
 seeds:
 - 40

@@ -1,8 +1,12 @@
-# Diagnostic, not the task: configs/train/flock_v1_team.yaml plus an individual speed term in
-# every bird's reward (w_ind = 2.5, the task's drift weight: -2.5 ((|v_i| - v0)/v0)^2), as
-# configs/train/individual.yaml does on flock_v0. It gives each bird credit for its own
-# action but changes the objective (it rewards stiff control).
-#   flockenv train configs/train/flock_v1_individual.yaml seed=S output=runs/train/v1_ind_sS
+# docs/studies/learning/configs/train/flock_v1_difference.yaml with impulse credit (env.credit: impulse): the
+# correlation part of each bird's reward is difference credit's (removal), the drift part is
+# charged against the flock without the bird's own control impulse J_i = sum_t f_i h
+# (flockenv/env/rewards.py, impulse_drift_credit). Why: alignment conserves the summed
+# velocity, so a bird's speed kick leaves its own offset within ~0.5 time units while 93 % of
+# it is still in N x the group speed after 1 time unit (paired runs on flock_v1 flocks); the
+# removal counterfactual, a function of the current state, credits the bird for almost none
+# of it. Same budget and settings as the difference run.
+#   flockenv train docs/studies/learning/configs/train/flock_v1_impulse.yaml seed=S output=runs/train/v1_imp_sS
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~28 500 env steps (2 850 time units) per flock
@@ -17,8 +21,7 @@ env:
   warm_start_lam: 0.01
   warm_start_time: 200.0
   n_snapshots: 8
-  credit: team
-  w_ind: 2.5                # the only change to flock_v1_team.yaml
+  credit: impulse
 ppo:
   learning_rate: 3.0e-5
   n_steps: 64               # x 1051 birds = 67 264 agent-steps per rollout
@@ -37,4 +40,4 @@ critic_features: [mean_speed, polarization]
 torch_threads: 1
 numba_threads: 1
 checkpoint_every: 2.0e6
-output: runs/train/flock_v1_individual
+output: runs/train/flock_v1_impulse

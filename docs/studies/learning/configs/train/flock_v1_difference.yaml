@@ -1,12 +1,8 @@
-# configs/train/flock_v1_difference.yaml with impulse credit (env.credit: impulse): the
-# correlation part of each bird's reward is difference credit's (removal), the drift part is
-# charged against the flock without the bird's own control impulse J_i = sum_t f_i h
-# (flockenv/env/rewards.py, impulse_drift_credit). Why: alignment conserves the summed
-# velocity, so a bird's speed kick leaves its own offset within ~0.5 time units while 93 % of
-# it is still in N x the group speed after 1 time unit (paired runs on flock_v1 flocks); the
-# removal counterfactual, a function of the current state, credits the bird for almost none
-# of it. Same budget and settings as the difference run.
-#   flockenv train configs/train/flock_v1_impulse.yaml seed=S output=runs/train/v1_imp_sS
+# PPO with difference credit on the flock_v1 task (flockenv.env.config.FLOCK_V1_DEFAULTS:
+# tau = 0.05, reward xi/xi_ref - 2.5 |s_avg/v0 - 1|), trained on its two sizes together: the
+# drift end N = 27 and the correlation end 64x4x4. Everything else as docs/studies/learning/configs/train/difference.yaml
+# (same budget), with the force scale moved with v0 = 0.1 (forces scale with v0).
+#   flockenv train docs/studies/learning/configs/train/flock_v1_difference.yaml seed=S output=runs/train/v1_diff_sS
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~28 500 env steps (2 850 time units) per flock
@@ -19,9 +15,11 @@ env:
   features: [nbr_speed, speed_diff, alignment, nbr_count, mean_speed, polarization]
   warm_start: marginal      # episodes start from thermalised flocks
   warm_start_lam: 0.01
-  warm_start_time: 200.0
+  warm_start_time: 200.0     # its 8 snapshots: s/v0 0.75-1.16 at N = 27 (marginal P(s) is wide
+                            # there), 0.950 +- 0.050 at 64x4x4 (stationary: 0.965; not fully
+                            # thermalised)
   n_snapshots: 8
-  credit: impulse
+  credit: difference
 ppo:
   learning_rate: 3.0e-5
   n_steps: 64               # x 1051 birds = 67 264 agent-steps per rollout
@@ -40,4 +38,4 @@ critic_features: [mean_speed, polarization]
 torch_threads: 1
 numba_threads: 1
 checkpoint_every: 2.0e6
-output: runs/train/flock_v1_impulse
+output: runs/train/flock_v1_difference

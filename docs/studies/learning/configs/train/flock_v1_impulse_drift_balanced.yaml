@@ -1,4 +1,4 @@
-# configs/train/flock_v1_impulse_drift.yaml with one change: the two sizes weigh alike in
+# docs/studies/learning/configs/train/flock_v1_impulse_drift.yaml with one change: the two sizes weigh alike in
 # the batch. There one flock of 27 birds trains beside one of 1024, so 97 % of the
 # agent-steps -- and of PPO's gradient -- come from the long box, while the evaluation
 # averages the reward over sizes. `python -m agents.credit_diagnostics --only gradient`
@@ -10,7 +10,7 @@
 # bias term wins (the learned forces of the earlier runs carry a positive bias of
 # 3e-4 - 1e-3 from the first checkpoints on); 38 flocks of 27 (1026 birds) beside the long
 # box weigh the sizes alike, as the evaluation does.
-#   flockenv train configs/train/flock_v1_impulse_drift_balanced.yaml output=runs/train/v1_impd_bal_s0
+#   flockenv train docs/studies/learning/configs/train/flock_v1_impulse_drift_balanced.yaml output=runs/train/v1_impd_bal_s0
 task: flock_v1
 seed: 0
 total_timesteps: 3.0e7      # agent-steps: ~14 600 env steps (1 460 time units) per flock
