@@ -62,7 +62,7 @@ experiment: setup  ## does learning find marginal control? PPO + law search + an
 # The engine benchmarks time the live code against flockenv at a pinned git revision
 # (benchmarks/baseline.py checks it out into a temporary worktree): run from a git
 # checkout with its history.
-bench: setup  ## benchmarks (a few minutes); figures go in docs/studies/performance.md
+bench: setup  ## benchmarks (a few minutes); figures go in docs/studies/performance/README.md
 	$(PY) benchmarks/run_all.py
 
 bench-full: setup  ## benchmarks at the issue's sizes, up to N = 262144 (~15 min)

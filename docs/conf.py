@@ -50,9 +50,10 @@ root_doc = "index"
 exclude_patterns = [
     "_build",
     "_ext",
-    # Generated results (CSV/JSON/PNG and the reports written next to them): linked to
-    # or shown as images from the pages, not pages of their own.
-    "figures/**",
+    # A study's generated results (CSV/JSON/PNG and the reports written next to them) and
+    # its configs: linked to or shown as images from its page, not pages of their own.
+    "studies/*/figures/**",
+    "studies/*/configs/**",
     "Thumbs.db",
     ".DS_Store",
 ]

@@ -34,8 +34,10 @@ def test_the_install_section_names_the_extras_pyproject_defines():
 # The user's guide pages that took the README's examples when it became a short guide
 # (issue #28): their Python blocks run as the README's did. docs/recipes.md has its own test.
 GUIDE_PAGES = ["simulator.md", "environment.md", "training.md", "evaluation.md", "sweeps.md"]
-STUDIES = ["index", "physics_validation", "correlation_vs_control", "flock_v0_baselines"]
-STUDIES += ["flock_v1_evaluation", "learning", "paper_reproduction", "performance"]
+STUDIES = ["index.md"] + sorted(
+    p.relative_to(README.parent / "docs" / "studies").as_posix()
+    for p in (README.parent / "docs" / "studies").glob("*/README.md")
+)
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 
 
@@ -51,7 +53,7 @@ def test_every_python_block_of_a_guide_page_runs(page, tmp_path, monkeypatch):
 @pytest.mark.parametrize(
     "page",
     ["README.md", *(f"docs/{p}" for p in GUIDE_PAGES), "docs/architecture.md"]
-    + [f"docs/studies/{p}.md" for p in STUDIES],
+    + [f"docs/studies/{p}" for p in STUDIES],
 )
 def test_relative_links_of_the_guide_point_at_files(page):
     path = README.parent / page

@@ -1,7 +1,7 @@
 r"""Credit diagnostics: what a per-bird reward can and cannot tell a bird about its action.
 
 Four measurements on the ``flock_v1`` task (``python -m agents.diagnostics.credit``,
-``docs/figures/learning_v1/``):
+``docs/studies/learning/figures/learning_v1/``):
 
 **Kick response** (:func:`kick_response`, ``kick_response.csv``): how long a bird's own speed
 change stays its own. The removal counterfactual of difference credit sees the bird's
@@ -73,8 +73,8 @@ from typing import Any
 import numpy as np
 
 #: The env settings of the measurement: the PPO training env of ``flock_v1``
-#: (``configs/train/flock_v1_difference.yaml``: 10 physics steps per decision, warm start
-#: under marginal ``lam = 0.01``), ``xi`` not needed.
+#: (``docs/studies/learning/configs/train/flock_v1_difference.yaml``: 10 physics steps per
+#: decision, warm start under marginal ``lam = 0.01``), ``xi`` not needed.
 ENV_DEFAULTS: dict[str, Any] = {
     "substeps": 10,
     "corr_every": 10**6,
@@ -524,7 +524,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m agents.diagnostics.credit", description=__doc__.split("\n")[0]
     )
-    p.add_argument("--out", default="docs/figures/learning_v1", help="output folder")
+    p.add_argument(
+        "--out", default="docs/studies/learning/figures/learning_v1", help="output folder"
+    )
     p.add_argument("--seeds", type=int, default=6, help="paired runs per size")
     p.add_argument("--decisions", type=int, default=300, help="env steps after the kick")
     p.add_argument("--spread-steps", type=int, default=100, help="env steps per spread seed")

@@ -540,7 +540,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Judge claims (a)-(d) again from the CSVs of a reproduction and rewrite "
         "its claims.md / claims.json (nothing is simulated or redrawn).",
     )
-    p.add_argument("directory", help="the reproduction's output folder (e.g. docs/figures)")
+    p.add_argument(
+        "directory",
+        help="the reproduction's output folder (e.g. docs/studies/paper_reproduction/figures)",
+    )
     p.add_argument("--config", required=True, help="the sweep YAML it came from (analysis:)")
     p.add_argument("--dry-run", action="store_true", help="print claims.md, write nothing")
     args = p.parse_args(argv)

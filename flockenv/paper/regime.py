@@ -31,8 +31,8 @@ not be monotone in ``lam`` and the speed-flat set is found on a grid. The map co
 ``best_ratio``, the largest ``xi / xi_ref`` of a speed-flat law (the family is open where it
 reaches ``ratio_min``); :func:`plot_map` can overlay measured points.
 
-``python -m flockenv.paper.regime [--out docs/figures]`` writes ``regime_map.csv`` and
-``regime_map.png``.
+``python -m flockenv.paper.regime [--out docs/studies/correlation_vs_control/figures]``
+writes ``regime_map.csv`` and ``regime_map.png``.
 """
 
 from __future__ import annotations
@@ -379,7 +379,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m flockenv.paper.regime", description=__doc__.split("\n")[0]
     )
-    p.add_argument("--out", default="docs/figures", help="output folder")
+    p.add_argument(
+        "--out", default="docs/studies/correlation_vs_control/figures", help="output folder"
+    )
     p.add_argument("--n-min", type=int, default=27, help="smallest flock (birds)")
     p.add_argument("--taus", type=float, nargs="+", default=None, help="tau = T/v0^2 values")
     p.add_argument("--lengths", type=int, nargs="+", default=None, help="L_max values")
