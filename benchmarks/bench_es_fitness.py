@@ -13,6 +13,10 @@ not counted:
 * ``3^3 lock step``: all ``candidates x seeds`` runs of 3^3 as one batch
   (:func:`baselines.evaluate.run.run_policy_batch`, what the ES runs now), per run;
 * ``64x4x4 per job``: one run of the long box (one per worker);
+* ``... scored burn-in``: the lock step and the long box again with the burn-in scored
+  (``burn_in_xi=True``: ``xi`` and rewards computed during it, as before the burn-in ran
+  state-only; the records are the same bitwise), so the difference is what leaving ``xi``
+  out of the burn-in saves;
 
 each beside ``engine raw``: the built-in marginal law stepping the same flock for the
 same physics steps (burn-in plus episode) with :class:`flockenv.sim.Simulation`, no env,
@@ -87,7 +91,17 @@ def main(argv: list[str] | None = None) -> int:
     rows.append((f"3^3 lock step ({len(small)} runs)", batch, raw_small))
     t0 = time.perf_counter()
     eval_run.run_policy(large[0])
-    rows.append(("64x4x4 per job", time.perf_counter() - t0, raw_seconds(large[0])))
+    sec = time.perf_counter() - t0
+    raw_large = raw_seconds(large[0])
+    rows.append(("64x4x4 per job", sec, raw_large))
+    t0 = time.perf_counter()
+    eval_run.run_policy_batch(small, burn_in_xi=True)
+    rows.append(
+        ("3^3 lock step, scored burn-in", (time.perf_counter() - t0) / len(small), raw_small)
+    )
+    t0 = time.perf_counter()
+    eval_run.run_policy(large[0], burn_in_xi=True)
+    rows.append(("64x4x4 per job, scored burn-in", time.perf_counter() - t0, raw_large))
     eval_run.clear_policy_cache()
 
     print(f"{a.candidates} candidates x {a.seeds} seeds, one thread, per (candidate, seed) run")
@@ -95,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|")
     for name, sec, raw in rows:
         print(f"| {name} | {sec:.3f} | {raw:.3f} | {sec / raw:.2f}x |")
-    long_s = len(large) * rows[-1][1]
+    long_s = len(large) * rows[2][1]
     print(
         f"one generation ({len(small) + len(large)} runs, no validation) on one core: "
         f"{len(small) * batch + long_s:.0f} s; one job at a time: {len(small) * one + long_s:.0f} s"

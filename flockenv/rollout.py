@@ -38,6 +38,16 @@ the reset -- because that is the ``xi`` the per-step reward used; it is never 0.
 The records are plain Python numbers (and a numpy array for the histogram and the
 quantiles); :func:`summarize_by` groups records (e.g. per flock size) into means.
 
+**State-only episodes** (``state_only=True`` of :func:`run_episode` and
+:func:`run_episodes_batched`): an episode run for its end state alone, such as a policy's
+burn-in before its measured episode (:mod:`baselines.evaluate.run`). The env is reset
+with its ``state_only`` option (:mod:`flockenv.env.flock`, Starting State): no ``xi``
+(the ``O(N^2)`` pair pass) and no rewards, the same trajectory and end state bit for bit,
+and the record holds only :data:`STATE_ONLY_KEYS`. The policy sees the same observations
+(none is computed from ``xi`` or the rewards); a policy that reads the env itself (a
+factory holding the env, reading ``env.episode.xi``) would see NaN, so such a caller
+runs an ordinary episode instead.
+
 A policy with a ``check_env(env)`` method (the baseline controllers of
 :mod:`baselines.controllers`, and :class:`agents.policies.LoadedPolicy` of one) is asked
 before the episode whether it acts for the env: a controller built for another nominal
@@ -67,6 +77,9 @@ def check_policy(policy: Callable[[np.ndarray], np.ndarray], env: Any) -> None:
 
 #: Bin edges of the single-bird speed histogram (units of v0_i).
 SPEED_BINS = np.linspace(0.0, 2.0, 201)
+
+#: The record of a state-only episode (module docstring): how long it ran and how it ended.
+STATE_ONLY_KEYS = ("steps", "terminated", "truncated", "N", "L")
 
 #: Per-step team info keys averaged over the episode by :class:`EpisodeMeans`.
 STEP_MEAN_KEYS = (
@@ -267,6 +280,7 @@ def run_episode(
     seed: int | None = None,
     options: dict | None = None,
     accumulators: Iterable[Accumulator] = (),
+    state_only: bool = False,
 ) -> dict[str, Any]:
     """One episode of ``policy`` on a :class:`~flockenv.env.flock.FlockParallelEnv`.
 
@@ -277,16 +291,24 @@ def run_episode(
         options: reset options (``{"snapshot_index": k}``, ``{"state": ...}``).
         accumulators: extra statistics (module docstring); :class:`EpisodeMeans` is
             always computed.
+        state_only: run it for its end state only (module docstring): no ``xi``, no
+            rewards, the same trajectory; the record holds :data:`STATE_ONLY_KEYS`.
 
     Returns:
         The merged records of :class:`EpisodeMeans` and ``accumulators``; a terminated
-        (unstable) episode is averaged over the steps it ran.
+        (unstable) episode is averaged over the steps it ran. With ``state_only``: the
+        :data:`STATE_ONLY_KEYS` of the episode.
 
     Raises:
         ValueError: ``policy`` refuses ``env`` (:func:`check_policy`: a controller built
-            for another ``v0``).
+            for another ``v0``), or ``state_only`` with ``accumulators`` (they have no
+            rewards or ``xi`` to read).
     """
     check_policy(policy, env)
+    if state_only:
+        if tuple(accumulators):
+            raise ValueError("run_episode: a state_only episode takes no accumulators")
+        return _run_state_only(policy, env, seed, options)
     means = EpisodeMeans()
     accs: list[Accumulator] = [means, *accumulators]
     obs, info = env.reset_array(seed=seed, options=options)
@@ -305,6 +327,26 @@ def run_episode(
     for acc in accs:
         out.update(acc.result())
     return out
+
+
+def _run_state_only(
+    policy: Callable[[np.ndarray], np.ndarray], env: Any, seed: int | None, options: dict | None
+) -> dict[str, Any]:
+    # run_episode's loop with the env's state_only reset option and no accumulator.
+    obs, _ = env.reset_array(seed=seed, options={**(options or {}), "state_only": True})
+    k = 0
+    while True:
+        obs, _, term, trunc, _ = env.step_array(policy(obs))
+        k += 1
+        if term or trunc:
+            break
+    return _state_record(env, k, term, trunc)
+
+
+def _state_record(env: Any, steps: int, term: bool, trunc: bool) -> dict[str, Any]:
+    # The STATE_ONLY_KEYS record, with EpisodeMeans's types.
+    rec = (int(steps), bool(term), bool(trunc), int(env.n_birds), float(env.length))
+    return dict(zip(STATE_ONLY_KEYS, rec, strict=True))
 
 
 #: Per-env layout attributes the lock-step bookkeeping of
@@ -340,6 +382,7 @@ def run_episodes_batched(
     seeds: Sequence[int | None],
     options: Sequence[dict | None] | None = None,
     half_steps: Sequence[int] | None = None,
+    state_only: bool = False,
 ) -> list[dict[str, Any]]:
     """Episodes of several envs in lock step: batched physics, vectorised bookkeeping.
 
@@ -373,16 +416,21 @@ def run_episodes_batched(
         options: per env, the reset options (``None``: none for any env).
         half_steps: per env, the ``steps`` of a :class:`HalfMeans` accumulator whose
             fields join the record (``None``: no half means).
+        state_only: run every episode for its end state only (module docstring), as
+            :func:`run_episode` with ``state_only=True``: no ``xi``, no rewards, no
+            episode sums.
 
     Returns:
         Per env, in input order, the :class:`EpisodeMeans` record of its episode
-        (merged with its :class:`HalfMeans` record when ``half_steps`` is given).
+        (merged with its :class:`HalfMeans` record when ``half_steps`` is given); with
+        ``state_only``, its :data:`STATE_ONLY_KEYS`.
 
     Raises:
         ValueError: the sequences differ in length, an env appears twice, the envs
             differ in a shared layout field (naming the env index and the field), a
             policy refuses its env (:func:`check_policy`, naming the index), or a
-            policy returns a wrong shape or a non-finite force (naming the env index).
+            policy returns a wrong shape or a non-finite force (naming the env index),
+            or ``state_only`` with ``half_steps``.
     """
     from flockenv.env.batch import LockstepBookkeeping, LockstepPhysics
     from flockenv.env.features import clip_actions
@@ -399,6 +447,8 @@ def run_episodes_batched(
             f"seeds, {len(options)} options and {len(half_steps)} half_steps: need one of "
             "each per episode"
         )
+    if state_only and halves:
+        raise ValueError("run_episodes_batched: a state_only episode takes no half_steps")
     if n_envs == 0:
         return []
     envs = list(envs)
@@ -412,9 +462,12 @@ def run_episodes_batched(
     half_of = [HalfMeans(h) for h in half_steps]
     obs_of: list[np.ndarray] = []
     for env, acc, half, seed, opt in zip(envs, means, half_of, seeds, options, strict=True):
-        obs, info = env.reset_array(seed=seed, options=opt)
-        acc.reset(env, obs, info)
-        half.reset(env, obs, info)
+        if state_only:
+            obs, _ = env.reset_array(seed=seed, options={**(opt or {}), "state_only": True})
+        else:
+            obs, info = env.reset_array(seed=seed, options=opt)
+            acc.reset(env, obs, info)
+            half.reset(env, obs, info)
         obs_of.append(obs)
     physics = LockstepPhysics(envs)
     physics.attach_all()
@@ -442,6 +495,7 @@ def run_episodes_batched(
     half_at = np.array([h.half for h in half_of], dtype=np.int64)
     half_s = np.zeros((n_envs, 2))
     half_n = np.zeros((n_envs, 2), dtype=np.int64)
+    ends: dict[int, tuple[bool, bool]] = {}  # state_only: how each episode ended
 
     def pull(b: int) -> None:
         acc = means[b]
@@ -462,6 +516,38 @@ def run_episodes_batched(
             acc.xi.in_force = float(ep_xi_in_force[b])
             owned[b] = False
         return acc
+
+    def add_sums(res: Any) -> None:
+        # EpisodeMeans.step and HalfMeans.step of the flocks served by one step.
+        fl = res.flocks
+        for b in fl[~owned[fl]].tolist():
+            pull(b)
+        cols = res.columns
+        if halves:
+            k_fl = ep_steps[fl]  # this step's index k, as run_episode counts it
+            h_fl = (k_fl >= half_at[fl]).astype(np.int64)
+            half_s[fl, h_fl] += cols["s_over_v0"][fl]
+            half_n[fl, h_fl] += 1
+            # The xi trackers are touched only where this step refreshed xi or
+            # opens the second half; the value in force between those steps is
+            # ep_xi_in_force's (EpisodeMeans's tracker sees the same values).
+            fresh = cols["xi_age"][fl] == 0
+            for b in fl[fresh | (k_fl == half_at[fl])].tolist():
+                k_b = int(ep_steps[b])
+                if k_b == half_at[b]:  # the first half's last value in force
+                    half_of[b].xi[0].in_force = float(ep_xi_in_force[b])
+                xi_b = float(cols["xi_over_L"][b])
+                half_of[b].step_xi(k_b, xi_b, bool(cols["xi_age"][b] == 0))
+        ep_steps[fl] += 1
+        ep_reward[fl] += res.reward_mean[fl]
+        for j, key in enumerate(STEP_MEAN_KEYS):
+            ep_sums[fl, j] += cols[key][fl]
+        s = cols["s_over_v0"][fl]
+        ep_s_sq[fl] += s * s
+        xi_l = cols["xi_over_L"]
+        for b in fl[cols["xi_age"][fl] == 0].tolist():  # xi refreshed on this step
+            means[b].xi.values.append(float(xi_l[b]))
+        ep_xi_in_force[fl] = xi_l[fl]
 
     try:
         while running.any():
@@ -488,35 +574,10 @@ def run_episodes_batched(
             if served:
                 obs_all = np.empty((n_tot, k_obs), dtype=obs_dtype)  # fresh, as step_array's
                 res = book.step(served, obs_all)
-                fl = res.flocks
-                for b in fl[~owned[fl]].tolist():
-                    pull(b)
-                cols = res.columns
-                if halves:
-                    k_fl = ep_steps[fl]  # this step's index k, as run_episode counts it
-                    h_fl = (k_fl >= half_at[fl]).astype(np.int64)
-                    half_s[fl, h_fl] += cols["s_over_v0"][fl]
-                    half_n[fl, h_fl] += 1
-                    # The xi trackers are touched only where this step refreshed xi or
-                    # opens the second half; the value in force between those steps is
-                    # ep_xi_in_force's (EpisodeMeans's tracker sees the same values).
-                    fresh = cols["xi_age"][fl] == 0
-                    for b in fl[fresh | (k_fl == half_at[fl])].tolist():
-                        k_b = int(ep_steps[b])
-                        if k_b == half_at[b]:  # the first half's last value in force
-                            half_of[b].xi[0].in_force = float(ep_xi_in_force[b])
-                        xi_b = float(cols["xi_over_L"][b])
-                        half_of[b].step_xi(k_b, xi_b, bool(cols["xi_age"][b] == 0))
-                ep_steps[fl] += 1
-                ep_reward[fl] += res.reward_mean[fl]
-                for j, key in enumerate(STEP_MEAN_KEYS):
-                    ep_sums[fl, j] += cols[key][fl]
-                s = cols["s_over_v0"][fl]
-                ep_s_sq[fl] += s * s
-                xi_l = cols["xi_over_L"]
-                for b in fl[cols["xi_age"][fl] == 0].tolist():  # xi refreshed on this step
-                    means[b].xi.values.append(float(xi_l[b]))
-                ep_xi_in_force[fl] = xi_l[fl]
+                if state_only:  # the step counts only: no sums of rewards or xi
+                    ep_steps[res.flocks] += 1
+                else:
+                    add_sums(res)
                 for b in served:
                     obs_of[b] = obs_all[slices[b]]
                     if res.terminated[b] or res.truncated[b]:
@@ -526,6 +587,14 @@ def run_episodes_batched(
                             half_of[b].step_xi(k_end, float(ep_xi_in_force[b]), False)
             for b in sorted(set(live) - set(served)):
                 # Not served by the bookkeeping: the env's own step on its view.
+                if state_only:
+                    o, _, term, trunc, _ = envs[b].step_array(actions[b])
+                    ep_steps[b] += 1
+                    book.sync(b)
+                    obs_of[b] = o
+                    if term or trunc:
+                        ended.append((b, bool(term), bool(trunc)))
+                    continue
                 acc = push(b)
                 o, r, term, trunc, info = envs[b].step_array(actions[b])
                 if halves:
@@ -539,7 +608,10 @@ def run_episodes_batched(
                 if term or trunc:
                     ended.append((b, bool(term), bool(trunc)))
             for b, term, trunc in ended:
-                push(b).end(term, trunc)
+                if state_only:
+                    ends[b] = (term, trunc)
+                else:
+                    push(b).end(term, trunc)
                 running[b] = False
     finally:
         # Give each env its own Simulation (the final state) and moving averages back,
@@ -547,6 +619,8 @@ def run_episodes_batched(
         for b, env in enumerate(envs):
             env.sim = physics._own_sim(b)
             env.share_speed_averages(None)
+    if state_only:
+        return [_state_record(envs[b], int(ep_steps[b]), *ends[b]) for b in range(n_envs)]
     records = [push(b).result() for b in range(n_envs)]
     if halves:
         for b, rec in enumerate(records):

@@ -53,6 +53,12 @@ built-in law (it has no engine twin to thermalise under) gets its own:
    start without ``g``, ``max(min_time, marginal_time)``; capped as a warm start) under
    the policy itself, through the env (``step_array``), discarded; recorded as
    ``burn_in_time``, ``burn_in_steps``, ``burn_in_capped``, ``burn_in_terminated``.
+   Only its end state is used, so it runs *state-only* (:mod:`flockenv.rollout`): no
+   ``xi``, no rewards -- the same trajectory, at about a fifth less time for the long
+   box. Should it become unstable, its record is the run's (``burn_in_terminated``), so
+   it is run again from the start with ``xi`` and rewards: the same steps, now scored.
+   A factory policy other than a built-in controller runs its burn-in scored from the
+   start (it holds the env and could read ``xi``).
 3. **Episode.** Continued from the burned-in state (``reset(options={"state": ...})``,
    the noise stream goes on), measured as a built-in's episode, of the same length in
    time. A policy with its own env arguments (a PPO run's ``features``, ``substeps``,
@@ -372,6 +378,10 @@ def _policy_run(job: Mapping[str, Any]) -> dict[str, Any]:
         "env": env,
         "cfg": cfg,
         "policy": resolved.make(env),
+        # Whether the burn-in may run state-only: the policy sees the observations only
+        # (none depends on xi or the rewards). A factory's policy holds the env and might
+        # read its xi (NaN in a state-only episode); a built-in controller's does not.
+        "state_only": not resolved.factory or resolved.kind == "baseline",
         "seed": int(job["seed"]),
         "steps": steps,
         "burn": burn,
@@ -409,7 +419,11 @@ def _policy_record(
     return rec
 
 
-def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
+def _burn_in_state_only(run: Mapping[str, Any], burn_in_xi: bool) -> bool:
+    return bool(run["state_only"]) and not burn_in_xi
+
+
+def run_policy(job: Mapping[str, Any], burn_in_xi: bool = False) -> dict[str, Any]:
     """One (policy, size, seed) run: start snapshot, burn-in, episode (module docstring).
 
     The record is :func:`run_one`'s (``controller``: the policy's kind, ``param``: NaN,
@@ -419,6 +433,15 @@ def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
     ``burn_in_steps`` (env steps), ``burn_in_capped``, ``burn_in_terminated`` (the
     burn-in became unstable: the record is then the burn-in's), ``substeps`` and
     ``wall_burn_in``.
+
+    The burn-in runs state-only (module docstring) unless ``burn_in_xi``; the record is
+    the same bitwise either way (tested), but the wall times.
+
+    Args:
+        job: one policy job of :func:`make_jobs`.
+        burn_in_xi: compute ``xi`` and the rewards during the burn-in although only its
+            end state is used (as before the state-only burn-in; the reference the
+            tests and ``benchmarks/bench_es_fitness.py`` compare against).
 
     Raises:
         PolicyError: the policy cannot be loaded or returns a bad output.
@@ -430,7 +453,12 @@ def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
     burn_rec = None
     if burn > 0:
         env.max_cycles = burn
-        burn_rec = run_episode(policy, env, seed=seed, accumulators=(HalfMeans(burn),))
+        scored = not _burn_in_state_only(run, burn_in_xi)
+        if not scored:
+            burn_rec = run_episode(policy, env, seed=seed, state_only=True)
+        if scored or burn_rec["terminated"]:
+            # An unstable burn-in's record is the run's: the same steps again, scored.
+            burn_rec = run_episode(policy, env, seed=seed, accumulators=(HalfMeans(burn),))
         options = {"state": env.sim.get_state()}
         env.max_cycles = steps
     t2 = time.perf_counter()
@@ -442,7 +470,9 @@ def run_policy(job: Mapping[str, Any]) -> dict[str, Any]:
     return _policy_record(job, run, ep, burn_failed, t2 - t1, time.perf_counter() - t2)
 
 
-def run_policy_batch(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def run_policy_batch(
+    jobs: Sequence[Mapping[str, Any]], burn_in_xi: bool = False
+) -> list[dict[str, Any]]:
     """Several policy runs of one size in lock step: burn-ins together, then episodes.
 
     Each record is :func:`run_policy`'s for its job, bitwise, except the wall times
@@ -451,6 +481,8 @@ def run_policy_batch(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     episodes of the runs whose burn-in stayed stable as a second one, each from its
     own burned-in state. The policies may differ (each flock calls its own); their env
     arguments must agree in the observation layout (:func:`batches` groups them so).
+    The burn-ins run state-only as in :func:`run_policy` (``burn_in_xi``: scored, as
+    before); the few that became unstable run again, scored, as a third call.
 
     Raises:
         PolicyError: a policy cannot be loaded.
@@ -462,19 +494,34 @@ def run_policy_batch(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     options: list[dict | None] = [None] * n
     burn_recs: list[dict[str, Any] | None] = [None] * n
     burning = [i for i, r in enumerate(runs) if r["burn"] > 0]
-    if burning:
-        for i in burning:
-            runs[i]["env"].max_cycles = runs[i]["burn"]
+    for i in burning:
+        runs[i]["env"].max_cycles = runs[i]["burn"]
+    quiet = [i for i in burning if _burn_in_state_only(runs[i], burn_in_xi)]
+    scored = [i for i in burning if i not in quiet]
+    if quiet:
         recs = run_episodes_batched(
-            [runs[i]["policy"] for i in burning],
-            [runs[i]["env"] for i in burning],
-            [runs[i]["seed"] for i in burning],
-            half_steps=[runs[i]["burn"] for i in burning],
+            [runs[i]["policy"] for i in quiet],
+            [runs[i]["env"] for i in quiet],
+            [runs[i]["seed"] for i in quiet],
+            state_only=True,
         )
-        for i, rec in zip(burning, recs, strict=True):
+        for i, rec in zip(quiet, recs, strict=True):
+            burn_recs[i] = rec  # its "terminated" only is read, when stable
+            if rec["terminated"]:  # an unstable burn-in's record is the run's: rerun, scored
+                scored.append(i)
+    scored.sort()
+    if scored:
+        recs = run_episodes_batched(
+            [runs[i]["policy"] for i in scored],
+            [runs[i]["env"] for i in scored],
+            [runs[i]["seed"] for i in scored],
+            half_steps=[runs[i]["burn"] for i in scored],
+        )
+        for i, rec in zip(scored, recs, strict=True):
             burn_recs[i] = rec
-            options[i] = {"state": runs[i]["env"].sim.get_state()}
-            runs[i]["env"].max_cycles = runs[i]["steps"]
+    for i in burning:
+        options[i] = {"state": runs[i]["env"].sim.get_state()}
+        runs[i]["env"].max_cycles = runs[i]["steps"]
     t2 = time.perf_counter()
     failed = [burn_recs[i] is not None and bool(burn_recs[i]["terminated"]) for i in range(n)]
     going = [i for i in range(n) if not failed[i]]

@@ -27,7 +27,8 @@ infos. Every value is computed with the env's own expressions in the env's order
 (per-flock means of bird arrays with NumPy's own row means, which are bitwise its
 1-D means), so the outputs are bitwise those of ``step_array``; the tests compare
 them over many steps, episode ends and ``xi`` refreshes. ``xi`` itself is
-refreshed by the env's own ``refresh_xi`` (every ``corr_every`` steps). The
+refreshed by the env's own ``refresh_xi`` (every ``corr_every`` steps; never in a
+state-only episode, whose rewards are NaN as the env's own step makes them). The
 bookkeeping reads and writes the env through its lock-step interface only
 (:mod:`flockenv.env.flock`, "Driving many envs in lock step"): its
 :class:`~flockenv.env.flock.EpisodeState`, held from the start and written by plain
@@ -541,6 +542,7 @@ class LockstepBookkeeping:
         self._xi_age = f(n_flocks, np.int64)
         self._xi = f(n_flocks)
         self._xi_lower = f(n_flocks, bool)
+        self._state_only = f(n_flocks, bool)  # EpisodeState.state_only of the last reset
         self._v0_bar = f(n_flocks)
         self._s = f(n_flocks)
         self._phi = f(n_flocks)
@@ -599,6 +601,7 @@ class LockstepBookkeeping:
         self._xi_age[b] = ep.xi_age
         self._xi[b] = ep.xi
         self._xi_lower[b] = ep.xi_lower
+        self._state_only[b] = ep.state_only
 
     def served(self) -> list[int]:
         """The flocks the next :meth:`step` serves (the others need their ``step_array``)."""
@@ -661,7 +664,8 @@ class LockstepBookkeeping:
         cycle[fl] += 1
         age[fl] += 1
         trunc = ~term & (cycle >= self._max_cycles)
-        due = fl[cycle[fl] % self._corr_every[fl] == 0]
+        # A state-only episode (the env's reset option) refreshes no xi, as its own step.
+        due = fl[(cycle[fl] % self._corr_every[fl] == 0) & ~self._state_only[fl]]
         episodes = self._episodes
         for b in due.tolist():  # the env's own xi (every corr_every steps)
             ep = episodes[b]
@@ -699,6 +703,7 @@ class LockstepBookkeeping:
             corr = np.where(finite, xi / self._xi_norm, 0.0)
             team = self._w_corr * corr - self._w_drift * drift
             team = np.where(term, team - self._penalty, team)
+            team = np.where(self._state_only, np.nan, team)  # no rewards there (the env's)
             rew = self._rew
             rew[:] = np.repeat(team, self.sizes)
             ind_mean = np.zeros(len(envs))

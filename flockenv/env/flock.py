@@ -177,6 +177,18 @@ a given state, ``options={"snapshot_index": k}`` picks a snapshot; any other opt
 raises ``ValueError`` naming it and the valid keys (:data:`RESET_OPTIONS`; only the key
 ``"options"`` of PettingZoo's API-test probe is accepted and ignored).
 
+``options={"state_only": True}`` (with any of the others) starts a *state-only* episode,
+one run for its trajectory and end state alone (the burn-in of a policy's evaluation:
+:func:`flockenv.rollout.run_episode` with ``state_only=True``): ``xi`` is neither computed
+at the reset nor refreshed (it reads NaN) and the step assembles no reward. Why: the
+``O(N^2)`` pair pass of ``xi`` is about a fifth of a 1024-bird episode's time, and
+nothing of the dynamics or the observations reads it. The physics, observations,
+counters, truncation and termination are the ordinary episode's bit for bit (so are the
+moving averages and the impulses); the rewards are NaN and the info holds only ``t``,
+``cycle`` and ``unstable``. A reset asks for it each time, and every reset recomputes
+what a state-only episode left out (``xi``, the averages, the impulses, the counters),
+so an episode continued from its end state (``options={"state": ...}``) is the same.
+
 Episode End
 -----------
 Truncation after ``max_cycles`` env steps (``flock_v2``: per flock size, note 2 of the
@@ -370,7 +382,7 @@ EXACT_XI_MAX_N = _EXACT_XI_MAX_N
 
 #: The keys ``reset(options=...)`` understands; any other raises ``ValueError``
 #: (a misspelt key would otherwise silently give a different start) ...
-RESET_OPTIONS = ("snapshot_index", "state")
+RESET_OPTIONS = ("snapshot_index", "state", "state_only")
 #: ... except these, accepted and ignored: PettingZoo's conformance tests (``api_test``,
 #: ``parallel_api_test``) call ``reset(seed=0, options={"options": 1})`` to probe that
 #: reset takes options, and a conforming env must survive it.
@@ -403,9 +415,12 @@ class EpisodeState:
             :meth:`FlockParallelEnv.refresh_xi`.
         xi_lower: ``xi`` is only a lower bound (``info["xi_lower_bound"]``).
         xi_age: env steps since ``xi`` was computed (0 on the step that refreshed it).
+        state_only: the episode is run for its state only (reset option ``state_only``,
+            module doc): ``xi`` stays NaN and is not refreshed, a driver computes no
+            rewards that mean anything. Written by the env's reset only.
     """
 
-    __slots__ = ("cycle", "done", "xi", "xi_age", "xi_lower")
+    __slots__ = ("cycle", "done", "state_only", "xi", "xi_age", "xi_lower")
 
     def __init__(self) -> None:
         self.cycle = 0
@@ -413,11 +428,12 @@ class EpisodeState:
         self.xi = 0.0
         self.xi_lower = False
         self.xi_age = 0
+        self.state_only = False
 
     def __repr__(self) -> str:
         return (
             f"EpisodeState(cycle={self.cycle}, done={self.done}, xi={self.xi!r}, "
-            f"xi_lower={self.xi_lower}, xi_age={self.xi_age})"
+            f"xi_lower={self.xi_lower}, xi_age={self.xi_age}, state_only={self.state_only})"
         )
 
 
@@ -564,7 +580,9 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         Args:
             seed: seeds the env generator and the physics; the trajectory of the
                 lattice start equals ``Simulation(config, seed)``.
-            options: optional ``{"state": SimState}`` or ``{"snapshot_index": k}``.
+            options: optional ``{"state": SimState}`` or ``{"snapshot_index": k}``, and
+                ``{"state_only": True}``: a state-only episode (module doc, Starting
+                State): no ``xi`` (NaN), no rewards, the same trajectory.
 
         Raises:
             ValueError: an option key outside :data:`RESET_OPTIONS` (and
@@ -579,6 +597,11 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         if unknown:
             raise ValueError(
                 f"reset: unknown option key(s) {unknown}; valid keys: {list(RESET_OPTIONS)}"
+            )
+        state_only = options.get("state_only", False)
+        if not isinstance(state_only, bool | np.bool_):
+            raise ValueError(
+                f"options['state_only']: expected a bool, got {type(state_only).__name__}"
             )
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
@@ -610,16 +633,22 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         self._force[:] = 0.0
         self._impulse[:] = 0.0
         self._impulse_avg[:] = 0.0
-        self.episode.cycle = 0
-        self.episode.done = False
+        ep = self.episode
+        ep.cycle = 0
+        ep.done = False
+        ep.state_only = bool(state_only)
         self.agents = list(self.possible_agents)
         if self._features is not None:
             self._features.invalidate()
         speed = self._speeds()
         self._speed_avg[:] = speed
-        self._refresh_xi()
+        if ep.state_only:
+            # Nothing of the dynamics or the observations reads xi: left out, NaN.
+            ep.xi, ep.xi_lower, ep.xi_age = math.nan, False, 0
+        else:
+            self._refresh_xi()
         obs = self._observe(speed)
-        _, info = self._rewards(speed, False)
+        info = self._state_info(False) if ep.state_only else self._rewards(speed, False)[1]
         self._last_info = info
         return obs, info
 
@@ -706,10 +735,15 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         if self.config.drift_tau > 0:
             self._speed_avg += self._avg_rate * (speed - self._speed_avg)
         ep.xi_age += 1
-        if ep.cycle % self.config.corr_every == 0:
-            self._refresh_xi()
-        obs = self._observe(speed)
-        rew, info = self._rewards(speed, terminated)
+        if ep.state_only:
+            # A state-only episode (module doc): no xi, no rewards; the rest as below.
+            obs = self._observe(speed)
+            rew, info = np.full(self.n_birds, math.nan), self._state_info(terminated)
+        else:
+            if ep.cycle % self.config.corr_every == 0:
+                self._refresh_xi()
+            obs = self._observe(speed)
+            rew, info = self._rewards(speed, terminated)
         self._last_info = info
         if terminated or truncated:
             ep.done = True
@@ -788,6 +822,10 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         ep.xi = float(xi) if math.isfinite(xi) else 0.0
         ep.xi_lower = bool(not math.isfinite(r0))
         ep.xi_age = 0
+
+    def _state_info(self, terminated: bool) -> dict[str, Any]:
+        # The info of a state-only episode: what says where it is and how it ended.
+        return {"t": self.sim.t, "cycle": self.episode.cycle, "unstable": bool(terminated)}
 
     def _rewards(self, speed: np.ndarray, terminated: bool) -> tuple[np.ndarray, dict[str, Any]]:
         c = self.config
@@ -986,6 +1024,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
                 "done": e.done,
                 "agents": list(self.agents),
                 "xi": (e.xi, e.xi_lower, e.xi_age),
+                "state_only": e.state_only,
                 "xi_loo": self._xi_loo.copy(),
                 "speed_avg": self._speed_avg.copy(),
                 "impulse": (self._impulse.copy(), self._impulse_avg.copy()),
@@ -1003,6 +1042,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         e = self.episode
         e.cycle, e.done, self.agents = ep["cycle"], ep["done"], ep["agents"]
         e.xi, e.xi_lower, e.xi_age = ep["xi"]
+        e.state_only = bool(ep.get("state_only", False))
         self._xi_loo = np.array(ep.get("xi_loo", np.zeros(self.n_birds)))
         self._sim_seed = ep["sim_seed"]
         if "speed_avg" in ep:
