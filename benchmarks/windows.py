@@ -11,6 +11,7 @@ the time of passing its arguments to the worker and its result back is left out.
 
 from __future__ import annotations
 
+import tempfile
 import time
 from typing import Any
 
@@ -83,3 +84,73 @@ def module_file(name: str) -> str:
     import importlib
 
     return importlib.import_module(name).__file__
+
+
+#: Flocks of :func:`flock_setup`, stepped by :func:`flock_rate` (per process, by name).
+_FLOCKS: dict[str, Any] = {}
+
+
+def flock_setup(name: str, config: dict, settle: int, seed: int = 0) -> int:
+    """A flock ``SimConfig(**config)`` stepped ``settle`` steps, kept as ``name``.
+
+    Returns:
+        ``N``.
+    """
+    from flockenv.sim import SimConfig, Simulation
+
+    sim = Simulation(SimConfig(**config), seed=seed)
+    sim.step(settle)
+    _FLOCKS[name] = sim
+    return sim.pos.shape[0]
+
+
+def flock_rate(name: str, calls: int, per_call: int) -> float:
+    """Particle-steps/s of ``calls`` calls ``step(per_call)`` of the flock ``name``.
+
+    ``per_call = 10`` is how flock_v1's env steps the physics (10 substeps a decision).
+    """
+    sim = _FLOCKS[name]
+    t = time.perf_counter()
+    for _ in range(calls):
+        sim.step(per_call)
+    return sim.pos.shape[0] * calls * per_call / (time.perf_counter() - t)
+
+
+# ------------------------------------------------------------ one law's evaluation
+_EVAL_JOBS: dict[str, list[dict]] = {}
+
+
+def eval_setup(name: str, config: str, policy: str, seeds: list[int]) -> list[str]:
+    """The policy jobs of ``policy`` on ``seeds`` under the evaluation ``config``, kept as ``name``.
+
+    Their warm starts are computed (or read from the cache) here, outside any timing;
+    one run of each size is made here too, so that the timed windows load compiled
+    kernels. Returns the size labels, one job per (size, seed).
+    """
+    from baselines.evaluate import run as eval_run
+    from baselines.evaluate.config import EvalConfig
+    from flockenv.config import load_yaml_mapping
+
+    data = load_yaml_mapping(config)
+    data["seeds"] = [int(s) for s in seeds]
+    data["sizes"] = [
+        {k: v for k, v in z.items() if k != "seeds"} if isinstance(z, dict) else z
+        for z in data["sizes"]
+    ]
+    data["policies"] = [{"policy": policy, "label": "law"}]
+    data["output"] = tempfile.mkdtemp(prefix="flockenv-bench-eval-")
+    jobs = [j for j in eval_run.make_jobs(EvalConfig.from_dict(data)) if "policy" in j]
+    jobs.sort(key=lambda j: (j["N"], j["seed"]))
+    _EVAL_JOBS[name] = jobs
+    for job in jobs:
+        eval_run.run_policy(job)
+    return [f"{j['size']} seed {j['seed']}" for j in jobs]
+
+
+def eval_seconds(name: str, index: int) -> float:
+    """Wall seconds of one run (burn-in + measured episode) of the kept job ``index``."""
+    from baselines.evaluate import run as eval_run
+
+    t = time.perf_counter()
+    eval_run.run_policy(_EVAL_JOBS[name][index])
+    return time.perf_counter() - t

@@ -327,6 +327,9 @@ Version History
   ``L`` when a box is given: observations and rewards are bit for bit unchanged; the
   snapshot cache keys of box configs change (their snapshots are recomputed once, the same
   states).
+* v0, v1, v2 (unreleased): reset option ``state_only`` (Starting State): an episode run
+  for its state alone, with no ``xi`` and NaN rewards; the evaluation burns a policy in
+  this way. Episodes without the option are unchanged.
 
 Fast path
 ---------

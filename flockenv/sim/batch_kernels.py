@@ -197,7 +197,7 @@ def advance_flock(
     nsum_step,
     skin,
 ):
-    """Up to ``n_steps`` Euler steps of flock ``b`` (the loop of ``run_metric_serial``).
+    """Up to ``n_steps`` Euler steps of flock ``b`` (the loop of ``run_metric``).
 
     Before each step the list is rebuilt if some bird drifted more than ``skin / 2``
     from the flock's mean motion since its build (a topological table: at every

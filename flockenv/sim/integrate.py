@@ -18,9 +18,9 @@ Speed control ``F_sc = a_i v_i`` with the scalar factor ``a_i`` of
 Layout: the per-bird update (:func:`_euler`, scalars in and out) and the step over
 all birds (:func:`step_csr`) are written once; ``step_csr`` is compiled
 multi-threaded and ``step_csr_serial`` single-threaded from the same body
-(:mod:`flockenv.sim.jit`), and the small-flock driver :func:`run_metric_serial` loops
-over ``step_csr_serial``; given neighbour sums computed beforehand (``sums=``), the
-step skips its pass over the list. The run's scalars arrive as one
+(:mod:`flockenv.sim.jit`), and the driver :func:`run_metric` loops over either in one
+numba call; given neighbour sums computed beforehand (``sums=``), the step skips its
+pass over the list. The run's scalars arrive as one
 :class:`~flockenv.sim.params.KernelParams` tuple (``SimConfig.kernel_params``); the
 neighbour list is the caller's (:class:`~flockenv.sim.neighbour_list.NeighbourList`,
 owned by the simulation). :func:`step_brute_metric` is the independent all-pairs twin.
@@ -47,6 +47,7 @@ from flockenv.sim.neighbors import (
     fold_axes,
     interior_ball,
     next_skin,
+    verlet_list_cells,
     verlet_list_cells_serial,
 )
 from flockenv.sim.rng import gaussian3
@@ -168,8 +169,8 @@ def step_csr(
     """One Euler step with neighbours from a CSR candidate list (or sums given).
 
     Written once, compiled twice (:mod:`flockenv.sim.jit`): ``step_csr`` runs the
-    birds on threads, ``step_csr_serial`` on one (small flocks, and the inner step
-    of :func:`run_metric_serial`). Both give bitwise the same result.
+    birds on threads, ``step_csr_serial`` on one (small flocks, one numba thread, and
+    the batch kernels). Both give bitwise the same result.
 
     Args:
         pos, vel: ``(N, 3)`` state at time ``t`` (read only).
@@ -291,7 +292,7 @@ step_csr, step_csr_serial = parallel_and_serial(step_csr, "step_csr_serial")
 
 
 @njit(cache=True)
-def run_metric_serial(
+def run_metric(
     n_steps,
     pos,
     vel,
@@ -316,13 +317,18 @@ def run_metric_serial(
     skin_max,
     adaptive_skin,
     r_c,
+    threaded=False,
 ):
-    """``n_steps`` metric Verlet-list steps in one single-threaded call (small flocks).
+    """``n_steps`` metric Verlet-list steps in one numba call.
 
-    Each step is :func:`step_csr_serial` (the body of :func:`step_csr`), so the
-    trajectory is bitwise that of repeated per-step calls; this driver exists
-    because for a few tens of birds the per-call overhead of Python exceeds the
-    work. It continues the simulation's Verlet list (valid for ``pos`` on entry)
+    Each step is :func:`step_csr_serial` (one thread) or, if ``threaded``,
+    :func:`step_csr` (birds on threads), and list rebuilds use the matching builder;
+    both give bitwise the same step and list, so the trajectory is bitwise that of
+    repeated per-step calls whatever ``threaded`` and the thread count. The driver
+    exists because a Python call per step costs more than the step for a few tens of
+    birds and a tenth or more of it at N = 1024 (``benchmarks/bench_engine_rev.py``);
+    :meth:`flockenv.sim.Simulation.step` runs every metric Verlet flock's step batches
+    through it. It continues the simulation's Verlet list (valid for ``pos`` on entry)
     and rebuilds it whenever a bird drifted more than ``skin / 2`` (the list's own
     skin) from the flock's mean motion, as the per-step path does, with the skin
     :func:`~flockenv.sim.neighbors.next_skin` picks if ``adaptive_skin`` (the same
@@ -338,6 +344,8 @@ def run_metric_serial(
         ncell, table, tcount: its cell geometry (radius ``r_c + skin_max``).
         skin, skin_max, adaptive_skin, r_c: the list's skin, the largest one, whether
             rebuilds pick theirs, and the interaction radius.
+        threaded: step and rebuild on numba's threads (large flocks) instead of one
+            thread.
 
     Returns:
         ``(pos, vel, pos_buf, vel_buf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar,
@@ -357,7 +365,10 @@ def run_metric_serial(
             if adaptive_skin:
                 skin = next_skin(skin, step - ref_step, skin_max, r_c)
                 half_skin2 = (0.5 * skin) ** 2
-            offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_c + skin)
+            if threaded:
+                offsets, nbrs = verlet_list_cells(pos, box, ncell, table, tcount, r_c + skin)
+            else:
+                offsets, nbrs = verlet_list_cells_serial(pos, box, ncell, table, tcount, r_c + skin)
             # Fresh arrays, never written in place: the previous list may be lent out.
             ref_pos = pos.copy()
             ref_vbar = np.empty(3)
@@ -366,24 +377,16 @@ def run_metric_serial(
             ref_step = step
             n_builds += 1
             drift2 = 0.0
-        max_d2, n_bad = step_csr_serial(
-            pos,
-            vel,
-            pos_buf,
-            vel_buf,
-            offsets,
-            nbrs,
-            v0,
-            f_ext,
-            counts,
-            ref_pos,
-            ref_vbar,
-            ref_step,
-            key,
-            step,
-            box,
-            p,
-        )
+        if threaded:
+            max_d2, n_bad = step_csr(
+                pos, vel, pos_buf, vel_buf, offsets, nbrs, v0, f_ext, counts,
+                ref_pos, ref_vbar, ref_step, key, step, box, p,
+            )  # fmt: skip
+        else:
+            max_d2, n_bad = step_csr_serial(
+                pos, vel, pos_buf, vel_buf, offsets, nbrs, v0, f_ext, counts,
+                ref_pos, ref_vbar, ref_step, key, step, box, p,
+            )  # fmt: skip
         if n_bad:
             return (
                 pos, vel, pos_buf, vel_buf, s, n_bad,
@@ -449,3 +452,21 @@ def count_bad(vel: np.ndarray, limit2: float) -> int:
         if not s2 < limit2:
             bad += 1
     return bad
+
+
+def __getattr__(name: str):
+    # run_metric_serial was renamed run_metric when the driver learned to run threaded
+    # (its default, threaded=False, is the old driver); the old name works for one
+    # release.
+    if name == "run_metric_serial":
+        import warnings
+
+        warnings.warn(
+            "flockenv.sim.integrate.run_metric_serial is renamed run_metric (same "
+            "arguments; threaded=False is the single-threaded driver); the old name "
+            "goes in the next release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return run_metric
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -15,11 +15,12 @@ import dataclasses
 import math
 
 import numpy as np
+from numba import get_num_threads
 
 from flockenv.sim.config import SimConfig
 from flockenv.sim.integrate import (
     count_bad,
-    run_metric_serial,
+    run_metric,
     step_brute_metric,
     step_csr,
 )
@@ -27,9 +28,10 @@ from flockenv.sim.neighbors import filter_csr
 from flockenv.sim.neighbour_list import NeighbourList, _read_only, allocate_for, update
 from flockenv.sim.state import SimState, initial_state
 
-#: Metric Verlet flocks up to this size run step batches in one single-threaded numba
-#: call (measured crossover, benchmarks/bench_sim.py: 1.2x faster at N = 27, 0.7x at
-#: N = 64); their list builds use the single-threaded builders too.
+#: Metric Verlet flocks up to this size step single-threaded on any thread count
+#: (measured crossover on 2 threads, benchmarks/bench_sim.py: 1.2x faster at N = 27,
+#: 0.7x at N = 64), and build their lists with the single-threaded builders; larger
+#: ones step and build on numba's threads when it has more than one.
 SERIAL_MAX_N = 32
 #: ... for calls of at least this many steps: a driver call costs ~5 us more than a
 #: per-step one (it passes in and returns the state and list arrays), which about
@@ -98,8 +100,8 @@ class Simulation:
         # Small flocks build their lists single-threaded (N = 27: 21 us vs 28 us with
         # 2 threads); the list is the same either way.
         self._small = self.N <= SERIAL_MAX_N
-        # ... and small metric Verlet flocks run whole step batches in one numba call.
-        self._serial = c.interaction == "metric" and c.neighbours == "verlet" and self._small
+        # Metric Verlet flocks run whole step batches in one numba call (see step).
+        self._driver = c.interaction == "metric" and c.neighbours == "verlet"
 
     # ------------------------------------------------------------------ state
     def _set_state(self, state: SimState) -> None:
@@ -258,8 +260,12 @@ class Simulation:
             raise ValueError(f"n: number of steps must be a non-negative integer, got {n!r}")
         c = self.config
         n = int(n)
-        if self._serial and n >= SERIAL_MIN_STEPS:
-            self._step_serial(n)
+        if self._driver and n >= SERIAL_MIN_STEPS:
+            # One numba call for the batch saves a Python call per step. Small flocks
+            # and every flock on one numba thread step single-threaded
+            # (step_csr_serial), larger ones on threads (step_csr). The trajectory is
+            # bitwise the per-step one either way.
+            self._step_driver(n, threaded=not (self._small or get_num_threads() == 1))
             return self
         kp = self._kp
         brute = c.neighbours == "brute" and c.interaction == "metric"
@@ -312,10 +318,10 @@ class Simulation:
             self._drift2 = drift2
         return self
 
-    def _step_serial(self, n: int) -> None:
+    def _step_driver(self, n: int, threaded: bool) -> None:
         nl = self._current_list()
         g = nl.geometry
-        out = run_metric_serial(
+        out = run_metric(
             n,
             self._pos,
             self._vel,
@@ -340,6 +346,7 @@ class Simulation:
             nl.skin_max,
             nl.adaptive_skin,
             nl.r_cut,
+            threaded,
         )
         pos, vel, pbuf, vbuf, done, n_bad, offsets, nbrs, ref_pos, ref_vbar, ref_step = out[:11]
         drift2, n_builds, skin = out[11:]
