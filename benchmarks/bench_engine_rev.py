@@ -14,7 +14,8 @@ each, so the ratio holds on a loaded machine where absolute rates do not. Two pr
 can differ in speed by more than the change measured (their memory layouts differ;
 repeated runs of this table scatter by ~20 %), so a second table times the one change
 in one process, on one flock: ``step()`` through the driver against the per-step path
-(:func:`driver_ab`), in calls of 10 and of 200 steps.
+(:func:`driver_ab`), in calls of 10 and of 200 steps, for the flocks the change
+reaches (above ``SERIAL_MAX_N`` birds).
 
 Cases: flock_v1's long box 64 x 4 x 4 (N = 1024, v0 = 0.1, T = 5e-4, marginal
 lam = 0.01) and its small box 3^3 (N = 27), both after 1000 settle steps; the
@@ -87,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| flock | steps per call | per-step M/s | driver M/s | driver / per-step |")
     print("|---|---|---|---|---|")
     for name, (kw, calls) in cases.items():
+        if name.startswith("3^3"):
+            continue  # N = 27 ran through the driver before too
         for per_call in sorted({a.per_call, 200}):
             n_calls = max(1, calls * a.per_call // per_call // scale)
             per, drv = driver_ab(kw, a.settle, n_calls, per_call, a.repeats)

@@ -7,6 +7,12 @@ engine) and uses only what both trees have: ``SimConfig(L=, control=, T=)``,
 ``Simulation(cfg, seed=)``, ``step(n)``, ``n_rebuilds`` and
 ``speed_correlation_counts(pos, vel, box, dr=, method=)``. A window times itself, so
 the time of passing its arguments to the worker and its result back is left out.
+
+Every timed window first waits :data:`GAP_S`: after a window on numba's threads the
+process's OpenMP threads keep spinning for a while, and on two cores they slowed
+whichever window of the other process came next (measured at 64 x 4 x 4, 2 threads,
+step(10) calls: live/baseline 0.63-0.71 when the baseline's window ran first, 1.28-1.58
+when the live one did; with the wait, 1.05-1.12 either way).
 """
 
 from __future__ import annotations
@@ -15,8 +21,15 @@ import tempfile
 import time
 from typing import Any
 
+#: Seconds a timed window waits before it starts (module docstring).
+GAP_S = 0.2
+
 #: The flocks of :func:`loop_setup`, stepped by :func:`loop_step1` (per process).
 _LOOP: list[Any] = []
+
+
+def _gap() -> None:
+    time.sleep(GAP_S)
 
 
 def engine_rate(L: int, steps: int) -> tuple[float, int]:
@@ -36,6 +49,7 @@ def engine_rate(L: int, steps: int) -> tuple[float, int]:
     sim = Simulation(cfg, seed=0)
     sim.step(20)
     r0 = sim.n_rebuilds
+    _gap()
     t = time.perf_counter()
     sim.step(steps)
     return cfg.N * steps / (time.perf_counter() - t), sim.n_rebuilds - r0
@@ -58,6 +72,7 @@ def loop_setup(L: int, flocks: int) -> None:
 
 def loop_step1(steps: int) -> float:
     """Seconds for ``steps`` rounds of ``step(1)`` over each flock of :func:`loop_setup`."""
+    _gap()
     t = time.perf_counter()
     for _ in range(steps):
         for s in _LOOP:
@@ -74,6 +89,7 @@ def correlation_counts(pos, vel, box, dr: float, method: str = "fast") -> tuple:
     """
     from flockenv.observables.correlation import speed_correlation_counts
 
+    _gap()
     t0, c0 = time.perf_counter(), time.process_time()
     out = speed_correlation_counts(pos, vel, box, dr=dr, method=method)
     return time.perf_counter() - t0, time.process_time() - c0, out
@@ -110,6 +126,7 @@ def flock_rate(name: str, calls: int, per_call: int) -> float:
     ``per_call = 10`` is how flock_v1's env steps the physics (10 substeps a decision).
     """
     sim = _FLOCKS[name]
+    _gap()
     t = time.perf_counter()
     for _ in range(calls):
         sim.step(per_call)
@@ -151,6 +168,7 @@ def eval_seconds(name: str, index: int) -> float:
     """Wall seconds of one run (burn-in + measured episode) of the kept job ``index``."""
     from baselines.evaluate import run as eval_run
 
+    _gap()
     t = time.perf_counter()
     eval_run.run_policy(_EVAL_JOBS[name][index])
     return time.perf_counter() - t
