@@ -30,7 +30,20 @@ key                        meaning (default)
 ``workers``                processes (2; the machine has 2 cores)
 ``output``                 output folder (``runs/es/default``)
 ``tensorboard``            TensorBoard scalars when tensorboard imports (``true``)
+``unstable``               how a candidate whose run became unstable (a runaway speed
+                           ended its burn-in or episode) is scored: ``score``, its
+                           evaluation reward, the mean over the steps it ran; ``fail``,
+                           the fitness ``BAD_FITNESS`` (below every stable candidate) and,
+                           for the incumbent, no validated value (``score``; see below)
 =========================  ==============================================================
+
+Why ``unstable: fail``: under ``score`` a law that runs away within a few tens of time
+units is scored on its first, still near-stationary, steps and escapes the drift
+penalty of the rest of the episode. Measured on two validation seeds: the incumbent of
+``flock_v1_poly.yaml`` seed 1, c = (-0.001, +0.011, -0.005), became unstable in the
+burn-in at both sizes (after 16-77 time units) and scored +0.51, above the
+marginal-like c = (0, 0, 0.08) (+0.41, stable) and zero force (-2.84, stable). ``score``
+is the default so that the runs made under it resume and reproduce.
 
 Seed scheme
 -----------
@@ -64,6 +77,8 @@ EVAL_CONFIGS_DIR = ROOT / "configs" / "eval"
 STUDY_EVAL_CONFIGS = "docs/studies/*/configs/eval/*.yaml"
 FAMILY_NAMES = ("poly", "mlp", "actor")
 STARTS = ("zero", "linear")
+#: How a candidate with an unstable run is scored (the ``unstable`` key).
+UNSTABLE = ("score", "fail")
 
 
 @dataclass(frozen=True)
@@ -92,10 +107,13 @@ class ESConfig:
     workers: int = 2
     output: str = "runs/es/default"
     tensorboard: bool = True
+    unstable: str = "score"
 
     def __post_init__(self) -> None:
         if self.family not in FAMILY_NAMES:
             raise ConfigError(f"family={self.family!r}: must be one of {list(FAMILY_NAMES)}")
+        if self.unstable not in UNSTABLE:
+            raise ConfigError(f"unstable={self.unstable!r}: must be one of {list(UNSTABLE)}")
         if self.start not in STARTS:
             raise ConfigError(f"start={self.start!r}: must be one of {list(STARTS)}")
         if self.family == "actor" and self.start != "zero":

@@ -13,7 +13,17 @@ from typing import Any
 from flockenv.io import json_safe, save_figure, write_atomic
 from flockenv.provenance import code_version
 
-HISTORY_COLUMNS = ("generation", "best", "mean", "sigma", "validated", "validated_se", "wall_s")
+HISTORY_COLUMNS = (
+    "generation",
+    "best",
+    "mean",
+    "sigma",
+    "validated",
+    "validated_se",
+    "wall_s",
+    "unstable",
+    "validated_unstable",
+)
 
 
 def compare(
@@ -72,7 +82,8 @@ def write_history(path: Path, history: Sequence[Mapping[str, Any]]) -> None:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(HISTORY_COLUMNS)
     for r in history:
-        w.writerow([r[k] if k != "wall_s" else f"{r[k]:.3f}" for k in HISTORY_COLUMNS])
+        # Rows of runs checkpointed before the unstable counts were kept leave them empty.
+        w.writerow([r.get(k, "") if k != "wall_s" else f"{r[k]:.3f}" for k in HISTORY_COLUMNS])
     write_atomic(path, buf.getvalue())
 
 
@@ -83,9 +94,14 @@ def format_row(r: Mapping[str, Any]) -> str:
         if not math.isfinite(r["validated"])
         else (f" validated {r['validated']:+.4f} ± {r['validated_se']:.4f}")
     )
+    bad = ""
+    if r.get("unstable"):
+        bad += f" unstable {r['unstable']}"
+    if r.get("validated_unstable"):
+        bad += f" (incumbent unstable in {r['validated_unstable']} runs)"
     return (
         f"gen {r['generation']}: best {r['best']:+.4f} mean {r['mean']:+.4f} "
-        f"sigma {r['sigma']:.4g}{val} ({r['wall_s']:.1f} s)"
+        f"sigma {r['sigma']:.4g}{val}{bad} ({r['wall_s']:.1f} s)"
     )
 
 

@@ -58,6 +58,9 @@ CHECKPOINT_FORMAT = "flockenv-es/1"
 BAD_FITNESS = -1.0e3
 #: Config keys that may change on resume.
 RESUMABLE_KEYS = ("max_generations", "workers", "tensorboard", "output")
+#: Keys added after runs were checkpointed, with the value that means what those runs
+#: did: a checkpoint without the key resumes under that value.
+ADDED_KEYS = {"unstable": "score"}
 
 
 def new_state(cfg: ESConfig) -> dict[str, Any]:
@@ -138,7 +141,7 @@ def stopping_rule(
 
 
 def _check_resume(state: Mapping[str, Any], cfg: ESConfig) -> None:
-    old, new = dict(state["config"]), cfg.to_dict()
+    old, new = {**ADDED_KEYS, **dict(state["config"])}, cfg.to_dict()
     diff = sorted(
         k for k in set(old) | set(new) if k not in RESUMABLE_KEYS and old.get(k) != new.get(k)
     )
@@ -168,6 +171,18 @@ def save_state(out: Path, state: Mapping[str, Any]) -> None:
     write_atomic(out / "checkpoint.pkl", pickle.dumps(dict(state)))
 
 
+def unstable_runs(records: Sequence[Mapping[str, Any]], n: int) -> np.ndarray:
+    """How many runs of each candidate ``c0 .. c{n-1}`` became unstable (``terminated``).
+
+    A burn-in that became unstable is its run's record (``terminated`` then holds too).
+    """
+    out = np.zeros(n, dtype=np.int64)
+    for r in records:
+        if r["terminated"]:
+            out[int(str(r["label"])[1:])] += 1
+    return out
+
+
 def _finite(r: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(r), r, BAD_FITNESS)
 
@@ -180,15 +195,22 @@ def run_generation(cfg: ESConfig, state: dict[str, Any], ev: Evaluator, family: 
     with global_numpy_state(state):
         xs = [np.asarray(x, dtype=np.float64) for x in es.ask()]
     seeds = cfg.generation_seeds(g)
-    fit, _, _ = ev.evaluate([family.policy(x, ev.v0) for x in xs], seeds)
+    fit, _, records = ev.evaluate([family.policy(x, ev.v0) for x in xs], seeds)
     fit = _finite(fit)
+    unstable = unstable_runs(records, len(xs))
+    if cfg.unstable == "fail":
+        fit = np.where(unstable > 0, BAD_FITNESS, fit)
     with global_numpy_state(state):
         es.tell(xs, [float(-f) for f in fit])
     mean_x = np.asarray(es.mean, dtype=np.float64).copy()
     validated = validated_se = math.nan
+    validated_unstable = 0
     if g % cfg.validate_every == 0 or g == 1 or g == cfg.max_generations:
-        v, vse, _ = ev.evaluate([family.policy(mean_x, ev.v0)], cfg.validation_seeds)
+        v, vse, vrec = ev.evaluate([family.policy(mean_x, ev.v0)], cfg.validation_seeds)
         validated, validated_se = float(v[0]), float(vse[0])
+        validated_unstable = int(unstable_runs(vrec, 1)[0])
+        if cfg.unstable == "fail" and validated_unstable:
+            validated = validated_se = math.nan
     row = {
         "generation": g,
         "best": float(fit.max()),
@@ -201,6 +223,8 @@ def run_generation(cfg: ESConfig, state: dict[str, Any], ev: Evaluator, family: 
         "best_x": [float(v) for v in xs[int(np.argmax(fit))]],
         "mean_x": [float(v) for v in mean_x],
         "wall_s": time.perf_counter() - t0,
+        "unstable": int((unstable > 0).sum()),
+        "validated_unstable": validated_unstable,
     }
     state["history"].append(row)
     state["generation"] = g

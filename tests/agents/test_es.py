@@ -21,7 +21,12 @@ REPO = Path(__file__).resolve().parents[2]
 SMOKE = REPO / "configs" / "es" / "smoke.yaml"
 REAL = [
     REPO / "docs" / "studies" / "learning" / "configs" / "es" / n
-    for n in ("flock_v1_poly.yaml", "flock_v1_mlp.yaml", "flock_v1_actor.yaml")
+    for n in (
+        "flock_v1_poly.yaml",
+        "flock_v1_poly_stable.yaml",
+        "flock_v1_mlp.yaml",
+        "flock_v1_actor.yaml",
+    )
 ]
 
 
@@ -195,7 +200,9 @@ def test_cli_writes_outputs(tmp_path, capsys):
         assert (out / name).is_file()
     assert any((out / "tensorboard").iterdir())
     lines = (out / "history.csv").read_text().splitlines()
-    assert lines[0] == "generation,best,mean,sigma,validated,validated_se,wall_s"
+    assert lines[0] == (
+        "generation,best,mean,sigma,validated,validated_se,wall_s,unstable,validated_unstable"
+    )
     assert len(lines) == 3
     summ = json.loads((out / "summary.json").read_text())
     assert summ["converged"] is False and "not converged" in summ["stopping_reason"]
@@ -341,3 +348,88 @@ def test_an_es_run_folder_is_a_policy_spec_of_its_best_incumbent(tmp_path):
     a = score(str(out), label="folder", **kw).row("folder")
     b = score(PolyFamily().policy(np.array(summ["best_x"]), 0.1), label="x", **kw).row("x")
     assert a["reward"] == b["reward"] and a["reward_se"] == b["reward_se"]
+
+
+class _StubEvaluator:
+    """Scores candidates without physics: candidate ``i`` gets ``0.1 * i``, and every
+    candidate whose first coordinate is negative has one unstable run (as a runaway law
+    would). The incumbent's validation is unstable when ``bad_incumbent``."""
+
+    v0 = 0.1
+
+    def __init__(self, bad_incumbent=False):
+        self.bad_incumbent = bad_incumbent
+
+    def evaluate(self, policies, seeds):
+        n = len(policies)
+        fit = 0.1 * np.arange(n, dtype=float)
+        recs = []
+        for i, pol in enumerate(policies):
+            bad = pol.coeffs[0] < 0 if n > 1 else self.bad_incumbent
+            recs += [{"label": f"c{i}", "terminated": bool(bad and k == 0)} for k in range(2)]
+        return fit, np.zeros(n), recs
+
+
+@pytest.mark.parametrize("mode", ["score", "fail"])
+def test_an_unstable_candidate_fails_only_under_unstable_fail(tmp_path, mode):
+    cfg = smoke(tmp_path, f"unstable={mode}", "start=zero")
+    state = es_run.new_state(cfg)
+    row = es_run.run_generation(cfg, state, _StubEvaluator(), PolyFamily())
+    # Mirrored pairs m + d, m - d about m = 0: one of each pair has a negative c_1.
+    fit = np.array(row["fitness"])
+    unstable = np.array([es_run.BAD_FITNESS == f for f in fit])
+    assert row["unstable"] == cfg.popsize // 2
+    if mode == "fail":
+        assert unstable.sum() == cfg.popsize // 2
+        assert np.all(fit[~unstable] == 0.1 * np.flatnonzero(~unstable))
+    else:
+        assert not unstable.any() and np.all(fit == 0.1 * np.arange(cfg.popsize))
+
+
+@pytest.mark.parametrize("mode", ["score", "fail"])
+def test_an_unstable_incumbent_has_no_validated_value_under_fail(tmp_path, mode):
+    cfg = smoke(tmp_path, f"unstable={mode}")
+    state = es_run.new_state(cfg)
+    row = es_run.run_generation(cfg, state, _StubEvaluator(bad_incumbent=True), PolyFamily())
+    assert row["validated_unstable"] == 1
+    assert math.isnan(row["validated"]) == (mode == "fail")
+
+
+def test_unstable_runs_counts_per_candidate():
+    recs = [
+        {"label": "c0", "terminated": False},
+        {"label": "c2", "terminated": True},
+        {"label": "c2", "terminated": True},
+        {"label": "c1", "terminated": False},
+    ]
+    assert es_run.unstable_runs(recs, 3).tolist() == [0, 0, 2]
+
+
+def test_unstable_key_is_checked_and_old_checkpoints_resume_as_score(tmp_path):
+    with pytest.raises(ConfigError, match="unstable='drop'"):
+        smoke(tmp_path, "unstable=drop")
+    out = tmp_path / "old"
+    es_run.run_es(smoke(out, "max_generations=1"), progress=False)
+    state = es_run.load_state(out, smoke(out))
+    del state["config"]["unstable"]  # a checkpoint written before the key existed
+    es_run.save_state(out, state)
+    es_run.load_state(out, smoke(out, "max_generations=2"))  # resumes: it meant "score"
+    with pytest.raises(ConfigError, match="unstable"):
+        es_run.load_state(out, smoke(out, "unstable=fail"))
+
+
+def test_the_runaway_incumbent_of_poly_seed_1_is_unstable_at_3_cubed(tmp_path):
+    # The finding behind unstable: fail, at the cheap size: flock_v1_poly.yaml seed 1's
+    # incumbent c = (-0.001, +0.011, -0.005) runs away within the burn-in on validation
+    # seed 900001 (after ~16 time units), and under "score" its record is that of the
+    # steps it ran. A marginal-like law on the same seed stays stable.
+    ev = Evaluator("configs/eval/flock_v2.yaml", [], sizes=[3], workers=1)
+    fam = PolyFamily()
+    runaway = np.array([-0.000976857287814009, 0.010711777691402974, -0.005205161095752737])
+    pols = [fam.policy(runaway, ev.v0), fam.policy(np.array([0.0, 0.0, 0.08]), ev.v0)]
+    fit, _, recs = ev.evaluate(pols, [900001])
+    n_bad = es_run.unstable_runs(recs, 2)
+    assert n_bad.tolist() == [1, 0]
+    bad = next(r for r in recs if r["label"] == "c0")
+    assert bad["burn_in_terminated"] and bad["steps"] < 1000  # of 2000 time units' 20000
+    assert np.isfinite(fit).all()

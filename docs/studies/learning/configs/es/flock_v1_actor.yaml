@@ -31,6 +31,13 @@
 #   11.0 s and 5.4 s): the forward pass of this network at N = 1024 and the neighbour
 #   features make a candidate ~1.5x a poly law's. On a quiet machine ~1.5 x 8.5 s per
 #   candidate-seed: 64 per generation on 2 workers ~7 min, ~5 h for 40 generations.
+# AMENDED 2026-12-24, before any run of this config: unstable: fail. A candidate with a run
+#   that became unstable (a runaway speed ended its burn-in or episode) gets the fitness
+#   BAD_FITNESS, and an unstable incumbent no validated value. Why: under the default
+#   (unstable: score) the evaluation scores such a run on the steps it ran, and
+#   flock_v1_poly.yaml seed 1 converged onto a law that runs away within tens of time units
+#   (agents/es/config.py, "Why unstable: fail"). The task, its reward and the evaluation
+#   are unchanged; the final evaluation reports unstable runs as such.
 # Runs (issue #26: 3 optimiser seeds from zero force):
 #   flockenv search-es docs/studies/learning/configs/es/flock_v1_actor.yaml seed=0 --out runs/es/flock_v1_actor_s0
 #   flockenv search-es docs/studies/learning/configs/es/flock_v1_actor.yaml seed=1 --out runs/es/flock_v1_actor_s1
@@ -59,3 +66,4 @@ min_generations: 6
 workers: 2
 output: runs/es/flock_v1_actor
 tensorboard: true
+unstable: fail

@@ -30,6 +30,13 @@
 #   generation of popsize 2 x 1 seed + 1 validation seed (3 candidate-seeds and 2 warm
 #   starts) took 55 s, ~17 s per candidate-seed: ~7.5 min per generation on 2 workers,
 #   ~5 h for 40 generations (the estimate above was taken under a load of ~2).
+# AMENDED 2026-12-24, before any run of this config: unstable: fail. A candidate with a run
+#   that became unstable (a runaway speed ended its burn-in or episode) gets the fitness
+#   BAD_FITNESS, and an unstable incumbent no validated value. Why: under the default
+#   (unstable: score) the evaluation scores such a run on the steps it ran, and
+#   flock_v1_poly.yaml seed 1 converged onto a law that runs away within tens of time units
+#   (agents/es/config.py, "Why unstable: fail"). The task, its reward and the evaluation
+#   are unchanged; the final evaluation reports unstable runs as such.
 # Runs (issue #26: 3 optimiser seeds from zero force per family, plus one from linear g = 0.1 for the MLP):
 #   python -m agents.es docs/studies/learning/configs/es/flock_v1_mlp.yaml seed=0 output=runs/es/flock_v1_mlp_s0
 #   python -m agents.es docs/studies/learning/configs/es/flock_v1_mlp.yaml seed=1 output=runs/es/flock_v1_mlp_s1
@@ -56,3 +63,4 @@ min_generations: 6
 workers: 2
 output: runs/es/flock_v1_mlp
 tensorboard: true
+unstable: fail

@@ -22,6 +22,12 @@
 #     --policy runs/es/flock_v1_mlp_s0 --policy runs/es/flock_v1_mlp_s1 --policy runs/es/flock_v1_mlp_s2 \
 #     --policy runs/es/flock_v1_mlp_linstart \
 #     --policy runs/es/flock_v1_actor_s0 --policy runs/es/flock_v1_actor_s1 --policy runs/es/flock_v1_actor_s2
+#     --policy runs/es/flock_v1_poly_stable_s0 --policy runs/es/flock_v1_poly_stable_s1 \
+#     --policy runs/es/flock_v1_poly_stable_s2
+# AMENDED 2026-12-24, before it ran: the runs of flock_v1_poly_stable.yaml are added (the poly
+#   family under unstable: fail; why: that config's header). A law with an unstable run on
+#   these seeds is reported as unstable (the leaderboard's flag, runs.csv's terminated) with
+#   the number of such runs, and does not count as beating a baseline.
 # Cost estimate (2-core machine, quiet): ~8.5 s per (law, seed) over both sizes (3^3 in lock
 #   step), 12 laws x 128 seeds ~ 3.6 CPU-hours, ~1.8 h on 2 workers.
 task: flock_v2
