@@ -8,10 +8,11 @@ One generation ``g`` (1-based):
    NumPy generator is isolated around every CMA call, so nothing else perturbs it);
 2. every candidate is scored by the task's evaluation (:class:`agents.es.fitness.Evaluator`)
    on the seeds ``cfg.generation_seeds(g)`` shared by the whole generation; CMA-ES is told
-   the negated fitness (it minimises);
+   the negated fitness (it minimises); under ``unstable: fail`` a candidate with a run that
+   became unstable is told ``BAD_FITNESS`` (:mod:`agents.es.config`, "Why unstable: fail");
 3. every ``validate_every`` generations (and at the first and last) the incumbent, the CMA
    mean after the update, is scored on the fixed ``validation_seeds``: the learning
-   curve, ``validated ± se``;
+   curve, ``validated ± se`` (NaN for an unstable incumbent under ``unstable: fail``);
 4. the stopping rule (:func:`stopping_rule`) is checked; the state (CMA-ES object, its
    generator, the global-generator state, the history) is pickled atomically to
    ``checkpoint.pkl``, and ``history.csv`` rewritten.
