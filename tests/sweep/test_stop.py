@@ -129,7 +129,10 @@ def test_in_process_ctrl_c_checkpoints_the_run_and_starts_no_other(
     # simulate (its own handler checkpoints) or just before simulate installs its handler
     # (the driver's handler sees it; the run is then nudged into a checkpoint instead of
     # running to its end).
-    data = make_tiny(tmp_path / "s", L=(5,), seeds=(0, 1), steps=20000, checkpoint_every=1000)
+    # Each run must outlast the driver's nudge interval (runner._NUDGE_S, 0.25 s) several
+    # times over, or the run ends before the nudge reaches it: 200 000 steps of N = 125 take
+    # ~2 s on one numba thread (20 000 took ~0.2 s once step batches ran in one numba call).
+    data = make_tiny(tmp_path / "s", L=(5,), seeds=(0, 1), steps=200000, checkpoint_every=1000)
     spec = sweep_from_dict(data)
     entered = []
 

@@ -148,8 +148,8 @@ def test_local_pool_with_two_workers_matches_in_process(tmp_path, make_tiny):
 
 
 def test_sweep_killed_with_sigkill_and_rerun_records_every_run_once(tmp_path, make_tiny):
-    # Runs of ~0.5-1 s each, checkpointed often, so the kill lands mid-run.
-    data = make_tiny(tmp_path / "killed", L=(5,), seeds=(0, 1), steps=6000, checkpoint_every=500)
+    # Runs of ~0.6 s each on one numba thread, checkpointed often, so the kill lands mid-run.
+    data = make_tiny(tmp_path / "killed", L=(5,), seeds=(0, 1), steps=60000, checkpoint_every=500)
     cfg = tmp_path / "sweep.yaml"
     cfg.write_text(yaml.safe_dump(data))
     spec = sweep_from_dict(data)
@@ -213,7 +213,9 @@ def _alive(pid):
 def test_sigkill_of_the_driver_alone_takes_its_worker_and_the_rerun_matches(tmp_path, make_tiny):
     # The driver alone is killed (not its process group): its pool worker must not
     # survive it, computing and writing the run's checkpoint beside the rerun.
-    data = make_tiny(tmp_path / "killed", L=(5,), seeds=(0, 1), steps=6000, checkpoint_every=500)
+    # Runs long enough (~0.6 s each on one numba thread) that the kill, 0.3 s after the
+    # first one finished, lands mid-sweep.
+    data = make_tiny(tmp_path / "killed", L=(5,), seeds=(0, 1), steps=60000, checkpoint_every=500)
     cfg = tmp_path / "sweep.yaml"
     cfg.write_text(yaml.safe_dump(data))
     spec = sweep_from_dict(data)
