@@ -38,7 +38,7 @@ sys.path.insert(0, str(HERE))
 import windows  # noqa: E402
 from baseline import Baseline  # noqa: E402
 
-#: main before the engine work of the issue (pairs once on one thread): the baseline.
+#: main before the engine work of the issue (the step driver for every flock): the baseline.
 ENGINE_BEFORE = "d94e07d3baa5be45f4bef3bc2fcf28fbec564382"
 
 V1 = dict(control="marginal", lam=0.01, v0=0.1, T=5e-4)
