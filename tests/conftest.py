@@ -21,6 +21,25 @@ def pytest_unconfigure(config):
 
 
 @pytest.fixture
+def xi_calls(monkeypatch):
+    """The calls of the env's ``xi`` pair pass (``speed_correlation_counts``) during a test.
+
+    One entry per call, from the fixture's setup on; ``.clear()`` restarts the count.
+    """
+    import flockenv.env.flock as flock_module
+
+    calls = []
+    real = flock_module.speed_correlation_counts
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(flock_module, "speed_correlation_counts", counted)
+    return calls
+
+
+@pytest.fixture
 def rng():
     return np.random.default_rng(12345)
 

@@ -13,7 +13,6 @@ import math
 import numpy as np
 import pytest
 
-import flockenv.env.flock as flock_module
 from flockenv.env.flock import FlockParallelEnv
 from flockenv.rollout import STATE_ONLY_KEYS, HalfMeans, run_episode, run_episodes_batched
 
@@ -39,20 +38,8 @@ def _state(env):
     return (s.pos.tobytes(), s.vel.tobytes(), s.speed_force.tobytes(), s.step, repr(s.key))
 
 
-def _count_xi(monkeypatch):
-    calls = []
-    real = flock_module.speed_correlation_counts
-
-    def counted(*args, **kwargs):
-        calls.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(flock_module, "speed_correlation_counts", counted)
-    return calls
-
-
-def test_the_env_option_gives_the_same_steps_without_xi_or_rewards(monkeypatch):
-    calls = _count_xi(monkeypatch)
+def test_the_env_option_gives_the_same_steps_without_xi_or_rewards(xi_calls):
+    calls = xi_calls
     ref, quiet = _env(), _env()
     obs_r, _ = ref.reset_array(seed=3)
     assert len(calls) == 1

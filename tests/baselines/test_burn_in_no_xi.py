@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import flockenv.env.flock as flock_module
 from agents.es.fitness import Evaluator, PolyFamily, warm_start
 from agents.laws import PolynomialLaw
 from baselines.evaluate import run as eval_run
@@ -93,20 +92,8 @@ def test_run_policy_batch_records_are_those_of_the_scored_burn_in(jobs, scored):
             _same(eval_run.run_policy_batch(group, burn_in_xi=True), old)
 
 
-def _count_xi(monkeypatch):
-    calls = []
-    real = flock_module.speed_correlation_counts
-
-    def counted(*args, **kwargs):
-        calls.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(flock_module, "speed_correlation_counts", counted)
-    return calls
-
-
-def test_the_burn_in_computes_no_xi(jobs, monkeypatch):
-    calls = _count_xi(monkeypatch)
+def test_the_burn_in_computes_no_xi(jobs, xi_calls):
+    calls = xi_calls
     small = _by_size(jobs)[0]
     # The episode's reset and its refreshes only; the scored burn-in adds as many again.
     per_episode = 1 + EPISODE // EVERY
@@ -136,10 +123,11 @@ def test_an_unstable_burn_in_is_scored_as_before():
     _same(eval_run.run_policy_batch(jobs, burn_in_xi=True), new)
 
 
-def test_a_factory_policy_burns_in_scored(monkeypatch):
+def test_a_factory_policy_burns_in_scored(xi_calls):
     # A factory's policy holds the env and could read its xi: its burn-in keeps it.
     (job,) = [j for j in _jobs(lambda v0: [law_factory]) if j["N"] == 27 and j["seed"] == SEEDS[0]]
-    calls = _count_xi(monkeypatch)
+    calls = xi_calls
+    calls.clear()  # count from here, as before
     rec = eval_run.run_policy(job)
     scored = 1 + BURN // EVERY + 1 + EPISODE // EVERY
     assert len(calls) == scored
