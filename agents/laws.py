@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.controllers import obs_speeds
+from baselines.controllers import obs_speeds, stack_elementwise
 from flockenv.io import write_atomic
 
 LAW_FORMAT = "flockenv-law/1"
@@ -129,11 +129,27 @@ class PolynomialLaw(SpeedLaw):
         """Eq. in the class docstring, evaluated by Horner's rule in ``w = 1 - u^2``."""
         v = np.asarray(speed, dtype=np.float64)
         ref = self.v0 if v0_i is None else np.asarray(v0_i, dtype=np.float64)
-        w = 1.0 - (v / ref) ** 2
-        acc = np.zeros_like(w)
-        for c in self.coeffs[::-1]:
-            acc = (acc + c) * w
-        return acc * v
+        return _poly_law(v, ref, *self.coeffs)
+
+    def stack_key(self) -> Any:
+        """Lock-step stacking key (:func:`flockenv.rollout.stack_key`): degree and ``v0``."""
+        return (type(self), self.coeffs.size, self.v0)
+
+    def stack_forces(
+        self, policies: Sequence[PolynomialLaw], obs: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
+        """Forces of several laws of this degree and ``v0`` in one pass, bitwise each's own."""
+        return stack_elementwise(_poly_law, self.v0, obs, [p.coeffs for p in policies])
+
+
+def _poly_law(v: np.ndarray, ref: Any, *coeffs: Any) -> np.ndarray:
+    # PolynomialLaw's force by Horner's rule in w = 1 - u^2; a coefficient is a number or
+    # one value per bird (stack_elementwise), with the same arithmetic either way.
+    w = 1.0 - (v / ref) ** 2
+    acc = np.zeros_like(w)
+    for c in coeffs[::-1]:
+        acc = (acc + c) * w
+    return acc * v
 
 
 class MLPLaw(SpeedLaw):

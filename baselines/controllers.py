@@ -61,7 +61,7 @@ Example:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
@@ -97,6 +97,36 @@ def obs_speeds(obs: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
     o = o.astype(np.float64, copy=False)
     v0_i = v0 * o[:, REF_COL]
     return o[:, SPEED_COL] * v0_i, v0_i
+
+
+def stack_elementwise(
+    law: Callable[..., np.ndarray],
+    v0: float,
+    obs: Sequence[np.ndarray],
+    params: Sequence[Sequence[float]],
+) -> list[np.ndarray]:
+    """An elementwise speed law of several policies over their flocks, in one evaluation.
+
+    Flock ``b`` has observations ``obs[b]`` and parameters ``params[b]``; the flocks'
+    speeds are concatenated and every parameter is repeated once per bird, so each bird
+    gets the same operations on the same values as in its own policy's call: the forces
+    are bitwise those of the calls one by one (what :func:`flockenv.rollout.stack_key`
+    requires).
+
+    Args:
+        law: ``law(speed, v0_i, *values) -> forces``, elementwise in the birds.
+        v0: the policies' common nominal reference speed.
+        obs: per flock, observations ``(N_b, k)``.
+        params: per flock, the law's parameter values.
+
+    Returns:
+        Per flock, forces ``(N_b, 1)`` float64.
+    """
+    sizes = [int(np.shape(o)[0]) for o in obs]
+    speed, v0_i = obs_speeds(np.concatenate(obs), v0)
+    per_bird = np.repeat(np.asarray(params, dtype=np.float64).reshape(len(sizes), -1), sizes, 0)
+    f = law(speed, v0_i, *per_bird.T)
+    return np.split(f[:, None], np.cumsum(sizes)[:-1])
 
 
 def env_v0(env: Any) -> float:
@@ -168,9 +198,41 @@ class SpeedController:
         """:func:`check_controller` of this controller: refuse an env of another ``v0``."""
         check_controller(self, env)
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forces ``(N, 1)`` float64 for observations ``(N, k)``."""
+        speed, v0_i = obs_speeds(obs, self.v0)
+        return self.law(speed, v0_i, *(getattr(self, p) for p in self.params))[:, None]
+
+    @staticmethod
+    def law(speed: np.ndarray, v0_i: np.ndarray, *values: Any) -> np.ndarray:  # pragma: no cover
+        """Forces at speeds ``|v_i|`` and references ``v0_i``, parameters in ``params`` order.
+
+        Elementwise in the birds; a parameter is a number or an array of one value per
+        bird (what :meth:`stack_forces` passes), with the same arithmetic either way.
+        """
         raise NotImplementedError
+
+    def stack_key(self) -> Any:
+        """Lock-step stacking key (:func:`flockenv.rollout.stack_key`): law and ``v0``.
+
+        ``None`` (no stacking) for a subclass that defines its own ``__call__`` but no
+        :meth:`law`, or overrides ``__call__`` without :meth:`stack_forces`: its forces
+        cannot be assumed to be the law's.
+        """
+        cls = type(self)
+        own_stack = cls.stack_forces is not SpeedController.stack_forces
+        if cls.__call__ is not SpeedController.__call__ and not own_stack:
+            return None
+        if cls.law is SpeedController.law and not own_stack:
+            return None
+        return (cls, self.v0)
+
+    def stack_forces(
+        self, policies: Sequence[SpeedController], obs: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
+        """Forces of several controllers of this law and ``v0`` in one pass, bitwise each's own."""
+        params = [[float(getattr(c, p)) for p in self.params] for c in policies]
+        return stack_elementwise(self.law, self.v0, obs, params)
 
 
 class LinearController(SpeedController):
@@ -189,11 +251,10 @@ class LinearController(SpeedController):
         self.g = _check("g", g)
         self.v0 = _check("v0", v0, positive=True)
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Forces ``(N, 1)`` float64."""
-        speed, v0_i = obs_speeds(obs, self.v0)
-        # Same operation order as the engine's kernel: 2 g (v0 - |v|).
-        return (2.0 * self.g * (v0_i - speed))[:, None]
+    @staticmethod
+    def law(speed: np.ndarray, v0_i: np.ndarray, g: Any) -> np.ndarray:
+        """``2 g (v0_i - |v_i|)``, in the engine kernel's operation order."""
+        return 2.0 * g * (v0_i - speed)
 
     def __repr__(self) -> str:
         return f"LinearController(g={self.g:g}, v0={self.v0:g})"
@@ -217,12 +278,12 @@ class MarginalController(SpeedController):
         self.lam = _check("lam", lam)
         self.v0 = _check("v0", v0, positive=True)
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Forces ``(N, 1)`` float64."""
-        speed, v0_i = obs_speeds(obs, self.v0)
+    @staticmethod
+    def law(speed: np.ndarray, v0_i: np.ndarray, lam: Any) -> np.ndarray:
+        """``8 lam |v_i| (v0_i^2 - |v_i|^2)^3 / v0_i^6``."""
         v02 = v0_i * v0_i
         d = v02 - speed * speed
-        return (8.0 * self.lam / (v02 * v02 * v02) * d * d * d * speed)[:, None]
+        return 8.0 * lam / (v02 * v02 * v02) * d * d * d * speed
 
     def __repr__(self) -> str:
         return f"MarginalController(lam={self.lam:g}, v0={self.v0:g})"
@@ -248,11 +309,11 @@ class QuarticController(SpeedController):
         self.g = _check("g", g)
         self.v0 = _check("v0", v0, positive=True)
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Forces ``(N, 1)`` float64."""
-        speed, v0_i = obs_speeds(obs, self.v0)
+    @staticmethod
+    def law(speed: np.ndarray, v0_i: np.ndarray, g: Any) -> np.ndarray:
+        """``g |v_i| (v0_i^2 - |v_i|^2) / v0_i^2``."""
         v02 = v0_i * v0_i
-        return (self.g / v02 * (v02 - speed * speed) * speed)[:, None]
+        return g / v02 * (v02 - speed * speed) * speed
 
     def __repr__(self) -> str:
         return f"QuarticController(g={self.g:g}, v0={self.v0:g})"
@@ -275,6 +336,12 @@ class ZeroController(SpeedController):
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Zero forces ``(N, 1)`` float64."""
         return np.zeros((np.shape(obs)[0], 1))
+
+    def stack_forces(
+        self, policies: Sequence[SpeedController], obs: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
+        """Zero forces for every flock."""
+        return [np.zeros((np.shape(o)[0], 1)) for o in obs]
 
     def __repr__(self) -> str:
         return "ZeroController()"

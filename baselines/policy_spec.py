@@ -43,7 +43,7 @@ import importlib
 import inspect
 import math
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,6 +52,7 @@ import numpy as np
 
 from baselines.controllers import controller_label, make_controller, parse_baseline
 from flockenv.config import ConfigError
+from flockenv.rollout import stack_key
 
 #: Loaders of saved policies by kind, as ``"module:function"``: ``function(path, v0=v0)``
 #: returns an object with the policy (``.policy`` or itself callable), optionally ``.label``
@@ -295,7 +296,21 @@ class CheckedPolicy:
         Raises:
             PolicyError: a shape other than ``(N,)`` / ``(N, 1)`` or a non-finite force.
         """
-        out = self.policy(obs)
+        return self._checked(self.policy(obs), len(obs))
+
+    def stack_key(self) -> Any:
+        """The wrapped policy's lock-step stacking key (:func:`flockenv.rollout.stack_key`)."""
+        key = stack_key(self.policy)
+        return None if key is None else ("checked", key)
+
+    def stack_forces(
+        self, policies: Sequence[CheckedPolicy], obs: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
+        """The wrapped policies' stacked forces, each checked as :meth:`__call__` checks it."""
+        outs = self.policy.stack_forces([p.policy for p in policies], obs)
+        return [p._checked(a, len(o)) for p, a, o in zip(policies, outs, obs, strict=True)]
+
+    def _checked(self, out: Any, n: int) -> np.ndarray:
         a = out
         if type(a) is not np.ndarray or a.dtype != np.float64:
             try:
@@ -304,7 +319,6 @@ class CheckedPolicy:
                 raise PolicyError(
                     f"policy {self.label!r} returned {type(out).__name__}, not an array of forces"
                 ) from None
-        n = len(obs)
         if a.shape != (n, 1) and a.shape != (n,):
             raise PolicyError(
                 f"policy {self.label!r} returned shape {a.shape} for {n} birds; it must return "

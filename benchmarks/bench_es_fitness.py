@@ -1,6 +1,6 @@
 """What one ES fitness evaluation costs, against the engine's raw time for its physics.
 
-    python benchmarks/bench_es_fitness.py [--quick] [--candidates 8] [--seeds 4]
+    python benchmarks/bench_es_fitness.py [--quick] [--candidates 8] [--seeds 4] [--rev REV]
 
 One process, one numba thread (a worker's setting). The ES scores every candidate of a
 generation on the same seeds by the task's evaluation (``configs/eval/flock_v2.yaml``:
@@ -18,10 +18,15 @@ not counted:
   state-only; the records are the same bitwise), so the difference is what leaving ``xi``
   out of the burn-in saves;
 
-each beside ``engine raw``: the built-in marginal law stepping the same flock for the
-same physics steps (burn-in plus episode) with :class:`flockenv.sim.Simulation`, no env,
-no policy, no ``xi``. ``overhead`` is the ratio. The candidates are polynomial laws near
-the marginal one (``agents.laws.PolynomialLaw``).
+``--rev REV`` instead compares the live code with flockenv at revision ``REV`` (checked
+out by :class:`baseline.Baseline` into its own process): the 3^3 lock-step batch and one
+long-box run, windows alternating (:mod:`windows`, ``es_*``), best of ``--repeats``.
+
+Otherwise each timing stands beside ``engine raw``: the built-in marginal law stepping
+the same flock for the same physics steps (burn-in plus episode) with
+:class:`flockenv.sim.Simulation`, no env, no policy, no ``xi``. ``overhead`` is the
+ratio. The candidates are polynomial laws near the marginal one
+(``agents.laws.PolynomialLaw``).
 """
 
 from __future__ import annotations
@@ -61,8 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--per-job", type=int, default=2, help="3^3 runs timed one by one")
     p.add_argument("--full", action="store_true", help="as the default (run_all.py passes it)")
     p.add_argument("--quick", action="store_true", help="4 candidates x 2 seeds, short episodes")
+    p.add_argument("--rev", default=None, help="compare with flockenv at this revision")
+    p.add_argument("--repeats", type=int, default=3, help="windows per code (--rev)")
     a = p.parse_args(argv)
     set_numba_threads(1)
+    if a.rev:
+        return compare(a)
     overrides = []
     if a.quick:
         a.candidates, a.seeds, a.per_job = 4, 2, 1
@@ -114,6 +123,37 @@ def main(argv: list[str] | None = None) -> int:
         f"one generation ({len(small) + len(large)} runs, no validation) on one core: "
         f"{len(small) * batch + long_s:.0f} s; one job at a time: {len(small) * one + long_s:.0f} s"
     )
+    return 0
+
+
+def compare(a: argparse.Namespace) -> int:
+    """The ``--rev`` mode (module docstring)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import windows
+    from baseline import Baseline
+
+    config = str(ROOT / "configs" / "eval" / "flock_v2.yaml")
+    seeds = [990000 + k for k in range(int(a.seeds))]
+    print(
+        f"{a.candidates} candidates x {a.seeds} seeds, one thread; baseline: flockenv at "
+        f"{a.rev[:12]}; best of {a.repeats} alternating windows"
+    )
+    print("| run | live s | baseline s | baseline / live |")
+    print("|---|---|---|---|")
+    with Baseline(a.rev) as base:
+        n_small, _ = windows.es_setup("es", config, int(a.candidates), seeds)
+        base.call("windows:es_setup", "es", config, int(a.candidates), seeds)
+        for label, fn, args in (
+            (f"3^3 lock step ({n_small} runs), per run", "es_small_seconds", ("es",)),
+            ("64x4x4, one job", "es_large_seconds", ("es", 0)),
+        ):
+            best = {"live": float("inf"), "base": float("inf")}
+            for _ in range(int(a.repeats)):
+                best["base"] = min(best["base"], base.call(f"windows:{fn}", *args))
+                best["live"] = min(best["live"], getattr(windows, fn)(*args))
+            per = n_small if fn == "es_small_seconds" else 1
+            e, b = best["live"] / per, best["base"] / per
+            print(f"| {label} | {e:.3f} | {b:.3f} | {b / e:.2f}x |", flush=True)
     return 0
 
 

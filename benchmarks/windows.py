@@ -172,3 +172,54 @@ def eval_seconds(name: str, index: int) -> float:
     t = time.perf_counter()
     eval_run.run_policy(_EVAL_JOBS[name][index])
     return time.perf_counter() - t
+
+
+#: The ES jobs of :func:`es_setup` per name: ``(lock-step 3^3 batch, 64x4x4 jobs)``.
+_ES_JOBS: dict[str, tuple[list[dict], list[dict]]] = {}
+
+
+def es_setup(name: str, config: str, candidates: int, seeds: list[int]) -> tuple[int, int]:
+    """One ES generation's jobs under the evaluation ``config``, kept as ``name``.
+
+    ``candidates`` polynomial laws near the marginal one (``agents.laws.PolynomialLaw``,
+    c = (0.002 k, 0, 0.08), as ``bench_es_fitness.py`` scores) on ``seeds``, through
+    ``agents.es.fitness.Evaluator``'s config; warm starts computed here and one run of
+    each size made, outside any timing. Returns ``(small runs, long-box runs)``.
+    """
+    import numpy as np
+
+    from agents.es.fitness import Evaluator, PolyFamily, warm_start
+    from baselines.evaluate import run as eval_run
+
+    fam = PolyFamily()
+    ev = Evaluator(config, [], workers=1)
+    pols = [fam.policy(np.array([0.002 * k, 0.0, 0.08]), ev.v0) for k in range(candidates)]
+    jobs = [j for j in eval_run.make_jobs(ev.config(pols, list(seeds))) if "policy" in j]
+    for env in {(j["size"], j["seed"]): j["env"] for j in jobs}.values():
+        warm_start(env)
+    small = [j for j in jobs if j["N"] == 27]
+    large = [j for j in jobs if j["N"] > 27]
+    eval_run.run_policy_batch(small[:2])
+    eval_run.run_policy(large[0])
+    _ES_JOBS[name] = (small, large)
+    return len(small), len(large)
+
+
+def es_small_seconds(name: str) -> float:
+    """Wall seconds of the kept 3^3 runs as one lock-step batch (the ES's way)."""
+    from baselines.evaluate import run as eval_run
+
+    _gap()
+    t = time.perf_counter()
+    eval_run.run_policy_batch(_ES_JOBS[name][0])
+    return time.perf_counter() - t
+
+
+def es_large_seconds(name: str, index: int = 0) -> float:
+    """Wall seconds of the kept long-box job ``index`` (one job, as a worker runs it)."""
+    from baselines.evaluate import run as eval_run
+
+    _gap()
+    t = time.perf_counter()
+    eval_run.run_policy(_ES_JOBS[name][1][index])
+    return time.perf_counter() - t

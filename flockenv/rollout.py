@@ -48,6 +48,15 @@ and the record holds only :data:`STATE_ONLY_KEYS`. The policy sees the same obse
 factory holding the env, reading ``env.episode.xi``) would see NaN, so such a caller
 runs an ordinary episode instead.
 
+**Stacked policies** (:func:`run_episodes_batched`): flocks whose policies share a
+:func:`stack_key` get their forces from one call per step for the whole group,
+``policies[b0].stack_forces(group_policies, group_observations)``, instead of a call
+per flock. A policy opts in with both methods (``stack_key()`` returns a hashable key or
+``None``) and guarantees that each force is bitwise what its own call gives, so the
+records do not depend on it (:class:`agents.laws.PolynomialLaw` and the baseline
+controllers do: their forces are elementwise in the birds). Why: in a lock-step batch
+of 27-bird flocks the Python call per flock and step was a quarter of the time.
+
 A policy with a ``check_env(env)`` method (the baseline controllers of
 :mod:`baselines.controllers`, and :class:`agents.policies.LoadedPolicy` of one) is asked
 before the episode whether it acts for the env: a controller built for another nominal
@@ -73,6 +82,18 @@ def check_policy(policy: Callable[[np.ndarray], np.ndarray], env: Any) -> None:
     check = getattr(policy, "check_env", None)
     if callable(check):
         check(env)
+
+
+def stack_key(policy: Any) -> Any:
+    """The policy's lock-step stacking key (module docstring), or ``None`` if it has none.
+
+    A policy stacks when it has both ``stack_key()`` and ``stack_forces(policies, obs)``
+    and the key is not ``None``.
+    """
+    key_fn = getattr(policy, "stack_key", None)
+    if not callable(key_fn) or not callable(getattr(policy, "stack_forces", None)):
+        return None
+    return key_fn()
 
 
 #: Bin edges of the single-bird speed histogram (units of v0_i).
@@ -549,23 +570,47 @@ def run_episodes_batched(
             means[b].xi.values.append(float(xi_l[b]))
         ep_xi_in_force[fl] = xi_l[fl]
 
+    # Flocks whose policies stack (module docstring) get one policy call per group.
+    keys = [stack_key(p) for p in policies]
+    group_of: dict[Any, list[int]] = {}
+    for b, key in enumerate(keys):
+        if key is not None:
+            group_of.setdefault(key, []).append(b)
+
+    def take(b: int, out: Any, actions: dict[int, np.ndarray]) -> None:
+        a = np.asarray(out, dtype=np.float64)
+        n = sizes[b]
+        if a.shape not in ((n,), (n, 1)):
+            raise ValueError(
+                f"envs[{b}]: policy returned shape {a.shape}, expected ({n},) or ({n}, 1)"
+            )
+        a = a.reshape(n)
+        # The env's own clip (its step_array re-checks the forces the batch used).
+        bad = clip_actions(a, float(envs[b].config.a_max), forces[slices[b]])
+        if bad >= 0:
+            raise ValueError(f"envs[{b}]: action of bird_{bad} is not finite: {a[bad]!r}")
+        actions[b] = a
+
     try:
         while running.any():
             live = np.flatnonzero(running).tolist()
             actions: dict[int, np.ndarray] = {}
-            for b in live:
-                a = np.asarray(policies[b](obs_of[b]), dtype=np.float64)
-                n = sizes[b]
-                if a.shape not in ((n,), (n, 1)):
-                    raise ValueError(
-                        f"envs[{b}]: policy returned shape {a.shape}, expected ({n},) or ({n}, 1)"
+            for members in group_of.values():
+                group = [b for b in members if running[b]]
+                if len(group) > 1:
+                    outs = policies[group[0]].stack_forces(
+                        [policies[b] for b in group], [obs_of[b] for b in group]
                     )
-                a = a.reshape(n)
-                # The env's own clip (its step_array re-checks the forces the batch used).
-                bad = clip_actions(a, float(envs[b].config.a_max), forces[slices[b]])
-                if bad >= 0:
-                    raise ValueError(f"envs[{b}]: action of bird_{bad} is not finite: {a[bad]!r}")
-                actions[b] = a
+                    if len(outs) != len(group):
+                        raise ValueError(
+                            f"envs[{group[0]}]: stack_forces returned {len(outs)} force "
+                            f"arrays for {len(group)} flocks"
+                        )
+                    for b, out in zip(group, outs, strict=True):
+                        take(b, out, actions)
+            for b in live:
+                if b not in actions:
+                    take(b, policies[b](obs_of[b]), actions)
             # The running flocks only: an ended flock takes 0 steps, so it neither costs
             # time nor reports a new instability.
             physics.advance(forces, running)

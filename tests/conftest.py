@@ -22,20 +22,29 @@ def pytest_unconfigure(config):
 
 @pytest.fixture
 def xi_calls(monkeypatch):
-    """The calls of the env's ``xi`` pair pass (``speed_correlation_counts``) during a test.
+    """The calls of the env's ``xi`` pair pass during a test.
 
-    One entry per call, from the fixture's setup on; ``.clear()`` restarts the count.
+    Both of its paths count: all pairs through the env's set-up-once
+    ``ExactCorrelationLength.compute`` and the general ``speed_correlation_counts``
+    (the FFT estimator). One entry per call, from the fixture's setup on; ``.clear()``
+    restarts the count.
     """
     import flockenv.env.flock as flock_module
 
     calls = []
     real = flock_module.speed_correlation_counts
+    real_compute = flock_module.ExactCorrelationLength.compute
 
     def counted(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
 
+    def counted_compute(self, *args, **kwargs):
+        calls.append(1)
+        return real_compute(self, *args, **kwargs)
+
     monkeypatch.setattr(flock_module, "speed_correlation_counts", counted)
+    monkeypatch.setattr(flock_module.ExactCorrelationLength, "compute", counted_compute)
     return calls
 
 

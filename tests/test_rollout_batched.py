@@ -216,3 +216,63 @@ def test_half_means_of_a_flock_on_its_own_step_array():
     env = FlockParallelEnv(FlockEnvConfig.from_dict(cfgs[1]))
     with pytest.raises(ValueError, match="half_steps"):
         run_episodes_batched([pols[0]], [env], [0], half_steps=[1, 2])
+
+
+def test_stacked_policies_give_the_records_of_their_own_calls(configs, monkeypatch):
+    # Policies that share a stack key (same law family, degree and v0; the evaluation's
+    # CheckedPolicy wrapper keys apart from a bare law) take one stack_forces call per
+    # step for all their running flocks; the records must be bitwise those of each
+    # policy called alone, and a policy is called alone only while no other flock of
+    # its group runs. Groups: A = poly degree 2 (flocks 0, 2; flock 2 runs away early,
+    # so A shrinks mid-episode), B = checked poly degree 2 (1, 5), C = linear (3, 4),
+    # and a lone marginal (6) and zero (7).
+    from baselines.controllers import LinearController, MarginalController, ZeroController
+    from baselines.policy_spec import CheckedPolicy
+    from flockenv.rollout import stack_key
+
+    cfgs = [configs[0], configs[1], configs[4], configs[0], configs[3], configs[1], configs[0]]
+    cfgs.append(configs[3])
+    v0 = FlockEnvConfig.from_dict(cfgs[0]).v0
+
+    def make():
+        return [
+            make_law("poly", [0.3, -0.1], v0=v0),
+            CheckedPolicy(make_law("poly", [0.5, 0.2], v0=v0), "poly b"),
+            make_law("poly", [-200.0, 0.0], v0=v0),
+            LinearController(0.1, v0=v0),
+            LinearController(0.3, v0=v0),
+            CheckedPolicy(make_law("poly", [0.1, 0.1], v0=v0), "poly c"),
+            MarginalController(0.01, v0=v0),
+            ZeroController(),
+        ]
+
+    policies = make()
+    keys = [stack_key(p) for p in policies]
+    assert keys[0] == keys[2] and keys[1] == keys[5] and keys[3] == keys[4]
+    assert len({keys[0], keys[1], keys[3], keys[6], keys[7]}) == 5
+    assert stack_key(lambda o: o) is None
+    seeds = [3, 4, 5, 6, 7, 8, 9, 10]
+    opts = [_options(c, b) for b, c in enumerate(cfgs)]
+    calls = {"stack": 0, "alone": 0}
+    law_type = type(policies[0])
+    real_stack, real_call = law_type.stack_forces, law_type.__call__
+
+    def counting_stack(self, pols, obs):
+        calls["stack"] += 1
+        return real_stack(self, pols, obs)
+
+    def counting_call(self, obs):
+        calls["alone"] += 1
+        return real_call(self, obs)
+
+    monkeypatch.setattr(law_type, "stack_forces", counting_stack)
+    monkeypatch.setattr(law_type, "__call__", counting_call)
+    envs = [FlockParallelEnv(FlockEnvConfig.from_dict(c)) for c in cfgs]
+    got = run_episodes_batched(policies, envs, seeds, opts)
+    monkeypatch.undo()
+    steps = [r["steps"] for r in got]
+    assert got[2]["terminated"] and steps[2] < steps[0]
+    assert calls["stack"] == steps[2] + min(steps[1], steps[5])
+    assert calls["alone"] == steps[0] - steps[2] + abs(steps[1] - steps[5])
+    want = _reference(cfgs, make(), seeds)
+    _assert_records_equal(got, want)

@@ -237,11 +237,23 @@ def leaderboard(
     reference's), ``se_paired`` and ``pairs`` (the seed noise of ``diff`` paired by seed,
     :func:`_paired_se`: ``sqrt(sum_z Var(d_z) / n_z) / n_sizes`` with ``d`` the per-seed
     differences; NaN without matched seeds), ``burn_in_time`` (a policy's mean burn-in,
-    time units; NaN for a built-in law, which thermalises under its engine twin).
+    time units; NaN for a built-in law, which thermalises under its engine twin),
+    ``runs`` and ``unstable_runs`` (its episodes, and those that ended on an instability).
+
+    Order: the controllers whose every run stayed stable first, by reward; then those with
+    an unstable run, by reward. Why: an unstable run is scored by the reward of the steps
+    it ran, which can beat a law that survives the whole episode's drift (a learned law
+    that ran away within tens of time units scored +0.51 against a marginal-like law's
+    +0.41 on flock_v1), so its reward is not comparable with a stable run's.
     """
     ref = _find(summary, reference)
+    runs: dict[str, int] = {}
+    unstable: dict[str, int] = {}
+    for r in records:
+        runs[r["label"]] = runs.get(r["label"], 0) + 1
+        unstable[r["label"]] = unstable.get(r["label"], 0) + int(bool(r.get("terminated")))
     out = []
-    for s in sorted(summary, key=lambda x: -x["reward"]):
+    for s in sorted(summary, key=lambda x: (unstable.get(x["label"], 0) > 0, -x["reward"])):
         cells = [r for r in rows if r["label"] == s["label"]]
         item: dict[str, Any] = {
             "label": s["label"],
@@ -264,6 +276,8 @@ def leaderboard(
                 else math.nan
             ),
         }
+        item["runs"] = runs.get(s["label"], 0)
+        item["unstable_runs"] = unstable.get(s["label"], 0)
         item["is_reference"] = ref is not None and s["label"] == ref["label"]
         if ref is not None:
             item["diff"] = s["reward"] - ref["reward"]
@@ -370,10 +384,14 @@ def leaderboard_markdown(
         f"standard error over seeds; `- {ref}`: the difference from the reference on the "
         "same seeds ± its seed noise paired by seed. Built-in laws start after a warm start "
         "under their engine twin; policies from the reference's warm start, then a burn-in "
-        "under themselves (`burn-in`, time units).",
+        "under themselves (`burn-in`, time units). A controller with an `unstable` run (a "
+        "runaway speed ended it; it is scored on the steps it ran) ranks below every stable "
+        "one.",
         "",
-        "| rank | controller | kind | reward | " + " | ".join(sizes) + f" | - {ref} | burn-in |",
-        "|---:|---|---|---:|" + "---:|" * len(sizes) + "---:|---:|",
+        "| rank | controller | kind | reward | "
+        + " | ".join(sizes)
+        + f" | - {ref} | burn-in | unstable |",
+        "|---:|---|---|---:|" + "---:|" * len(sizes) + "---:|---:|---:|",
     ]
     for b in board:
         cells = [_pm(*b["sizes"][z]) if z in b["sizes"] else "" for z in sizes]
@@ -386,10 +404,12 @@ def leaderboard_markdown(
         else:
             diff = "n/a"
         burn = f"{b['burn_in_time']:g}" if math.isfinite(b["burn_in_time"]) else ""
+        bad = b.get("unstable_runs", 0)
+        unstable = f"{bad} of {b.get('runs', 0)} runs" if bad else ""
         lines.append(
             f"| {b['rank']} | {b['label']} | {b['kind']} | {_pm(b['reward'], b['reward_se'])} | "
             + " | ".join(cells)
-            + f" | {diff} | {burn} |"
+            + f" | {diff} | {burn} | {unstable} |"
         )
     return lines
 

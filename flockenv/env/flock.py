@@ -375,7 +375,11 @@ from flockenv.env.inputs import actions_from_dict, check_seed, reject_none
 from flockenv.env.render import HumanViewer, render_frame
 from flockenv.env.snapshots import thermalised_state
 from flockenv.env.spaces import action_space
-from flockenv.observables.correlation import correlation_length, speed_correlation_counts
+from flockenv.observables.correlation import (
+    ExactCorrelationLength,
+    correlation_length,
+    speed_correlation_counts,
+)
 from flockenv.sim import SimState, Simulation, SimulationUnstableError
 from flockenv.sim.rng import noise_key
 
@@ -527,6 +531,7 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
         # envs in lock step").
         self.episode = EpisodeState()
         self._xi_loo = np.zeros(self.n_birds)  # credit="difference": xi without bird i
+        self._xi_plan: tuple | None = None  # (geometry, ExactCorrelationLength) of _refresh_xi
         # credit="impulse": the speed each bird's control has put into the flock since the
         # reset, sum_t f_i h (length/time), and its moving average (drift_tau > 0).
         self._impulse = np.zeros(self.n_birds)
@@ -811,16 +816,28 @@ class FlockParallelEnv(ParallelEnv[AgentID, ObsArray, ObsArray], EzPickle):
             # All pairs beat the FFT estimator here up to ~10^4 birds (0.06 s vs 0.45 s
             # at N = 4096 on 2 cores) and are exact.
             method = "exact" if self.n_birds <= EXACT_XI_MAX_N else "fast"
-        edges, num, cnt = speed_correlation_counts(
-            self.sim.pos, self.sim.vel, self.box, dr=c.corr_dr, method=method
-        )
         # Bins holding fewer than corr_min_pairs ordered pairs per bird (r below the
         # nearest-neighbour distance) are treated as empty: their C(r) is noise, and a
         # negative first bin would make eq. (17) return xi = 0 for the whole snapshot.
-        C = np.full(num.shape, np.nan)
-        np.divide(num, cnt, out=C, where=cnt > 0)
         min_pairs = max(1, math.ceil(c.corr_min_pairs * self.n_birds))
-        xi, r0 = correlation_length(0.5 * (edges[:-1] + edges[1:]), C, cnt, min_pairs)
+        if method == "exact":
+            # Set up once per geometry: the same bits as the general functions below,
+            # without their per-call checks (~90 % of a 27-bird flock's refresh).
+            plan = self._xi_plan
+            key = (self.n_birds, tuple(self.box.tolist()), c.corr_dr, min_pairs)
+            if plan is None or plan[0] != key:
+                plan = self._xi_plan = (
+                    key,
+                    ExactCorrelationLength(self.n_birds, self.box, c.corr_dr, min_pairs),
+                )
+            xi, r0 = plan[1].compute(self.sim.pos, self.sim.vel)
+        else:
+            edges, num, cnt = speed_correlation_counts(
+                self.sim.pos, self.sim.vel, self.box, dr=c.corr_dr, method=method
+            )
+            C = np.full(num.shape, np.nan)
+            np.divide(num, cnt, out=C, where=cnt > 0)
+            xi, r0 = correlation_length(0.5 * (edges[:-1] + edges[1:]), C, cnt, min_pairs)
         ep = self.episode
         ep.xi = float(xi) if math.isfinite(xi) else 0.0
         ep.xi_lower = bool(not math.isfinite(r0))

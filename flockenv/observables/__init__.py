@@ -9,6 +9,7 @@ Layering: this package imports only :mod:`flockenv.sim`, numpy and numba.
 
 from flockenv.observables.correlation import (
     MIN_PAIRS,
+    ExactCorrelationLength,
     SpeedCorrelation,
     correlation_length,
     scalar_correlation_counts,
@@ -34,6 +35,7 @@ from flockenv.observables.order import (
 
 __all__ = [
     "MIN_PAIRS",
+    "ExactCorrelationLength",
     "LeaveOneOutXi",
     "SpeedCorrelation",
     "adjacency",

@@ -102,14 +102,27 @@ def all_pairs_histogram(
     cnt = np.zeros((n_chunks, nbins), dtype=np.int64)
     lx, ly, lz = box[0], box[1], box[2]
     hx, hy, hz = 0.5 * lx, 0.5 * ly, 0.5 * lz
+    # Two passes per row: the bins of all partners j > i first (a loop without stores
+    # to the histogram, which the compiler vectorises: folds, sqrt and truncation on
+    # whole registers), then the histogram in increasing j, the order of the one-pass
+    # loop, so the sums are bitwise the same. The scatter into the histogram had kept
+    # the distance arithmetic scalar: 2.7-4.6x at N = 1024 on one thread, the same
+    # at N = 27 (in-process A/B, random positions in the 64x4x4 box and the 3^3 cube).
+    xs = np.ascontiguousarray(pos[:, 0])
+    ys = np.ascontiguousarray(pos[:, 1])
+    zs = np.ascontiguousarray(pos[:, 2])
+    bins = np.empty((n_chunks, n), dtype=np.int64)  # one scratch row per chunk
     for c in prange(n_chunks):
+        bb = bins[c]
         for i in range(row_bounds[c], row_bounds[c + 1]):
-            xi, yi, zi, wi = pos[i, 0], pos[i, 1], pos[i, 2], w[i]
+            xi, yi, zi, wi = xs[i], ys[i], zs[i], w[i]
             for j in range(i + 1, n):
-                dx = fold(pos[j, 0] - xi, lx, hx)
-                dy = fold(pos[j, 1] - yi, ly, hy)
-                dz = fold(pos[j, 2] - zi, lz, hz)
-                b = bin_index(dx * dx + dy * dy + dz * dz, inv_dr, nbins, r_hi2)
+                dx = fold(xs[j] - xi, lx, hx)
+                dy = fold(ys[j] - yi, ly, hy)
+                dz = fold(zs[j] - zi, lz, hz)
+                bb[j] = bin_index(dx * dx + dy * dy + dz * dz, inv_dr, nbins, r_hi2)
+            for j in range(i + 1, n):
+                b = bb[j]
                 if b >= 0:
                     num[c, b] += wi * w[j]
                     cnt[c, b] += 1

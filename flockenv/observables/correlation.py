@@ -112,6 +112,7 @@ from flockenv.sim.space import wrap_into
 __all__ = [
     "AUTO_EXACT_MAX_N",
     "MIN_PAIRS",
+    "ExactCorrelationLength",
     "SpeedCorrelation",
     "correlation_length",
     "scalar_correlation_counts",
@@ -217,6 +218,11 @@ def speed_fluctuations(vel: np.ndarray, n: int | None = None) -> np.ndarray:
         raise ValueError(f"vel must have as many rows as pos ({n}), got {v.shape[0]}")
     if not np.all(np.isfinite(v)):
         raise ValueError("vel contains NaN or inf")
+    return _speed_fluctuations(v)
+
+
+def _speed_fluctuations(v: np.ndarray) -> np.ndarray:
+    # The arithmetic of speed_fluctuations on checked (N, 3) float64 velocities.
     s = np.sqrt(np.einsum("ij,ij->i", v, v))
     dv = s - s.mean()
     dv -= dv.mean()
@@ -608,6 +614,11 @@ def correlation_length(
         if n_pairs.shape != r.shape:
             raise ValueError(f"n_pairs must have shape {r.shape}, got {n_pairs.shape}")
         ok &= n_pairs >= min_pairs
+    return _correlation_length(r, C, ok)
+
+
+def _correlation_length(r: np.ndarray, C: np.ndarray, ok: np.ndarray) -> tuple[float, float]:
+    # The arithmetic of correlation_length on checked samples, ``ok`` the ones it uses.
     rr, cc = r[ok], C[ok]
     if rr.size == 0:
         return math.nan, math.nan
@@ -700,3 +711,74 @@ class SpeedCorrelation:
         self.C = _ratio(self.numerator, self.n_pairs)
         self.xi, self.r0 = correlation_length(self.r, self.C, self.n_pairs, self.min_pairs)
         return self
+
+
+class ExactCorrelationLength:
+    """``xi`` and ``r0`` of eq. (17) over all pairs, for many snapshots of one geometry.
+
+    What :func:`speed_correlation_counts` (``method="exact"``, every pair binned) and
+    :func:`correlation_length` of its bin centres give, bitwise (tested), for a caller
+    that measures the same ``N`` and box many times -- the env refreshes ``xi`` every
+    time unit, and for a 27-bird flock the checks and set-up of those general
+    functions cost ~15x the pair loop. Here the box, the bins, the kernel and its
+    chunks are checked and built once; a snapshot is checked for its shape and for
+    finite values only. Positions are wrapped into ``[0, L_a)`` as
+    :func:`scalar_correlation_counts` wraps them.
+
+    Args:
+        n: number of particles, ``>= 2``.
+        box: ``(3,)`` box sides or a scalar (cube).
+        dr: bin width (length units), > 0.
+        min_pairs: bins with fewer ordered pairs are ignored (:func:`correlation_length`).
+
+    Raises:
+        ValueError: ``n < 2``, a bad box or ``dr``.
+    """
+
+    def __init__(
+        self, n: int, box: np.ndarray | float, dr: float = 0.25, min_pairs: int = MIN_PAIRS
+    ) -> None:
+        if int(n) != n or n < 2:
+            raise ValueError(f"n must be an integer >= 2, got {n!r}")
+        _check_bins(dr, None)
+        self.n = int(n)
+        self.box = _as_box(box)
+        self.min_pairs = int(min_pairs)
+        self.edges, self._r_hi2 = _bins(self.box, float(dr), None)
+        #: ``(nbins,)`` bin centres, the samples of ``C``.
+        self.r = 0.5 * (self.edges[:-1] + self.edges[1:])
+        self._inv_dr = 1.0 / (self.edges[1] - self.edges[0])  # as _exact_counts has it
+        self._kernel = (
+            _k.all_pairs_histogram_serial if _serial_pairs(self.n) else _k.all_pairs_histogram
+        )
+        self._chunks = _triangle_chunks(self.n)
+
+    def compute(self, pos: np.ndarray, vel: np.ndarray) -> tuple[float, float]:
+        """``(xi, r0)`` of one snapshot (``r0`` NaN if ``C`` does not reach zero).
+
+        Args:
+            pos: ``(n, 3)`` float64 positions (finite).
+            vel: ``(n, 3)`` float64 velocities (finite).
+
+        Raises:
+            ValueError: a shape other than ``(n, 3)``, or a value not finite.
+        """
+        shape = (self.n, 3)
+        if np.shape(pos) != shape or np.shape(vel) != shape:
+            raise ValueError(
+                f"pos and vel must have shape {shape}, got {np.shape(pos)} and {np.shape(vel)}"
+            )
+        p = np.array(pos, dtype=np.float64, order="C", copy=True)
+        v = np.asarray(vel, dtype=np.float64)
+        # The two checks that matter (a NaN position would index the histogram out of
+        # its bins); the general functions' others hold by construction here.
+        if not (np.isfinite(p).all() and np.isfinite(v).all()):
+            raise ValueError("pos or vel contains NaN or inf")
+        wrap_into(p, self.box)
+        dv = _speed_fluctuations(v)
+        num, cnt = self._kernel(
+            p, dv, self.box, self._inv_dr, self.edges.size - 1, self._r_hi2, self._chunks
+        )
+        C = np.full(num.shape, np.nan)
+        np.divide(num, cnt, out=C, where=cnt > 0)
+        return _correlation_length(self.r, C, np.isfinite(C) & (cnt >= self.min_pairs))

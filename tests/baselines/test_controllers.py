@@ -130,3 +130,43 @@ def test_make_controller_validates():
         make_controller({"name": "linear"})
     with pytest.raises(ValueError, match="g"):
         LinearController(g=-1.0)
+
+
+def test_controllers_stack_bitwise_and_a_subclass_with_its_own_call_does_not():
+    # The built-in laws' stacked forces (one pass over several flocks, per-bird
+    # parameters) are bitwise each controller's own call; a subclass that replaces
+    # __call__ without a law or stack_forces of its own is not stacked.
+    from baselines.controllers import (
+        LinearController,
+        MarginalController,
+        QuarticController,
+        SpeedController,
+        ZeroController,
+    )
+    from flockenv.rollout import stack_key
+
+    rng = np.random.default_rng(5)
+    obs = [
+        np.column_stack([rng.uniform(0.5, 1.5, n), rng.uniform(0.9, 1.1, n)]) for n in (27, 5, 64)
+    ]
+    obs[1] = obs[1].astype(np.float32)
+    for cls, values in (
+        (LinearController, (0.1, 0.3, 1.0)),
+        (MarginalController, (0.01, 0.1, 3.0)),
+        (QuarticController, (0.05, 0.2, 0.7)),
+    ):
+        ctrls = [cls(v, v0=0.1) for v in values]
+        assert len({stack_key(c) for c in ctrls}) == 1
+        got = ctrls[0].stack_forces(ctrls, obs)
+        for c, o, f in zip(ctrls, obs, got, strict=True):
+            assert f.shape == (len(o), 1) and f.dtype == np.float64
+            np.testing.assert_array_equal(f, c(o))
+    assert stack_key(LinearController(0.1, v0=0.1)) != stack_key(LinearController(0.1, v0=0.2))
+    zero = ZeroController()
+    assert [f.shape for f in zero.stack_forces([zero] * 3, obs)] == [(27, 1), (5, 1), (64, 1)]
+
+    class Custom(SpeedController):
+        def __call__(self, obs):
+            return np.ones((len(obs), 1))
+
+    assert stack_key(Custom()) is None

@@ -166,3 +166,29 @@ def test_no_paired_noise_without_matched_seeds():
         load_config(ROOT / "tests/configs/eval/quick.yaml"), rows, summary, [check], 1.0
     )
     assert "paired" not in text
+
+
+def test_a_controller_with_an_unstable_run_ranks_below_every_stable_one():
+    # linear g=0.01 scores highest here, but one of its runs ended on an instability
+    # (scored on the steps it ran): the leaderboard puts it last and says how many.
+    recs = records([2, 2])
+    for r in recs:
+        if r["label"] == "linear g=0.01":
+            r["reward"] += 1.0
+    bad = next(r for r in recs if r["label"] == "linear g=0.01" and r["seed"] == 1)
+    bad["terminated"] = True
+    labels = [c[0] for c in CONTROLLERS]
+    rows = eval_report.aggregate(recs, [s[0] for s in SIZES], labels)
+    summary = eval_report.summarize(rows, labels)
+    assert max(summary, key=lambda s: s["reward"])["label"] == "linear g=0.01"
+    board = eval_report.leaderboard(recs, rows, summary, "marginal lam=0.1")
+    assert [b["label"] for b in board] == ["marginal lam=0.1", "linear g=0.1", "linear g=0.01"]
+    assert [b["rank"] for b in board] == [1, 2, 3]
+    assert [(b["unstable_runs"], b["runs"]) for b in board] == [(0, 4), (0, 4), (1, 4)]
+    text = "\n".join(eval_report.leaderboard_markdown(board, [s[0] for s in SIZES], "x"))
+    row = next(line for line in text.splitlines() if "| linear g=0.01 |" in line)
+    assert row.startswith("| 3 |") and row.endswith("| 1 of 4 runs |")
+    # Without the unstable run the order is by reward alone.
+    bad["terminated"] = False
+    board = eval_report.leaderboard(recs, rows, summary, "marginal lam=0.1")
+    assert board[0]["label"] == "linear g=0.01"

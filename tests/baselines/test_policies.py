@@ -257,11 +257,12 @@ def test_the_report_has_the_leaderboard_with_the_policy(tmp_path, capsys):
     argv += [f"cache_dir={tmp_path / 'c'}", "thermalize.policy_time=0.1", "--quiet"]
     assert evaluate.main([*argv, "--out", str(tmp_path / "o"), "--policy", LINEAR]) == 0
     out = capsys.readouterr().out
-    assert "## Leaderboard" in out and "| - linear g=1 | burn-in |" in out
+    assert "## Leaderboard" in out and "| - linear g=1 | burn-in | unstable |" in out
     board = out[out.index("## Leaderboard") :].split("\n\n")[2].splitlines()
     row = next(line for line in board if LINEAR in line)
-    assert "| callable |" in row and row.rstrip().endswith("| 0.1 |")
-    assert next(line for line in board if "| linear g=1 |" in line).endswith("| (reference) |  |")
+    assert "| callable |" in row and row.rstrip().endswith("| 0.1 |  |")
+    ref_row = next(line for line in board if "| linear g=1 |" in line)
+    assert ref_row.endswith("| (reference) |  |  |")
     assert "Policies (" in out and "burn in under themselves for 0.1 time units" in out
     runs = (tmp_path / "o" / "runs.csv").read_text().splitlines()
     header = runs[0].split(",")

@@ -285,6 +285,56 @@ def test_serial_and_threaded_pair_kernels_give_the_same_bits(n):
     np.testing.assert_allclose(serial[0], ref_num, rtol=1e-12, atol=1e-12 * n * n)
 
 
+def _one_pass_pairs(pos, w, box, dr, nbins, r_hi2, row_bounds):
+    # Plain-Python twin of all_pairs_histogram in its summation order: per chunk, rows
+    # i in order, partners j > i in increasing order, each pair added to its chunk's
+    # row as it is met; the rows summed in chunk order.
+    half = 0.5 * box
+    num = [[0.0] * nbins for _ in range(len(row_bounds) - 1)]
+    cnt = [[0] * nbins for _ in range(len(row_bounds) - 1)]
+    for c in range(len(row_bounds) - 1):
+        for i in range(int(row_bounds[c]), int(row_bounds[c + 1])):
+            for j in range(i + 1, len(pos)):
+                r2 = 0.0
+                for a in range(3):
+                    d = float(pos[j, a] - pos[i, a])
+                    d = d - box[a] if d > half[a] else d + box[a] if d < -half[a] else d
+                    r2 = r2 + d * d if a else d * d
+                if r2 > r_hi2:
+                    continue
+                b = min(int(math.sqrt(r2) * (1.0 / dr)), nbins - 1)
+                num[c][b] += float(w[i] * w[j])
+                cnt[c][b] += 1
+    out_num, out_cnt = [0.0] * nbins, [0] * nbins
+    for c in range(len(num)):
+        for b in range(nbins):
+            out_num[b] += num[c][b]
+            out_cnt[b] += cnt[c][b]
+    return 2.0 * np.array(out_num), 2 * np.array(out_cnt, dtype=np.int64)
+
+
+@pytest.mark.parametrize("r_max", [None, 1.3])
+@pytest.mark.parametrize("n", [27, 150])
+def test_pair_kernel_adds_in_the_one_pass_order(n, r_max):
+    # The kernel finds the bins of a row's partners in one loop and adds them in a
+    # second (so that the distance loop vectorises); the sums must be bitwise those of
+    # adding each pair as it is met, in increasing (i, j) order per chunk.
+    from flockenv.observables import _correlation_kernels as K
+    from flockenv.observables.correlation import _bins, _triangle_chunks
+
+    rng = np.random.default_rng(100 + n)
+    box = np.array([3.0, 3.5, 4.0]) if n < 100 else np.array([16.0, 4.0, 4.0])
+    pos = rng.random((n, 3)) * box
+    w = rng.normal(size=n)
+    edges, r_hi2 = _bins(box, 0.25, r_max)
+    chunks = _triangle_chunks(n)
+    ref_num, ref_cnt = _one_pass_pairs(pos, w, box, 0.25, edges.size - 1, r_hi2, chunks)
+    for kernel in (K.all_pairs_histogram, K.all_pairs_histogram_serial):
+        num, cnt = kernel(pos, w, box, 4.0, edges.size - 1, r_hi2, chunks)
+        np.testing.assert_array_equal(num, ref_num)
+        np.testing.assert_array_equal(cnt, ref_cnt)
+
+
 @pytest.mark.parametrize("shape", [(6, 5, 4), (7, 7, 9), (1, 4, 3)], ids=str)
 def test_packed_transform_gives_both_autocorrelations(shape):
     # The fast estimator packs the dv field (real part) and the counts (imaginary part)
@@ -401,3 +451,48 @@ def test_auto_xi_within_1_percent_on_a_simulated_flock_n13824():
     # N = 13824 > AUTO_EXACT_MAX_N: "auto" runs the fast estimator.
     pos, vel, box = _weak_rewiring_snapshot(24, 10_000)
     assert abs(_xi(pos, vel, box, "auto") / _xi(pos, vel, box, "exact") - 1.0) < 0.01
+
+
+@pytest.mark.parametrize("n, box", [(27, 3.0), (150, (16.0, 4.0, 4.0)), (200, (5.0, 6.0, 7.0))])
+def test_exact_correlation_length_gives_the_general_functions_bits(n, box):
+    # The env's per-geometry xi (set up once, no per-call checks) against the general
+    # path it replaces there: counts of every pair, C where pairs exist, eq. (17) of the
+    # bin centres with the same minimum pair count. Positions include some outside
+    # [0, L) (wrapped alike) and flocks with speed correlations of both signs.
+    from flockenv.observables import ExactCorrelationLength
+
+    rng = np.random.default_rng(n)
+    b = np.broadcast_to(np.asarray(box, dtype=float), (3,))
+    plan = ExactCorrelationLength(n, box, dr=0.25, min_pairs=2 * n)
+    lengths = []
+    for trial in range(6):
+        pos = rng.random((n, 3)) * b + (b if trial == 1 else 0.0)
+        vel = rng.normal(size=(n, 3)) * 0.01 + np.array([0.1, 0.0, 0.0])
+        if trial >= 3:  # a smooth speed field: correlated over a range of r
+            vel *= 1.0 + 0.3 * np.sin(2 * np.pi * pos[:, :1] / b[0])
+        edges, num, cnt = speed_correlation_counts(pos, vel, box, dr=0.25, method="exact")
+        C = np.full(num.shape, np.nan)
+        np.divide(num, cnt, out=C, where=cnt > 0)
+        want = correlation_length(0.5 * (edges[:-1] + edges[1:]), C, cnt, 2 * n)
+        got = plan.compute(pos, vel)
+        np.testing.assert_array_equal(np.array(got), np.array(want))
+        lengths.append(got[0])
+    assert max(lengths[3:]) > 0.0  # a correlated flock measures a length: not all zeros
+
+
+def test_exact_correlation_length_refuses_bad_snapshots():
+    from flockenv.observables import ExactCorrelationLength
+
+    plan = ExactCorrelationLength(10, 3.0)
+    pos, vel = np.ones((10, 3)), np.ones((10, 3))
+    with pytest.raises(ValueError, match=r"shape \(10, 3\)"):
+        plan.compute(pos[:9], vel)
+    for arr in (pos, vel):
+        bad = arr.copy()
+        bad[3, 1] = np.nan
+        with pytest.raises(ValueError, match="NaN or inf"):
+            plan.compute(bad if arr is pos else pos, bad if arr is vel else vel)
+    with pytest.raises(ValueError, match="n must be an integer >= 2"):
+        ExactCorrelationLength(1, 3.0)
+    with pytest.raises(ValueError, match="dr must be"):
+        ExactCorrelationLength(10, 3.0, dr=0.0)
