@@ -1,6 +1,6 @@
 r"""Rank the baseline speed controllers -- and any policy -- on the flock environment.
 
-``flockenv evaluate configs/eval/baselines.yaml [key=value ...] [--out DIR]
+``flockenv evaluate configs/eval/baselines.yaml [key=value ...] [--out DIR] [--resume]
 [--policy SPEC ...]`` (or ``python -m baselines.evaluate``) runs every controller of the
 config on every flock size and seed, in up to ``workers`` processes with a progress bar,
 and writes the ranking and its tables to ``--out`` (default: the config's ``output``). A
@@ -18,6 +18,10 @@ per size, and the difference from the reference paired by seed. In Python,
 :func:`baselines.score.score` does the same for one policy::
 
     flockenv evaluate configs/eval/flock_v2.yaml --policy runs/ppo/x --policy mypkg.mod:ctrl
+
+Every run's record is appended to ``<out>/runs.jsonl`` as it finishes, so an interrupted
+evaluation loses no finished run: ``--resume`` (same command, same ``--out``) keeps them and
+runs the others, and refuses if the jobs changed (:func:`~baselines.evaluate.run.run_all`).
 
 The evaluation is split by reason to change:
 
@@ -130,6 +134,13 @@ def _parser() -> argparse.ArgumentParser:
         "factory f(env) returning one); it starts from the reference's warm start and burns "
         "in under itself (thermalize.policy_time)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted evaluation in its output folder: the runs recorded in "
+        "its runs.jsonl are kept and only the others run (refused if the jobs differ: the "
+        "config, its seeds or sizes, or a policy's files)",
+    )
     add_deprecated_aliases(parser)  # --output: the old spelling of --out
     return parser
 
@@ -163,12 +174,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         t0 = time.perf_counter()
-        records = run_all(cfg, progress=not args.quiet)
+        records = run_all(cfg, progress=not args.quiet, resume=args.resume)
         wall = time.perf_counter() - t0
         paths = write_reports(cfg, records, wall)
     except (PolicyError, ConfigError) as exc:
-        # A policy that cannot be loaded or returns a bad output (shape, NaN).
-        print(f"flockenv evaluate: policy error: {exc}", file=sys.stderr)
+        # A policy that cannot be loaded or returns a bad output (shape, NaN), or a
+        # --resume of other jobs.
+        what = "resume error" if str(exc).startswith("resume:") else "policy error"
+        print(f"flockenv evaluate: {what}: {exc}", file=sys.stderr)
         return 2
     finally:
         if tmp is not None:

@@ -16,7 +16,8 @@ r"""How an evaluation runs: its jobs, one run, and all runs in parallel.
 * :func:`batches` -- the jobs grouped into such batches (``batch`` of the config);
 * :func:`run_all` -- every job (or batch) through the project's job runner
   (:func:`flockenv.parallel.run_jobs`), logging each record to ``runs.jsonl`` as it
-  finishes.
+  finishes; with ``resume``, an interrupted evaluation continues in its output folder
+  (the recorded runs are kept, the others run; :func:`jobs_fingerprint` must match).
 
 Protocol of one run (controller, ``L``, seed):
 
@@ -71,6 +72,7 @@ A factory policy (``module:make(env)``) is called once per run, before the burn-
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import time
@@ -81,8 +83,9 @@ from typing import Any
 from baselines.controllers import controller_label, make_controller
 from baselines.evaluate.config import EvalConfig
 from baselines.policy_spec import PolicyError, PolicySpec, ResolvedPolicy, resolve_policy
+from flockenv.config import ConfigError
 from flockenv.env.config import FlockEnvConfig
-from flockenv.io import json_safe
+from flockenv.io import json_safe, write_atomic
 from flockenv.parallel import run_jobs
 from flockenv.rollout import HalfMeans, check_policy, run_episode, run_episodes_batched
 
@@ -275,21 +278,133 @@ def batches(
     return sorted(out, key=lambda b: b[0])
 
 
-def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
+#: The file beside ``runs.jsonl`` that names the jobs its records belong to.
+JOBS_FILE = "eval_jobs.json"
+JOBS_FORMAT = "flockenv-eval-jobs/1"
+
+
+def job_key(job: Mapping[str, Any]) -> tuple[str, str, int]:
+    """``(label, size, seed)``: what names a job and its record."""
+    return str(job["label"]), str(job["size"]), int(job["seed"])
+
+
+def _source_digest(source: str) -> str:
+    # The files a saved policy is read from: a file's bytes, or those of the files directly
+    # in a folder (a PPO run, an ES run: its summary and checkpoint change while it runs).
+    path = Path(source)
+    h = hashlib.sha256()
+    if path.is_file():
+        h.update(path.read_bytes())
+    elif path.is_dir():
+        for f in sorted(p for p in path.iterdir() if p.is_file()):
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def jobs_fingerprint(jobs: Sequence[Mapping[str, Any]]) -> str:
+    """SHA-256 of the jobs: keys, envs, seeds, protocol and each policy's files.
+
+    The env's snapshot cache folder is left out (it does not change a run). Two
+    evaluations with the same fingerprint run the same runs, so the records of one can
+    stand for the other's (:func:`run_all`'s ``resume``). A policy given as a Python
+    object enters by its ``repr``, which usually holds its address: such an evaluation
+    cannot be resumed.
+    """
+    h = hashlib.sha256()
+    for job in jobs:
+        plain = {k: v for k, v in job.items() if k not in ("policy", "cost")}
+        # Where warm starts are cached does not change a run (the snapshots are keyed by
+        # their physics and code), so --no-cache's temporary folder does not either.
+        plain["env"] = {k: v for k, v in job["env"].items() if k != "snapshot_dir"}
+        h.update(json.dumps(json_safe(plain), sort_keys=True, default=repr).encode())
+        pol = job.get("policy")
+        if pol is not None:
+            h.update(repr(pol).encode())
+            source = getattr(pol, "source", None)
+            if isinstance(source, str):
+                h.update(_source_digest(source).encode())
+    return h.hexdigest()
+
+
+def _restored(rec: Mapping[str, Any]) -> dict[str, Any]:
+    # A record read back from runs.jsonl: json_safe wrote NaN (and inf) as null, and no
+    # record field is None otherwise.
+    return {k: (math.nan if v is None else v) for k, v in rec.items()}
+
+
+def recorded_runs(out_dir: Path, fingerprint: str) -> dict[tuple[str, str, int], dict[str, Any]]:
+    """The records an earlier run of the same jobs left in ``out_dir``, by :func:`job_key`.
+
+    Empty when the folder holds no ``runs.jsonl``. The last record of a key wins (a
+    batch that ran again after an interruption). A truncated last line (the process was
+    killed while writing it) is ignored.
+
+    Raises:
+        ConfigError: ``runs.jsonl`` exists but :data:`JOBS_FILE` is missing or names
+            other jobs (a changed config, seed list, or policy file).
+    """
+    log = out_dir / "runs.jsonl"
+    if not log.is_file():
+        return {}
+    meta_path = out_dir / JOBS_FILE
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        meta = None
+    if not isinstance(meta, dict) or meta.get("format") != JOBS_FORMAT:
+        raise ConfigError(
+            f"resume: {out_dir} has runs.jsonl but no readable {JOBS_FILE} (written by an older "
+            "flockenv, or not an evaluation folder); run without --resume to start afresh, "
+            "or give another --out"
+        )
+    if meta.get("fingerprint") != fingerprint:
+        raise ConfigError(
+            f"resume: the runs recorded in {out_dir} belong to other jobs (the config, its seeds "
+            "or sizes, or a policy's files changed since); run without --resume to start "
+            "afresh, or give another --out"
+        )
+    done: dict[tuple[str, str, int], dict[str, Any]] = {}
+    for line in log.read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue  # a line cut short by a kill
+        done[job_key(rec)] = _restored(rec)
+    return done
+
+
+def run_all(cfg: EvalConfig, progress: bool = True, resume: bool = False) -> list[dict[str, Any]]:
     """Run every job of ``cfg`` in ``cfg.workers`` processes (in this one when 1).
 
     With ``cfg.batch > 1`` the jobs of one size of at most ``cfg.batch_max_n`` birds run
     ``batch`` at a time in lock step (:func:`run_batch`); the records are the same. Each
     record is appended to ``<output>/runs.jsonl`` (strict JSON, NaN as ``null``) when
     its run (or batch) finishes, in completion order; the returned records are in the order of
-    :func:`make_jobs`, whatever the number of workers and the batch size.
+    :func:`make_jobs`, whatever the number of workers and the batch size. The jobs'
+    :func:`jobs_fingerprint` is written to ``<output>/eval_jobs.json`` first.
+
+    Args:
+        cfg: the evaluation.
+        progress: show a progress bar.
+        resume: continue an interrupted evaluation of the same jobs in ``cfg.output``:
+            the batches whose records are all in its ``runs.jsonl``
+            (:func:`recorded_runs`) are not run again, and their records are returned
+            as read (the same values; wall times those of the earlier run).
+
+    Raises:
+        ConfigError: ``resume`` and the folder's runs belong to other jobs.
     """
     probe_policies(cfg)
     jobs = make_jobs(cfg)
     groups = batches(jobs, cfg.batch, cfg.batch_max_n)
     out_dir = Path(cfg.output)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "runs.jsonl", "w") as log:
+    fingerprint = jobs_fingerprint(jobs)
+    done = recorded_runs(out_dir, fingerprint) if resume else {}
+    todo = [idx for idx in groups if not all(job_key(jobs[i]) in done for i in idx)]
+    meta = {"format": JOBS_FORMAT, "fingerprint": fingerprint, "jobs": len(jobs)}
+    write_atomic(out_dir / JOBS_FILE, json.dumps(meta, indent=1) + "\n")
+    with open(out_dir / "runs.jsonl", "a" if done else "w") as log:
 
         def record(_index: int, recs: Sequence[Mapping[str, Any]]) -> str:
             for rec in recs:
@@ -297,17 +412,17 @@ def run_all(cfg: EvalConfig, progress: bool = True) -> list[dict[str, Any]]:
             log.flush()
             return f"{recs[-1]['label']} L={recs[-1]['L']}"
 
-        done = run_jobs(
+        ran = run_jobs(
             _run_group,
-            [[jobs[i] for i in idx] for idx in groups],
+            [[jobs[i] for i in idx] for idx in todo],
             workers=cfg.workers,
             threads=cfg.threads_per_worker,
             progress=progress,
             desc="evaluate",
             on_result=record,
         )
-    records: list[Any] = [None] * len(jobs)
-    for idx, recs in zip(groups, done, strict=True):
+    records: list[Any] = [done.get(job_key(job)) for job in jobs]
+    for idx, recs in zip(todo, ran, strict=True):
         for i, rec in zip(idx, recs, strict=True):
             records[i] = rec
     return records
