@@ -20,8 +20,9 @@ per size, and the difference from the reference paired by seed. In Python,
     flockenv evaluate configs/eval/flock_v2.yaml --policy runs/ppo/x --policy mypkg.mod:ctrl
 
 Every run's record is appended to ``<out>/runs.jsonl`` as it finishes, so an interrupted
-evaluation loses no finished run: ``--resume`` (same command, same ``--out``) keeps them and
-runs the others, and refuses if the jobs changed (:func:`~baselines.evaluate.run.run_all`).
+evaluation loses no finished run: ``--resume`` (same ``--out``) keeps the records of the jobs
+that did not change and runs the others -- the rest of an interrupted evaluation, or only the
+new policies or seeds of an extended one (:func:`~baselines.evaluate.run.run_all`).
 
 The evaluation is split by reason to change:
 
@@ -137,9 +138,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="continue an interrupted evaluation in its output folder: the runs recorded in "
-        "its runs.jsonl are kept and only the others run (refused if the jobs differ: the "
-        "config, its seeds or sizes, or a policy's files)",
+        help="continue an earlier evaluation in its output folder: the runs its runs.jsonl "
+        "recorded for unchanged jobs are kept, the others run (a job changes with the config, "
+        "its seed, or a policy's files)",
     )
     add_deprecated_aliases(parser)  # --output: the old spelling of --out
     return parser

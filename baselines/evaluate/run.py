@@ -16,8 +16,8 @@ r"""How an evaluation runs: its jobs, one run, and all runs in parallel.
 * :func:`batches` -- the jobs grouped into such batches (``batch`` of the config);
 * :func:`run_all` -- every job (or batch) through the project's job runner
   (:func:`flockenv.parallel.run_jobs`), logging each record to ``runs.jsonl`` as it
-  finishes; with ``resume``, an interrupted evaluation continues in its output folder
-  (the recorded runs are kept, the others run; :func:`jobs_fingerprint` must match).
+  finishes; with ``resume``, an evaluation continues in its output folder (the runs
+  recorded for unchanged jobs are kept, the others run; :func:`job_fingerprint`).
 
 Protocol of one run (controller, ``L``, seed):
 
@@ -282,8 +282,10 @@ def batches(
 JOBS_FILE = "eval_jobs.json"
 JOBS_FORMAT = "flockenv-eval-jobs/1"
 
+Key = tuple[str, str, int]
 
-def job_key(job: Mapping[str, Any]) -> tuple[str, str, int]:
+
+def job_key(job: Mapping[str, Any]) -> Key:
     """``(label, size, seed)``: what names a job and its record."""
     return str(job["label"]), str(job["size"]), int(job["seed"])
 
@@ -301,28 +303,25 @@ def _source_digest(source: str) -> str:
     return h.hexdigest()
 
 
-def jobs_fingerprint(jobs: Sequence[Mapping[str, Any]]) -> str:
-    """SHA-256 of the jobs: keys, envs, seeds, protocol and each policy's files.
+def job_fingerprint(job: Mapping[str, Any]) -> str:
+    """SHA-256 of what a job's record depends on: env, seed, protocol, the policy's files.
 
-    The env's snapshot cache folder is left out (it does not change a run). Two
-    evaluations with the same fingerprint run the same runs, so the records of one can
-    stand for the other's (:func:`run_all`'s ``resume``). A policy given as a Python
-    object enters by its ``repr``, which usually holds its address: such an evaluation
-    cannot be resumed.
+    The env's snapshot cache folder is left out (it does not change a run). Two jobs with
+    the same key and fingerprint give the same record, so one's record can stand for the
+    other's (:func:`run_all`'s ``resume``). A policy given as a Python object enters by its
+    ``repr``, which usually holds its address: its runs are not resumed but run again.
     """
-    h = hashlib.sha256()
-    for job in jobs:
-        plain = {k: v for k, v in job.items() if k not in ("policy", "cost")}
-        # Where warm starts are cached does not change a run (the snapshots are keyed by
-        # their physics and code), so --no-cache's temporary folder does not either.
-        plain["env"] = {k: v for k, v in job["env"].items() if k != "snapshot_dir"}
-        h.update(json.dumps(json_safe(plain), sort_keys=True, default=repr).encode())
-        pol = job.get("policy")
-        if pol is not None:
-            h.update(repr(pol).encode())
-            source = getattr(pol, "source", None)
-            if isinstance(source, str):
-                h.update(_source_digest(source).encode())
+    plain = {k: v for k, v in job.items() if k not in ("policy", "cost")}
+    # Where warm starts are cached does not change a run (the snapshots are keyed by
+    # their physics and code), so --no-cache's temporary folder does not either.
+    plain["env"] = {k: v for k, v in job["env"].items() if k != "snapshot_dir"}
+    h = hashlib.sha256(json.dumps(json_safe(plain), sort_keys=True, default=repr).encode())
+    pol = job.get("policy")
+    if pol is not None:
+        h.update(repr(pol).encode())
+        source = getattr(pol, "source", None)
+        if isinstance(source, str):
+            h.update(_source_digest(source).encode())
     return h.hexdigest()
 
 
@@ -332,44 +331,44 @@ def _restored(rec: Mapping[str, Any]) -> dict[str, Any]:
     return {k: (math.nan if v is None else v) for k, v in rec.items()}
 
 
-def recorded_runs(out_dir: Path, fingerprint: str) -> dict[tuple[str, str, int], dict[str, Any]]:
-    """The records an earlier run of the same jobs left in ``out_dir``, by :func:`job_key`.
+def recorded_runs(out_dir: Path, fingerprints: Mapping[Key, str]) -> dict[Key, dict[str, Any]]:
+    """The records in ``out_dir`` whose jobs are unchanged, by :func:`job_key`.
 
-    Empty when the folder holds no ``runs.jsonl``. The last record of a key wins (a
-    batch that ran again after an interruption). A truncated last line (the process was
-    killed while writing it) is ignored.
+    A record is kept when its key is one of ``fingerprints`` and the fingerprint
+    :data:`JOBS_FILE` recorded for it is the same (:func:`job_fingerprint`); the records
+    of jobs that changed or are gone are left out. Empty when the folder holds no
+    ``runs.jsonl``. The last record of a key wins (a batch that ran again after an
+    interruption); a truncated last line (the process was killed while writing it) is
+    ignored.
 
     Raises:
-        ConfigError: ``runs.jsonl`` exists but :data:`JOBS_FILE` is missing or names
-            other jobs (a changed config, seed list, or policy file).
+        ConfigError: ``runs.jsonl`` exists but :data:`JOBS_FILE` is missing or unreadable
+            (an older flockenv's folder, or not an evaluation's): its records cannot be
+            matched to their jobs.
     """
     log = out_dir / "runs.jsonl"
     if not log.is_file():
         return {}
-    meta_path = out_dir / JOBS_FILE
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        meta = None
-    if not isinstance(meta, dict) or meta.get("format") != JOBS_FORMAT:
+        meta = json.loads((out_dir / JOBS_FILE).read_text(encoding="utf-8"))
+        old = {(str(r[0]), str(r[1]), int(r[2])): str(r[3]) for r in meta["jobs"]}
+        if meta.get("format") != JOBS_FORMAT:
+            raise ValueError(meta.get("format"))
+    except (OSError, ValueError, KeyError, TypeError, IndexError):
         raise ConfigError(
             f"resume: {out_dir} has runs.jsonl but no readable {JOBS_FILE} (written by an older "
-            "flockenv, or not an evaluation folder); run without --resume to start afresh, "
-            "or give another --out"
-        )
-    if meta.get("fingerprint") != fingerprint:
-        raise ConfigError(
-            f"resume: the runs recorded in {out_dir} belong to other jobs (the config, its seeds "
-            "or sizes, or a policy's files changed since); run without --resume to start "
-            "afresh, or give another --out"
-        )
-    done: dict[tuple[str, str, int], dict[str, Any]] = {}
+            "flockenv, or not an evaluation folder), so its runs cannot be matched to their "
+            "jobs; run without --resume to start afresh, or give another --out"
+        ) from None
+    done: dict[Key, dict[str, Any]] = {}
     for line in log.read_text(encoding="utf-8").splitlines():
         try:
             rec = json.loads(line)
         except ValueError:
             continue  # a line cut short by a kill
-        done[job_key(rec)] = _restored(rec)
+        key = job_key(rec)
+        if key in fingerprints and old.get(key) == fingerprints[key]:
+            done[key] = _restored(rec)
     return done
 
 
@@ -380,31 +379,48 @@ def run_all(cfg: EvalConfig, progress: bool = True, resume: bool = False) -> lis
     ``batch`` at a time in lock step (:func:`run_batch`); the records are the same. Each
     record is appended to ``<output>/runs.jsonl`` (strict JSON, NaN as ``null``) when
     its run (or batch) finishes, in completion order; the returned records are in the order of
-    :func:`make_jobs`, whatever the number of workers and the batch size. The jobs'
-    :func:`jobs_fingerprint` is written to ``<output>/eval_jobs.json`` first.
+    :func:`make_jobs`, whatever the number of workers and the batch size. Every job's
+    :func:`job_fingerprint` is written to ``<output>/eval_jobs.json`` first.
 
     Args:
         cfg: the evaluation.
-        progress: show a progress bar.
-        resume: continue an interrupted evaluation of the same jobs in ``cfg.output``:
-            the batches whose records are all in its ``runs.jsonl``
-            (:func:`recorded_runs`) are not run again, and their records are returned
-            as read (the same values; wall times those of the earlier run).
+        progress: show a progress bar (and, with ``resume``, what was kept).
+        resume: continue an earlier evaluation in ``cfg.output``: the jobs with an
+            unchanged record in its ``runs.jsonl`` (:func:`recorded_runs`) are not run
+            again, and their records are returned as read (the same values; wall times
+            those of the earlier run); the others run, batched among themselves. So an
+            interrupted
+            evaluation loses no finished run, and one extended by policies or seeds
+            runs only what is new.
 
     Raises:
-        ConfigError: ``resume`` and the folder's runs belong to other jobs.
+        ConfigError: ``resume`` in a folder whose records cannot be matched to jobs.
     """
     probe_policies(cfg)
     jobs = make_jobs(cfg)
-    groups = batches(jobs, cfg.batch, cfg.batch_max_n)
     out_dir = Path(cfg.output)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fingerprint = jobs_fingerprint(jobs)
-    done = recorded_runs(out_dir, fingerprint) if resume else {}
-    todo = [idx for idx in groups if not all(job_key(jobs[i]) in done for i in idx)]
-    meta = {"format": JOBS_FORMAT, "fingerprint": fingerprint, "jobs": len(jobs)}
-    write_atomic(out_dir / JOBS_FILE, json.dumps(meta, indent=1) + "\n")
-    with open(out_dir / "runs.jsonl", "a" if done else "w") as log:
+    prints = {job_key(j): job_fingerprint(j) for j in jobs}
+    done = recorded_runs(out_dir, prints) if resume else {}
+    # Only the jobs without a record run, batched among themselves (a lock-step record is
+    # bitwise the job's own whatever its batch).
+    missing = [i for i, j in enumerate(jobs) if job_key(j) not in done]
+    todo = [
+        [missing[k] for k in idx]
+        for idx in batches([jobs[i] for i in missing], cfg.batch, cfg.batch_max_n)
+    ]
+    if resume and progress:
+        print(f"evaluate: resuming in {out_dir}: {len(done)} of {len(jobs)} runs recorded")
+    meta = {
+        "format": JOBS_FORMAT,
+        "jobs": [[*job_key(j), prints[job_key(j)]] for j in jobs],
+    }
+    # The log keeps only the records that stand (rewritten whole, atomically), then
+    # grows by the new ones; the jobs file names the fingerprints they were made with.
+    lines = [json.dumps(json_safe(done[k]), allow_nan=False) + "\n" for k in prints if k in done]
+    write_atomic(out_dir / "runs.jsonl", "".join(lines))
+    write_atomic(out_dir / JOBS_FILE, json.dumps(meta) + "\n")
+    with open(out_dir / "runs.jsonl", "a") as log:
 
         def record(_index: int, recs: Sequence[Mapping[str, Any]]) -> str:
             for rec in recs:

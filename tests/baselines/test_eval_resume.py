@@ -90,12 +90,31 @@ def test_a_resumed_evaluation_runs_only_what_was_missing(tmp_path, monkeypatch):
     _same(again, full)
 
 
-def test_resume_refuses_the_runs_of_other_jobs(tmp_path):
-    eval_run.run_all(_cfg(tmp_path), progress=False)
-    for change in (["seeds=[0, 2]"], ["episode.max_steps=21", "episode.min_steps=21"]):
-        with pytest.raises(ConfigError, match="belong to other jobs"):
-            eval_run.run_all(_cfg(tmp_path, change), progress=False, resume=True)
-    # A changed policy file changes the jobs too.
+def test_a_resume_after_a_change_runs_only_the_changed_jobs(tmp_path, monkeypatch):
+    full = eval_run.run_all(_cfg(tmp_path), progress=False)
+    real = eval_run._run_group
+    ran = []
+
+    def counting(group):
+        ran.append([eval_run.job_key(j) for j in group])
+        return real(group)
+
+    monkeypatch.setattr(eval_run, "_run_group", counting)
+    # Another seed list: the seed-0 runs stand, the seed-2 runs are new.
+    moved = eval_run.run_all(_cfg(tmp_path, ["seeds=[0, 2]"]), progress=False, resume=True)
+    assert {k[2] for g in ran for k in g} == {2}
+    _same([r for r in moved if r["seed"] == 0], [r for r in full if r["seed"] == 0])
+    # Another episode length changes every job: everything runs again.
+    ran.clear()
+    longer = ["seeds=[0, 2]", "episode.max_steps=21", "episode.min_steps=21"]
+    eval_run.run_all(_cfg(tmp_path, longer), progress=False, resume=True)
+    assert sum(len(g) for g in ran) == 12
+    # The log holds the records of the current jobs only, each once.
+    log = [json.loads(x) for x in (tmp_path / "o" / "runs.jsonl").read_text().splitlines()]
+    assert len(log) == 12 and {r["steps"] for r in log} == {21}
+
+
+def test_a_changed_policy_file_changes_its_jobs_only(tmp_path):
     law = tmp_path / "law.json"
     law.write_text(
         json.dumps(
@@ -111,21 +130,30 @@ def test_resume_refuses_the_runs_of_other_jobs(tmp_path):
     )
     args = [*ARGS, f"cache_dir={tmp_path / 'c'}", f"output={tmp_path / 'p'}"]
     cfg = evaluate.load_config(QUICK, args, policies=[str(law)])
-    fp = eval_run.jobs_fingerprint(eval_run.make_jobs(cfg))
+    before = {eval_run.job_key(j): eval_run.job_fingerprint(j) for j in eval_run.make_jobs(cfg)}
     law.write_text(law.read_text().replace("[0.1]", "[0.2]"))
-    assert eval_run.jobs_fingerprint(eval_run.make_jobs(cfg)) != fp
-    # A folder without the jobs file (an older flockenv's) is refused, not mixed in.
+    after = {eval_run.job_key(j): eval_run.job_fingerprint(j) for j in eval_run.make_jobs(cfg)}
+    changed = {k for k in before if before[k] != after[k]}
+    assert changed and all(k[0] not in ("marginal lam=0.1", "linear g=0.1") for k in changed)
+    assert len(changed) == 4  # the law's runs: two sizes, two seeds
+    # The snapshot cache's folder is not part of a job.
+    moved = evaluate.load_config(QUICK, [*args, f"cache_dir={tmp_path / 'd'}"], policies=[str(law)])
+    assert {
+        eval_run.job_key(j): eval_run.job_fingerprint(j) for j in eval_run.make_jobs(moved)
+    } == (after)
+
+
+def test_a_folder_without_the_jobs_file_is_refused_not_mixed_in(tmp_path, capsys):
+    eval_run.run_all(_cfg(tmp_path), progress=False)
     (tmp_path / "o" / eval_run.JOBS_FILE).unlink()
     with pytest.raises(ConfigError, match="no readable eval_jobs.json"):
         eval_run.run_all(_cfg(tmp_path), progress=False, resume=True)
-
-
-def test_resume_in_an_empty_folder_runs_everything_and_the_cli_says_why_it_refuses(
-    tmp_path, capsys
-):
-    recs = eval_run.run_all(_cfg(tmp_path), progress=False, resume=True)
-    assert len(recs) == 12
-    argv = [str(QUICK), *ARGS, f"cache_dir={tmp_path / 'c'}", "seeds=[5, 6]", "--quiet"]
+    argv = [str(QUICK), *ARGS, f"cache_dir={tmp_path / 'c'}", "--quiet"]
     argv += ["--out", str(tmp_path / "o"), "--policy", "baseline:linear:g=0.3", "--resume"]
     assert evaluate.main(argv) == 2
-    assert "resume error: resume: the runs recorded in" in capsys.readouterr().err
+    assert "resume error: resume:" in capsys.readouterr().err
+
+
+def test_resume_in_an_empty_folder_runs_everything(tmp_path):
+    recs = eval_run.run_all(_cfg(tmp_path), progress=False, resume=True)
+    assert len(recs) == 12
