@@ -1,4 +1,8 @@
-"""Outputs of an ES run: ``history.csv``, ``summary.json``, TensorBoard, ``learning_curve.png``."""
+"""Outputs of an ES run: ``history.csv``, ``summary.json``, TensorBoard, ``learning_curve.png``.
+
+``python -m agents.es.report RUN_DIR`` prints the run's generations as the markdown table the
+learning study shows (:func:`history_table`, read from the run's ``checkpoint.pkl``).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,8 @@ import csv
 import io
 import json
 import math
+import pickle
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -105,6 +111,56 @@ def format_row(r: Mapping[str, Any]) -> str:
     )
 
 
+def history_table(history: Sequence[Mapping[str, Any]], max_params: int = 4) -> str:
+    """The generations as a markdown table: validated fitness ± se, sigma, the CMA mean, wall s.
+
+    The CMA mean's coordinates are shown when there are at most ``max_params`` of them
+    (the poly family's coefficients); larger families show none. A generation without a
+    validation shows ``–``; unstable candidates, when any generation had some, get a column.
+    """
+    dims = {len(r["mean_x"]) for r in history}
+    show_x = bool(dims) and max(dims) <= max_params
+    bad = any(r.get("unstable") for r in history)
+    head = ["generation", "validated fitness ± se", "σ"]
+    if show_x:
+        head.append("CMA mean")
+    if bad:
+        head.append("unstable candidates")
+    head.append("wall s")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in history:
+        v = r["validated"]
+        cells = [
+            str(r["generation"]),
+            f"{v:.3f} ± {r['validated_se']:.3f}" if math.isfinite(v) else "–",
+            f"{r['sigma']:.3f}",
+        ]
+        if show_x:
+            cells.append(", ".join(f"{x:+.3f}" for x in r["mean_x"]))
+        if bad:
+            cells.append(str(r.get("unstable", "")))
+        cells.append(f"{r['wall_s']:.0f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.es.report RUN_DIR``: print :func:`history_table` of the run."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) != 1 or args[0].startswith("-"):
+        print("usage: python -m agents.es.report RUN_DIR", file=sys.stderr)
+        return 2
+    path = Path(args[0]) / "checkpoint.pkl"
+    try:
+        with open(path, "rb") as f:
+            state = pickle.load(f)  # noqa: S301 - the run's own checkpoint
+    except OSError as exc:
+        print(f"agents.es.report: cannot read {path}: {exc}", file=sys.stderr)
+        return 2
+    print(history_table(state["history"]))
+    return 0
+
+
 def summary(cfg: Any, state: Mapping[str, Any], family: Any) -> dict[str, Any]:
     """``summary.json``: the incumbent, the best validated incumbent, stop and provenance.
 
@@ -201,3 +257,7 @@ class TensorBoard:
         """Flush and close."""
         if self.writer is not None:
             self.writer.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -433,3 +433,30 @@ def test_the_runaway_incumbent_of_poly_seed_1_is_unstable_at_3_cubed(tmp_path):
     bad = next(r for r in recs if r["label"] == "c0")
     assert bad["burn_in_terminated"] and bad["steps"] < 1000  # of 2000 time units' 20000
     assert np.isfinite(fit).all()
+
+
+def test_the_history_table_is_the_study_table(tmp_path, capsys):
+    import math
+    import pickle
+
+    from agents.es.report import history_table, main
+
+    rows = [
+        {"generation": 1, "validated": 0.3891, "validated_se": 0.0083, "sigma": 0.0516,
+         "mean_x": [0.0411, 0.0152, 0.0443], "wall_s": 138.04, "unstable": 4},
+        {"generation": 2, "validated": math.nan, "validated_se": math.nan, "sigma": 0.05,
+         "mean_x": [0.05, -0.014, 0.084], "wall_s": 171.6, "unstable": 0},
+    ]  # fmt: skip
+    text = history_table(rows)
+    assert (
+        text.splitlines()[2] == "| 1 | 0.389 ± 0.008 | 0.052 | +0.041, +0.015, +0.044 | 4 | 138 |"
+    )
+    assert text.splitlines()[3].startswith("| 2 | – | 0.050 |")
+    wide = [{**r, "mean_x": [0.0] * 97, "unstable": 0} for r in rows]
+    assert history_table(wide).splitlines()[0] == (
+        "| generation | validated fitness ± se | σ | wall s |"
+    )
+    with open(tmp_path / "checkpoint.pkl", "wb") as f:
+        pickle.dump({"history": rows}, f)
+    assert main([str(tmp_path)]) == 0 and capsys.readouterr().out.strip() == text
+    assert main([str(tmp_path / "missing")]) == 2
