@@ -24,7 +24,7 @@ with (a PPO policy must see the observation layout it was trained on).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from baselines.controllers import parse_baseline  # noqa: F401  (its home before 0.3)
+from flockenv.rollout import stack_key
 
 #: Env arguments a PPO policy depends on (its observation layout, action bounds, timing).
 POLICY_ENV_KEYS = ("features", "speed_obs_max", "a_max", "substeps", "obs_dtype")
@@ -64,6 +65,17 @@ class LoadedPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Forces ``(N, 1)`` for observations ``(N, k)``."""
         return self.policy(obs)
+
+    def stack_key(self) -> Any:
+        """The wrapped policy's lock-step stacking key (:func:`flockenv.rollout.stack_key`)."""
+        key = stack_key(self.policy)
+        return None if key is None else ("loaded", key)
+
+    def stack_forces(
+        self, policies: Sequence[LoadedPolicy], obs: Sequence[np.ndarray]
+    ) -> list[np.ndarray]:
+        """The wrapped policies' stacked forces (what their calls return, bitwise)."""
+        return self.policy.stack_forces([p.policy for p in policies], obs)
 
     def check_env(self, env: Any) -> None:
         """The wrapped policy's ``check_env(env)``, if it has one (a baseline controller).

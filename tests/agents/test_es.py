@@ -460,3 +460,25 @@ def test_the_history_table_is_the_study_table(tmp_path, capsys):
         pickle.dump({"history": rows}, f)
     assert main([str(tmp_path)]) == 0 and capsys.readouterr().out.strip() == text
     assert main([str(tmp_path / "missing")]) == 2
+
+
+def test_es_run_folders_load_as_policies_that_stack():
+    # The final evaluation scores ES run folders through LoadedPolicy (inside the
+    # evaluation's CheckedPolicy): laws of one family stack in lock step, bitwise.
+    from agents.policies import load_es
+    from baselines.policy_spec import CheckedPolicy
+    from flockenv.rollout import stack_key
+
+    root = Path(__file__).resolve().parents[2] / "runs" / "es"
+    a, b = (
+        load_es(root / "flock_v1_poly_s0", v0=0.1),
+        load_es(root / "flock_v1_poly_stable_s0", v0=0.1),
+    )
+    ca, cb = CheckedPolicy(a, "a"), CheckedPolicy(b, "b")
+    assert stack_key(ca) == stack_key(cb) is not None and stack_key(a) != stack_key(ca)
+    rng = np.random.default_rng(0)
+    obs = [
+        np.column_stack([rng.uniform(0.6, 1.4, n), np.ones(n)]).astype(np.float32) for n in (27, 9)
+    ]
+    for got, pol, o in zip(ca.stack_forces([ca, cb], obs), (a, b), obs, strict=True):
+        np.testing.assert_array_equal(got, pol(o))
