@@ -28,6 +28,12 @@
 #   family under unstable: fail; why: that config's header). A law with an unstable run on
 #   these seeds is reported as unstable (the leaderboard's flag, runs.csv's terminated) with
 #   the number of such runs, and does not count as beating a baseline.
+# AMENDED 2026-12-25, before it ran: it may run in parts, the same command with --resume
+#   (output runs/eval/flock_v1_es_final): the baselines and the finished ES runs first, the
+#   other runs added as they finish. A job's record does not depend on which jobs ran beside
+#   it (records are bitwise those of one run each), and the runs of an ES folder whose files
+#   changed since are scored again (the job fingerprints of flockenv evaluate --resume). Seeds,
+#   laws and statistic are unchanged.
 # Cost estimate (2-core machine, quiet): ~8.5 s per (law, seed) over both sizes (3^3 in lock
 #   step), 12 laws x 128 seeds ~ 3.6 CPU-hours, ~1.8 h on 2 workers.
 task: flock_v2
