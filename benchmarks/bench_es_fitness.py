@@ -36,16 +36,18 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from agents.es.fitness import Evaluator, PolyFamily, warm_start  # noqa: E402
+import windows  # noqa: E402
+
 from baselines.evaluate import run as eval_run  # noqa: E402
 from flockenv.env.config import FlockEnvConfig  # noqa: E402
 from flockenv.parallel import set_numba_threads  # noqa: E402
 from flockenv.sim import Simulation  # noqa: E402
+
+CONFIG = ROOT / "configs" / "eval" / "flock_v2.yaml"
 
 
 def raw_seconds(job: dict) -> float:
@@ -76,15 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.quick:
         a.candidates, a.seeds, a.per_job = 4, 2, 1
         overrides = ["episode.min_steps=200", "episode.max_steps=200", "thermalize.policy_time=20"]
-    fam = PolyFamily()
-    ev = Evaluator("configs/eval/flock_v2.yaml", overrides, workers=1)
-    pols = [fam.policy(np.array([0.002 * i, 0.0, 0.08]), ev.v0) for i in range(int(a.candidates))]
     seeds = [990000 + k for k in range(int(a.seeds))]  # never an evaluation or ES seed
-    jobs = [j for j in eval_run.make_jobs(ev.config(pols, seeds)) if "policy" in j]
-    for env in {(j["size"], j["seed"]): j["env"] for j in jobs}.values():
-        warm_start(env)
-    small = [j for j in jobs if j["N"] == 27]
-    large = [j for j in jobs if j["N"] > 27]
+    small, large = windows.es_jobs(str(CONFIG), int(a.candidates), seeds, overrides)
     eval_run.run_policy(small[0])  # compile / cache load outside the timings
     rows = []
 
@@ -128,11 +123,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def compare(a: argparse.Namespace) -> int:
     """The ``--rev`` mode (module docstring)."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import windows
     from baseline import Baseline
 
-    config = str(ROOT / "configs" / "eval" / "flock_v2.yaml")
+    config = str(CONFIG)
     seeds = [990000 + k for k in range(int(a.seeds))]
     print(
         f"{a.candidates} candidates x {a.seeds} seeds, one thread; baseline: flockenv at "

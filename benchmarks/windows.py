@@ -178,13 +178,15 @@ def eval_seconds(name: str, index: int) -> float:
 _ES_JOBS: dict[str, tuple[list[dict], list[dict]]] = {}
 
 
-def es_setup(name: str, config: str, candidates: int, seeds: list[int]) -> tuple[int, int]:
-    """One ES generation's jobs under the evaluation ``config``, kept as ``name``.
+def es_jobs(
+    config: str, candidates: int, seeds: list[int], overrides: list[str] | None = None
+) -> tuple[list[dict], list[dict]]:
+    """One ES generation's policy jobs under the evaluation ``config``, warm starts made.
 
     ``candidates`` polynomial laws near the marginal one (``agents.laws.PolynomialLaw``,
-    c = (0.002 k, 0, 0.08), as ``bench_es_fitness.py`` scores) on ``seeds``, through
-    ``agents.es.fitness.Evaluator``'s config; warm starts computed here and one run of
-    each size made, outside any timing. Returns ``(small runs, long-box runs)``.
+    c = (0.002 k, 0, 0.08)) on ``seeds``, through ``agents.es.fitness.Evaluator``'s
+    config (with ``overrides``); their warm starts are computed (or read from the cache)
+    here, outside any timing. Returns ``(3^3 jobs, long-box jobs)``.
     """
     import numpy as np
 
@@ -192,13 +194,22 @@ def es_setup(name: str, config: str, candidates: int, seeds: list[int]) -> tuple
     from baselines.evaluate import run as eval_run
 
     fam = PolyFamily()
-    ev = Evaluator(config, [], workers=1)
+    ev = Evaluator(config, list(overrides or []), workers=1)
     pols = [fam.policy(np.array([0.002 * k, 0.0, 0.08]), ev.v0) for k in range(candidates)]
     jobs = [j for j in eval_run.make_jobs(ev.config(pols, list(seeds))) if "policy" in j]
     for env in {(j["size"], j["seed"]): j["env"] for j in jobs}.values():
         warm_start(env)
-    small = [j for j in jobs if j["N"] == 27]
-    large = [j for j in jobs if j["N"] > 27]
+    return [j for j in jobs if j["N"] == 27], [j for j in jobs if j["N"] > 27]
+
+
+def es_setup(name: str, config: str, candidates: int, seeds: list[int]) -> tuple[int, int]:
+    """:func:`es_jobs`, kept as ``name``, after one run of each size (outside any timing).
+
+    Returns ``(small runs, long-box runs)``.
+    """
+    from baselines.evaluate import run as eval_run
+
+    small, large = es_jobs(config, candidates, seeds)
     eval_run.run_policy_batch(small[:2])
     eval_run.run_policy(large[0])
     _ES_JOBS[name] = (small, large)
