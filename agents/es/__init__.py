@@ -6,7 +6,9 @@ CMA-ES (pycma) over a shared speed law (``poly``), a small MLP of the bird's own
 evaluation's policy path on seeds its generation shares.
 :mod:`agents.es.config` (keys, seed scheme), :mod:`agents.es.fitness` (fitness,
 families), :mod:`agents.es.actor` (the actor family), :mod:`agents.es.run` (loop,
-stopping rule, resume), :mod:`agents.es.report`.
+stopping rule, resume), :mod:`agents.es.report` (a run's outputs and table),
+:mod:`agents.es.curves` (several runs' learning curves, the seeds as bands, beside
+baselines scored on the same validation seeds).
 """
 
 from __future__ import annotations
