@@ -216,13 +216,18 @@ def plot_forces(results: Sequence[Mapping[str, Any]], cfg: AnalyzeConfig, path: 
     f_mar = lam_ref * marginal_shape(u, v0)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
     ax, ax2 = axes
-    for r in results:
+    for i, r in enumerate(results):
         m = r["marginality_index"]
         lab = f"{r['label']} (M={m:.2f}, {r['best_model']})" if m is not None else r["label"]
         fu = np.asarray(r["probe"]["f"], dtype=float)
-        ax.plot(r["probe"]["u"], fu, "-", lw=1.8, label=lab)
+        # One colour per controller in both panels: a law that is not restoring has no
+        # shape curve, and the colour cycle would otherwise shift in the second panel.
+        col = f"C{i % 10}"
+        ax.plot(r["probe"]["u"], fu, "-", lw=1.8, color=col, label=lab)
         if r["restoring"]:
-            ax2.plot(r["probe"]["u"], fu / r["restoring_force"], "-", lw=1.8, label=r["label"])
+            ax2.plot(
+                r["probe"]["u"], fu / r["restoring_force"], "-", lw=1.8, color=col, label=r["label"]
+            )
     ax.plot(u, f_lin, "k--", lw=1, label=f"linear g={g_ref:.3g}")
     ax.plot(u, f_mar, "k:", lw=1.3, label=f"marginal lam={lam_ref:g}")
     r_lin, r_mar = 2.0 * d * v0, 0.5 * (marginal_shape(1 - d, v0) - marginal_shape(1 + d, v0))

@@ -423,3 +423,25 @@ def test_run_writes_what_main_writes(tmp_path):
     assert [c["spec"] for c in doc["controllers"]] == specs == [r["spec"] for r in res.results]
     assert res.paths["report"].read_text() == res.report and res.wall_s >= 0
     assert res.paths["force_plot"].stat().st_size > 1000
+
+
+def test_a_controller_keeps_its_colour_in_both_force_panels(tmp_path, monkeypatch):
+    # A law that is not restoring (zero force) has no f / R curve: the laws after it must
+    # keep the colour they have in the force panel.
+    from agents.analyze import report
+
+    figs = []
+    monkeypatch.setattr(report, "save_figure", lambda fig, path: figs.append(fig) or path)
+    specs = ["baseline:linear:g=0.1", "baseline:zero", "baseline:marginal:lam=0.01"]
+    results = [shape(s) for s in specs]
+    report.plot_forces(results, A.AnalyzeConfig(), tmp_path / "f.png")
+    ax, ax2 = figs[0].axes
+    # The controllers' lines come first (the black references after them).
+    n = len(results)
+    colour = {ln.get_label().split(" (")[0]: ln.get_color() for ln in ax.get_lines()[:n]}
+    shapes = {ln.get_label(): ln.get_color() for ln in ax2.get_lines()[: n - 1]}
+    labels = [r["label"] for r in results]
+    assert labels[1] not in shapes
+    for lab in (labels[0], labels[2]):
+        assert shapes[lab] == colour[lab]
+    assert colour[labels[0]] != colour[labels[2]]
