@@ -1,7 +1,9 @@
 """Outputs of an ES run: ``history.csv``, ``summary.json``, TensorBoard, ``learning_curve.png``.
 
 ``python -m agents.es.report RUN_DIR`` prints the run's generations as the markdown table the
-learning study shows (:func:`history_table`, read from the run's ``checkpoint.pkl``).
+learning study shows (:func:`history_table`, read from the run's ``checkpoint.pkl``);
+``python -m agents.es.report --compare EVAL_DIR`` the final evaluation's statistic
+(:func:`final_table`: every law against the baselines, paired by seed).
 """
 
 from __future__ import annotations
@@ -82,6 +84,65 @@ def compare(
     return out
 
 
+#: The final evaluation's two baselines, scored through the policy path (its registration).
+FINAL_BASES = ("linear g=0.1 (policy)", "marginal lam=0.01 (policy)")
+
+
+def read_runs(path: str | Path) -> list[dict[str, Any]]:
+    """An evaluation's ``runs.jsonl`` records, the last of each job key (as ``--resume`` keeps).
+
+    NaN comes back for ``null``; a line cut short by a kill is skipped.
+    """
+    from baselines.evaluate.run import job_key
+
+    done: dict[Any, dict[str, Any]] = {}
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        done[job_key(rec)] = {k: (math.nan if v is None else v) for k, v in rec.items()}
+    return list(done.values())
+
+
+def final_table(records: Sequence[Mapping[str, Any]], bases: Sequence[str] = FINAL_BASES) -> str:
+    """The final evaluation's statistic as a markdown table, one row per law.
+
+    Columns: the law, its runs and how many became unstable (``terminated``), its
+    size-averaged reward ± seed noise, and for each of ``bases`` the difference
+    (:func:`compare`: law minus base, paired by seed) ± its paired se, with ``z`` and the
+    number of seed pairs. A law with an unstable run is marked: by the registration it
+    does not count as beating a baseline.
+
+    Raises:
+        ValueError: a base has no records.
+    """
+    from baselines.evaluate.report import aggregate, summarize
+
+    labels = list(dict.fromkeys(r["label"] for r in records))
+    sizes = list(dict.fromkeys(r["size"] for r in records))
+    summ = {s["label"]: s for s in summarize(aggregate(records, sizes, labels), labels)}
+    diffs = {b: {c["label"]: c for c in compare(records, b, labels)} for b in bases}
+    head = ["law", "runs", "unstable runs", "reward ± se"]
+    head += [f"− {b} (paired se, z, pairs)" for b in bases]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for lab in sorted(labels, key=lambda x: -summ[x]["reward"]):
+        runs = [r for r in records if r["label"] == lab]
+        bad = sum(bool(r["terminated"]) for r in runs)
+        cells = [lab, str(len(runs)), f"{bad} ⚠" if bad else "0"]
+        cells.append(f"{summ[lab]['reward']:.4f} ± {summ[lab]['reward_se']:.4f}")
+        for b in bases:
+            c = diffs[b].get(lab)
+            cells.append(
+                "–"
+                if c is None or lab == b
+                else f"{c['diff']:+.4f} ± {c['se_paired']:.4f} ({c['z_paired']:+.1f}σ, "
+                f"{c['pairs']})"
+            )
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def write_history(path: Path, history: Sequence[Mapping[str, Any]]) -> None:
     """``history.csv``: one row per generation (:data:`HISTORY_COLUMNS`)."""
     buf = io.StringIO()
@@ -145,10 +206,24 @@ def history_table(history: Sequence[Mapping[str, Any]], max_params: int = 4) -> 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m agents.es.report RUN_DIR``: print :func:`history_table` of the run."""
+    """``python -m agents.es.report RUN_DIR``: print :func:`history_table` of the run.
+
+    ``python -m agents.es.report --compare EVAL_DIR [BASE ...]``: print :func:`final_table`
+    of an evaluation's ``runs.jsonl`` against the labels ``BASE`` (default
+    :data:`FINAL_BASES`: the final evaluation's statistic).
+    """
     args = list(sys.argv[1:] if argv is None else argv)
+    usage = "usage: python -m agents.es.report RUN_DIR | --compare EVAL_DIR [BASE ...]"
+    if len(args) >= 2 and args[0] == "--compare":
+        bases = args[2:] or list(FINAL_BASES)
+        try:
+            print(final_table(read_runs(Path(args[1]) / "runs.jsonl"), bases))
+        except (OSError, ValueError) as exc:
+            print(f"agents.es.report: {exc}", file=sys.stderr)
+            return 2
+        return 0
     if len(args) != 1 or args[0].startswith("-"):
-        print("usage: python -m agents.es.report RUN_DIR", file=sys.stderr)
+        print(usage, file=sys.stderr)
         return 2
     path = Path(args[0]) / "checkpoint.pkl"
     try:

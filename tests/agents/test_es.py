@@ -95,6 +95,26 @@ def test_lock_step_batches_score_bitwise_as_one_run_per_job(tmp_path):
         assert r["pairs"] == 4 and r["z_paired"] == r["diff"] / r["se_paired"]
     with pytest.raises(ValueError, match="no records"):
         compare(records, "linear g=0.1 (policy)")
+    # ... as the table `python -m agents.es.report --compare EVAL_DIR` prints, from the
+    # runs.jsonl it reads back (the last record of a job wins; a line cut short is skipped).
+    from agents.es.report import final_table, main, read_runs
+    from flockenv.io import json_safe
+
+    text = final_table(records, ["c0"])
+    for r in rows:
+        row = next(x for x in text.splitlines() if x.startswith(f"| {r['label']} |"))
+        cell = f"{r['diff']:+.4f} ± {r['se_paired']:.4f} ({r['z_paired']:+.1f}σ, 4)"
+        assert row.split(" | ")[1:3] == ["4", "0"] and row.endswith(f"| {cell} |")
+    assert next(x for x in text.splitlines() if x.startswith("| c0 |")).endswith("| – |")
+    lines = [json.dumps(json_safe(r)) for r in records]
+    stale = json.dumps(json_safe({**records[0], "reward": 99.0}))
+    (tmp_path / "ev").mkdir()
+    (tmp_path / "ev" / "runs.jsonl").write_text("\n".join([stale, *lines, lines[0][:20]]) + "\n")
+    back = read_runs(tmp_path / "ev" / "runs.jsonl")
+    assert final_table(back, ["c0"]) == text
+    assert main(["--compare", str(tmp_path / "ev"), "c0"]) == 0
+    assert main(["--compare", str(tmp_path / "ev")]) == 2  # no records of the final bases
+    assert main(["--compare", str(tmp_path / "nothing"), "c0"]) == 2
 
 
 def test_seed_scheme(tmp_path):
