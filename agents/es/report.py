@@ -91,18 +91,12 @@ FINAL_BASES = ("linear g=0.1 (policy)", "marginal lam=0.01 (policy)")
 def read_runs(path: str | Path) -> list[dict[str, Any]]:
     """An evaluation's ``runs.jsonl`` records, the last of each job key (as ``--resume`` keeps).
 
-    NaN comes back for ``null``; a line cut short by a kill is skipped.
+    NaN comes back for ``null``; a line cut short by a kill is skipped
+    (:func:`baselines.evaluate.run.logged_runs`).
     """
-    from baselines.evaluate.run import job_key
+    from baselines.evaluate.run import logged_runs
 
-    done: dict[Any, dict[str, Any]] = {}
-    for line in Path(path).read_text(encoding="utf-8").splitlines():
-        try:
-            rec = json.loads(line)
-        except ValueError:
-            continue
-        done[job_key(rec)] = {k: (math.nan if v is None else v) for k, v in rec.items()}
-    return list(done.values())
+    return list(logged_runs(Path(path)).values())
 
 
 def final_table(records: Sequence[Mapping[str, Any]], bases: Sequence[str] = FINAL_BASES) -> str:

@@ -331,15 +331,31 @@ def _restored(rec: Mapping[str, Any]) -> dict[str, Any]:
     return {k: (math.nan if v is None else v) for k, v in rec.items()}
 
 
+def logged_runs(log: Path) -> dict[Key, dict[str, Any]]:
+    """The records of a ``runs.jsonl`` by :func:`job_key`, NaN restored for ``null``.
+
+    The last record of a key wins (a batch that ran again after an interruption); a
+    truncated last line (the process was killed while writing it) is ignored. Whether a
+    record's job is unchanged is :func:`recorded_runs`'s question, not this one's.
+    """
+    done: dict[Key, dict[str, Any]] = {}
+    for line in Path(log).read_text(encoding="utf-8").splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue  # a line cut short by a kill
+        done[job_key(rec)] = _restored(rec)
+    return done
+
+
 def recorded_runs(out_dir: Path, fingerprints: Mapping[Key, str]) -> dict[Key, dict[str, Any]]:
     """The records in ``out_dir`` whose jobs are unchanged, by :func:`job_key`.
 
     A record is kept when its key is one of ``fingerprints`` and the fingerprint
     :data:`JOBS_FILE` recorded for it is the same (:func:`job_fingerprint`); the records
     of jobs that changed or are gone are left out. Empty when the folder holds no
-    ``runs.jsonl``. The last record of a key wins (a batch that ran again after an
-    interruption); a truncated last line (the process was killed while writing it) is
-    ignored.
+    ``runs.jsonl``. The log is read by :func:`logged_runs` (the last record of a key
+    wins; a truncated last line is ignored).
 
     Raises:
         ConfigError: ``runs.jsonl`` exists but :data:`JOBS_FILE` is missing or unreadable
@@ -360,16 +376,11 @@ def recorded_runs(out_dir: Path, fingerprints: Mapping[Key, str]) -> dict[Key, d
             "flockenv, or not an evaluation folder), so its runs cannot be matched to their "
             "jobs; run without --resume to start afresh, or give another --out"
         ) from None
-    done: dict[Key, dict[str, Any]] = {}
-    for line in log.read_text(encoding="utf-8").splitlines():
-        try:
-            rec = json.loads(line)
-        except ValueError:
-            continue  # a line cut short by a kill
-        key = job_key(rec)
-        if key in fingerprints and old.get(key) == fingerprints[key]:
-            done[key] = _restored(rec)
-    return done
+    return {
+        key: rec
+        for key, rec in logged_runs(log).items()
+        if key in fingerprints and old.get(key) == fingerprints[key]
+    }
 
 
 def run_all(cfg: EvalConfig, progress: bool = True, resume: bool = False) -> list[dict[str, Any]]:
