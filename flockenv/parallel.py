@@ -27,7 +27,9 @@ pools in the thread that uses them, as every driver here does.)
 :func:`run_jobs` is the one job runner of the project (planner-agnostic: a function
 and a list of picklable jobs, a worker count, threads per worker, a progress bar);
 :class:`JobPool` is the same pool kept open across several batches (the law search
-runs one batch per CMA-ES generation).
+runs one batch per CMA-ES generation). :class:`RayPool` has :class:`JobPool`'s interface
+on Ray tasks, for a cluster (the ES learner's ``backend: ray``); :func:`make_pool` picks
+one by name.
 """
 
 from __future__ import annotations
@@ -303,6 +305,161 @@ class JobPool:
         finally:
             for fut in running:
                 fut.cancel()
+
+
+#: Pools by backend name (:func:`make_pool`).
+POOL_BACKENDS = ("local", "ray")
+
+
+def ray_init_kwargs(address: str | None, num_cpus: int | None, threads: int) -> dict[str, Any]:
+    """The ``ray.init`` arguments of a driver that starts or joins Ray for numba workers.
+
+    Args:
+        address: ``None`` starts a local instance; ``"auto"``, ``"host:6379"`` or
+            ``"ray://host:10001"`` joins a cluster.
+        num_cpus: CPUs of a local instance (ignored when joining).
+        threads: numba (and BLAS) threads of each task: the workers' environment gets
+            ``NUMBA_NUM_THREADS`` and the :data:`BLAS_THREAD_VARS` (a Ray worker, like a
+            spawned one, would otherwise start a pool as large as its node).
+    """
+    kwargs: dict[str, Any] = {"ignore_reinit_error": True, "log_to_driver": False}
+    if address:
+        kwargs["address"] = address
+    else:
+        kwargs["include_dashboard"] = False  # a local instance for one driver needs none
+        if num_cpus:
+            kwargs["num_cpus"] = int(num_cpus)
+    env = {name: str(int(threads)) for name in ("NUMBA_NUM_THREADS", *BLAS_THREAD_VARS)}
+    kwargs["runtime_env"] = {"env_vars": env}
+    return kwargs
+
+
+def _ray_task(fn: Callable[[Any], Any], threads: int, job: Any) -> Any:
+    set_numba_threads(threads)
+    return fn(job)
+
+
+class RayPool:
+    """:class:`JobPool`'s interface on Ray tasks: the same job functions on a cluster.
+
+    Use as a context manager; :meth:`imap` may be called any number of times::
+
+        with RayPool(address="auto", threads=1) as pool:
+            for index, result in pool.imap(fn, jobs):
+                ...
+
+    Args:
+        workers: CPUs of a Ray instance started here (``address=None``), and the default
+            number of tasks in flight.
+        threads: numba threads per task (each task asks Ray for that many CPUs).
+        address: ``None`` starts a local instance of ``workers`` CPUs; ``"auto"`` /
+            ``"host:6379"`` / ``"ray://host:10001"`` joins a running cluster (the nodes
+            need the same checkout and environment: jobs are pickled by reference to
+            their module-level functions).
+        max_in_flight: tasks submitted ahead of the results (default ``2 * workers``; on
+            a cluster, set it to about twice the cluster's CPUs).
+
+    A task computes exactly what the same job computes in a :class:`JobPool` worker
+    (the same function of the same picklable job, the same thread count), so results
+    do not depend on the backend. If Ray was already initialised by the caller it is
+    used as it is and left running; otherwise it is started (or joined) on entry and
+    shut down on exit. Ray is imported lazily: ``pip install 'flockenv[distributed]'``.
+    """
+
+    def __init__(
+        self,
+        workers: int = 1,
+        threads: int = 1,
+        address: str | None = None,
+        max_in_flight: int | None = None,
+    ) -> None:
+        if isinstance(workers, bool) or int(workers) < 1:
+            raise ValueError(f"workers={workers!r}: must be an integer >= 1")
+        if int(threads) < 1:
+            raise ValueError(f"threads={threads!r}: must be an integer >= 1")
+        self.workers = int(workers)
+        self.threads = int(threads)
+        self.address = address
+        self.max_in_flight = int(max_in_flight or 2 * self.workers)
+        self._ray: Any = None
+        self._task: Any = None
+        self._started_here = False
+
+    def __enter__(self) -> RayPool:
+        try:
+            import ray
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise RuntimeError(
+                "the ray backend needs Ray: pip install 'flockenv[distributed]' (ray>=2.9)"
+            ) from exc
+        self._started_here = not ray.is_initialized()
+        if self._started_here:
+            ray.init(**ray_init_kwargs(self.address, self.workers, self.threads))
+        self._ray = ray
+        self._task = ray.remote(num_cpus=self.threads, max_retries=2)(_ray_task)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._ray is not None and self._started_here:
+            self._ray.shutdown()
+        self._ray = self._task = None
+
+    def imap(
+        self, fn: Callable[[Any], Any], jobs: Iterable[Any], return_exceptions: bool = False
+    ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(job)`` for every job as a Ray task; yield ``(index, result)`` as they finish.
+
+        Args and exceptions as :meth:`JobPool.imap` (a lost worker or node raises Ray's
+        error, or yields it with ``return_exceptions``).
+        """
+        if self._ray is None:
+            raise RuntimeError("RayPool: use it as a context manager (with RayPool(...))")
+        ray = self._ray
+        todo = iter(enumerate(jobs))
+        running: dict[Any, int] = {}
+        try:
+            while True:
+                while len(running) < self.max_in_flight:
+                    item = next(todo, None)
+                    if item is None:
+                        break
+                    running[self._task.remote(fn, self.threads, item[1])] = item[0]
+                if not running:
+                    return
+                done, _ = ray.wait(list(running), num_returns=1)
+                for ref in done:
+                    i = running.pop(ref)
+                    try:
+                        res = ray.get(ref)
+                    except Exception as exc:
+                        if not return_exceptions:
+                            raise
+                        res = exc
+                    yield i, res
+        finally:
+            for ref in running:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref)
+
+
+def make_pool(
+    backend: str = "local",
+    workers: int = 1,
+    threads: int = 1,
+    address: str | None = None,
+) -> JobPool | RayPool:
+    """A :class:`JobPool` (``"local"``) or a :class:`RayPool` (``"ray"``).
+
+    Raises:
+        ValueError: an unknown backend, or an ``address`` for the local one.
+    """
+    if backend == "local":
+        if address:
+            raise ValueError(f"address={address!r} is for backend='ray' (backend is 'local')")
+        return JobPool(workers, threads)
+    if backend == "ray":
+        return RayPool(workers, threads, address=address)
+    raise ValueError(f"backend={backend!r}: choose one of {list(POOL_BACKENDS)}")
 
 
 def run_jobs(

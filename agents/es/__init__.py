@@ -29,12 +29,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("overrides", nargs="*", help="key=value overrides (e.g. max_generations=2)")
     p.add_argument("--out", help="output folder (overrides `output`)")
     p.add_argument("--quiet", action="store_true", help="no line per generation")
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        help="where candidates run (overrides `backend`): local processes or Ray tasks",
+    )
+    p.add_argument("--address", help="Ray cluster address to join (overrides `address`)")
     add_deprecated_aliases(p)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The command line: ``flockenv search-es CONFIG [key=value ...] [--out DIR] [--quiet]``."""
+    """``flockenv search-es CONFIG [key=value ...] [--out DIR] [--quiet] [--backend B]``."""
     from agents.es.config import load_config
     from agents.es.run import run_es
 
@@ -43,6 +49,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.config is None:  # named here: argparse would list the optional overrides too
         parser.error("the following argument is required: CONFIG (e.g. configs/es/smoke.yaml)")
     overrides = [*args.overrides, *([f"output={args.out}"] if args.out else [])]
+    if args.backend:
+        overrides.append(f"backend={args.backend}")
+    if args.address:
+        overrides.append(f"address={args.address}")
     try:
         cfg = load_config(resolve_config(args.config), overrides)
         summ = run_es(cfg, progress=not args.quiet)

@@ -27,7 +27,14 @@ key                        meaning (default)
 ``max_generations``        budget (20)
 ``sigma_stop_fraction``    stop needs ``sigma < fraction * sigma0`` (0.2)
 ``min_generations``        no convergence stop before this many generations (4)
-``workers``                processes (2; the machine has 2 cores)
+``workers``                processes (2; the machine has 2 cores); with ``backend: ray``
+                           the CPUs of a Ray instance started here and the number of
+                           lock-step batches of the small flocks
+``backend``                ``local`` (spawned processes) or ``ray`` (Ray tasks, e.g. on a
+                           cluster: :class:`flockenv.parallel.RayPool`); results do not
+                           depend on it (``local``)
+``address``                the Ray cluster to join (``auto``, ``host:6379``); ``null``
+                           starts a local Ray instance (``null``; ``backend: ray`` only)
 ``output``                 output folder (``runs/es/default``)
 ``tensorboard``            TensorBoard scalars when tensorboard imports (``true``)
 ``unstable``               how a candidate whose run became unstable (a runaway speed
@@ -70,6 +77,7 @@ from flockenv.config import (
     load_yaml_mapping,
     resolve_config,
 )
+from flockenv.parallel import POOL_BACKENDS
 
 ROOT = Path(__file__).resolve().parents[2]
 EVAL_CONFIGS_DIR = ROOT / "configs" / "eval"
@@ -105,6 +113,8 @@ class ESConfig:
     sigma_stop_fraction: float = 0.2
     min_generations: int = 4
     workers: int = 2
+    backend: str = "local"
+    address: str | None = None
     output: str = "runs/es/default"
     tensorboard: bool = True
     unstable: str = "score"
@@ -114,6 +124,12 @@ class ESConfig:
             raise ConfigError(f"family={self.family!r}: must be one of {list(FAMILY_NAMES)}")
         if self.unstable not in UNSTABLE:
             raise ConfigError(f"unstable={self.unstable!r}: must be one of {list(UNSTABLE)}")
+        if self.backend not in POOL_BACKENDS:
+            raise ConfigError(f"backend={self.backend!r}: must be one of {list(POOL_BACKENDS)}")
+        if self.address is not None and self.backend != "ray":
+            raise ConfigError(
+                f"address={self.address!r}: only for backend: ray (backend is {self.backend!r})"
+            )
         if self.start not in STARTS:
             raise ConfigError(f"start={self.start!r}: must be one of {list(STARTS)}")
         if self.family == "actor" and self.start != "zero":

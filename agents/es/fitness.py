@@ -62,7 +62,7 @@ from baselines.evaluate.report import aggregate, summarize
 from flockenv.config import apply_overrides, load_yaml_mapping, resolve_config
 from flockenv.env.batch import BATCH_MAX_N
 from flockenv.env.config import FlockEnvConfig
-from flockenv.parallel import JobPool
+from flockenv.parallel import POOL_BACKENDS, JobPool, RayPool, make_pool
 
 LINEAR_G = 0.1  # the linear start's gain (1/time)
 
@@ -233,11 +233,21 @@ class Evaluator:
         overrides: ``key=value`` overrides of it.
         sizes: flock sizes (``None``: the evaluation's).
         workers: processes (a :class:`~flockenv.parallel.JobPool`, open across calls
-            inside ``with``).
+            inside ``with``); with ``backend="ray"``, the CPUs of a Ray instance started
+            here and the number of lock-step batches a call's small flocks are split into.
         batched: run the small flocks of a call in lock step (:meth:`groups`,
             :func:`baselines.evaluate.run.run_policy_batch`); ``False``: one
             :func:`baselines.evaluate.run.run_policy` per job. The records are bitwise the
             same either way (tested); only the wall times differ.
+        backend: ``"local"`` (spawned processes) or ``"ray"``
+            (:class:`~flockenv.parallel.RayPool`: the same jobs as Ray tasks, for a
+            cluster). The records do not depend on it (tested).
+        address: the Ray cluster to join (``"auto"``, ``"host:6379"``); ``None`` starts a
+            local instance of ``workers`` CPUs. Only with ``backend="ray"``.
+
+    On a cluster, each node computes the warm starts its runs need into its own
+    ``FLOCKENV_CACHE`` (or reads them from a shared one): the same snapshots, since a
+    warm start is a function of its config and seed.
     """
 
     def __init__(
@@ -247,7 +257,15 @@ class Evaluator:
         sizes: Sequence[Any] | None = None,
         workers: int = 1,
         batched: bool = True,
+        backend: str = "local",
+        address: str | None = None,
     ) -> None:
+        if backend not in POOL_BACKENDS:
+            raise ValueError(f"backend={backend!r}: choose one of {list(POOL_BACKENDS)}")
+        if address and backend != "ray":
+            raise ValueError(f"address={address!r} is for backend='ray' (backend is {backend!r})")
+        self.backend = backend
+        self.address = address
         self.batched = bool(batched)
         data = load_yaml_mapping(resolve_config(eval_config))
         apply_overrides(data, list(overrides))
@@ -267,11 +285,12 @@ class Evaluator:
         self.data = data
         self.base = EvalConfig.from_dict(data)
         self.workers = int(workers)
-        self.pool: JobPool | None = None
+        self.pool: JobPool | RayPool | None = None
         self.v0 = float(self.base.policy_env_config(self.base.sizes[0], 0, 1).v0)
 
     def __enter__(self) -> Evaluator:
-        self.pool = JobPool(self.workers, self.base.threads_per_worker).__enter__()
+        pool = make_pool(self.backend, self.workers, self.base.threads_per_worker, self.address)
+        self.pool = pool.__enter__()
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -58,7 +58,7 @@ CHECKPOINT_FORMAT = "flockenv-es/1"
 #: Fitness told for a candidate whose evaluation is not finite.
 BAD_FITNESS = -1.0e3
 #: Config keys that may change on resume.
-RESUMABLE_KEYS = ("max_generations", "workers", "tensorboard", "output")
+RESUMABLE_KEYS = ("max_generations", "workers", "tensorboard", "output", "backend", "address")
 #: Keys added after runs were checkpointed, with the value that means what those runs
 #: did: a checkpoint without the key resumes under that value.
 ADDED_KEYS = {"unstable": "score"}
@@ -253,7 +253,14 @@ def run_es(cfg: ESConfig, progress: bool = True, log: Any = print) -> dict[str, 
     tb = report.TensorBoard(out / "tensorboard") if cfg.tensorboard else None
     try:
         if state["stop"] is None:
-            with Evaluator(cfg.eval_config, cfg.eval_overrides, cfg.sizes, cfg.workers) as ev:
+            with Evaluator(
+                cfg.eval_config,
+                cfg.eval_overrides,
+                cfg.sizes,
+                cfg.workers,
+                backend=cfg.backend,
+                address=cfg.address,
+            ) as ev:
                 while state["stop"] is None:
                     row = run_generation(cfg, state, ev, family)
                     conv, reason = stopping_rule(

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from flockenv.io import progress_enabled
-from flockenv.parallel import JobPool, set_numba_threads
+from flockenv.parallel import JobPool, ray_init_kwargs, set_numba_threads
 from flockenv.sweep.grid import RunPoint, SweepSpec, run_identity
 from flockenv.sweep.store import Store, make_entry
 
@@ -405,13 +405,8 @@ class RayBackend(_Backend):
             ) from exc
         started_here = not ray.is_initialized()
         if started_here:
-            kwargs: dict[str, Any] = {"ignore_reinit_error": True, "log_to_driver": False}
-            if self.address:
-                kwargs["address"] = self.address
-            elif self.num_cpus:
-                kwargs["num_cpus"] = self.num_cpus
-            # Workers inherit the thread count through the runtime environment.
-            kwargs["runtime_env"] = {"env_vars": {"NUMBA_NUM_THREADS": str(threads)}}
+            # Workers inherit the thread counts through the runtime environment.
+            kwargs = ray_init_kwargs(self.address, self.num_cpus, threads)
             term = signal.getsignal(signal.SIGTERM)
             ray.init(**kwargs)
             if _STOP.armed and threading.current_thread() is threading.main_thread():

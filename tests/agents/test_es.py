@@ -502,3 +502,30 @@ def test_es_run_folders_load_as_policies_that_stack():
     ]
     for got, pol, o in zip(ca.stack_forces([ca, cb], obs), (a, b), obs, strict=True):
         np.testing.assert_array_equal(got, pol(o))
+
+
+def test_backend_keys_are_checked(tmp_path):
+    with pytest.raises(ConfigError, match="backend='dask'"):
+        smoke(tmp_path, "backend=dask")
+    with pytest.raises(ConfigError, match="address='auto': only for backend: ray"):
+        smoke(tmp_path, "address=auto")
+    assert smoke(tmp_path, "backend=ray", "address=auto").address == "auto"
+    with pytest.raises(ValueError, match="backend='dask'"):
+        Evaluator("configs/eval/flock_v2.yaml", backend="dask")
+    with pytest.raises(ValueError, match="address='auto' is for backend='ray'"):
+        Evaluator("configs/eval/flock_v2.yaml", address="auto")
+
+
+def test_a_local_run_resumes_on_the_ray_backend_bitwise(tmp_path):
+    # The "for a cluster, the existing Ray backend": the same jobs as Ray tasks.
+    # Generation 2 of b runs on a local Ray instance (2 CPUs, started and shut down by
+    # the evaluator's RayPool); its history is a's, which ran both generations locally.
+    pytest.importorskip("ray")
+    a, b = tmp_path / "a", tmp_path / "b"
+    es_run.run_es(smoke(a, "max_generations=2"), progress=False)
+    es_run.run_es(smoke(b, "max_generations=1"), progress=False)
+    assert main([str(SMOKE), "max_generations=2", "tensorboard=false", "workers=2",
+                 "--quiet", "--out", str(b), "--backend", "ray"]) == 0  # fmt: skip
+    ha = es_run.load_state(a, smoke(a, "max_generations=2"))["history"]
+    hb = es_run.load_state(b, smoke(b, "max_generations=2", "backend=ray"))["history"]
+    assert len(hb) == 2 and stable(ha) == stable(hb)

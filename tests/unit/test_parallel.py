@@ -195,3 +195,35 @@ def test_workers_die_when_their_driver_is_killed(tmp_path):
     while time.time() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.05)
     assert not any(_alive(p) for p in pids), "a worker outlived its killed driver"
+
+
+def test_ray_pool_has_the_job_pool_interface():
+    # Job functions that every Ray worker can import (a test module may not be on its
+    # path): math.sqrt fails on -1; set_numba_threads returns the count the task had.
+    import math
+
+    pytest.importorskip("ray")
+    from flockenv.parallel import RayPool
+
+    with pytest.raises(RuntimeError, match="context manager"):
+        list(RayPool(1).imap(math.sqrt, [1.0]))
+    with RayPool(workers=2, threads=1, max_in_flight=2) as pool:
+        res = dict(pool.imap(math.sqrt, [0.0, 1.0, 4.0, 9.0, -1.0], return_exceptions=True))
+        assert [res[i] for i in range(4)] == [0.0, 1.0, 2.0, 3.0]
+        assert "math domain error" in str(res[4])
+        with pytest.raises(Exception, match="math domain error"):
+            list(pool.imap(math.sqrt, [4.0, -1.0]))
+        assert dict(pool.imap(set_numba_threads, [1, 1])) == {0: 1, 1: 1}  # one thread
+
+
+def test_make_pool_picks_a_backend_and_rejects_what_does_not_fit():
+    from flockenv.parallel import RayPool, make_pool
+
+    assert isinstance(make_pool("local", 2), JobPool)
+    assert isinstance(make_pool("ray", 2, address="auto"), RayPool)  # nothing starts yet
+    with pytest.raises(ValueError, match="backend='dask'"):
+        make_pool("dask")
+    with pytest.raises(ValueError, match="address='auto' is for backend='ray'"):
+        make_pool("local", address="auto")
+    with pytest.raises(ValueError, match="workers"):
+        make_pool("ray", 0)
