@@ -171,6 +171,62 @@ def _ping() -> int:
     return os.getpid()
 
 
+def _pool_size(workers: Any, threads: Any) -> tuple[int, int]:
+    """``(workers, threads)`` as integers, each >= 1 (a pool's arguments)."""
+    if isinstance(workers, bool) or int(workers) < 1:
+        raise ValueError(f"workers={workers!r}: must be an integer >= 1")
+    if int(threads) < 1:
+        raise ValueError(f"threads={threads!r}: must be an integer >= 1")
+    return int(workers), int(threads)
+
+
+def _in_flight(
+    submit: Callable[[Any], Any],
+    wait_some: Callable[[list[Any]], Iterable[Any]],
+    result: Callable[[Any], Any],
+    cancel: Callable[[Any], Any],
+    jobs: Iterable[Any],
+    max_in_flight: int,
+    return_exceptions: bool,
+) -> Iterator[tuple[int, Any]]:
+    """Keep at most ``max_in_flight`` jobs submitted; yield ``(index, result)`` as they end.
+
+    The loop of :meth:`JobPool.imap` and :meth:`RayPool.imap`: ``submit(job)`` returns a
+    handle, ``wait_some(handles)`` the finished ones (at least one), ``result(handle)`` the
+    value or raises the job's exception; the handles still running when the consumer
+    stops (or a job raised) are ``cancel``-led.
+    """
+    todo = iter(enumerate(jobs))
+    running: dict[Any, int] = {}
+    try:
+        while True:
+            while len(running) < max_in_flight:
+                item = next(todo, None)
+                if item is None:
+                    break
+                try:
+                    running[submit(item[1])] = item[0]
+                except Exception as exc:  # a broken pool refuses new work
+                    if not return_exceptions:
+                        raise
+                    yield item[0], exc
+            if not running:
+                return
+            for handle in wait_some(list(running)):
+                i = running.pop(handle)
+                try:
+                    res = result(handle)
+                except Exception as exc:
+                    if not return_exceptions:
+                        raise
+                    res = exc
+                yield i, res
+    finally:
+        for handle in running:
+            with contextlib.suppress(Exception):
+                cancel(handle)
+
+
 class JobPool:
     """A pool of ``workers`` spawned processes (or this process) that runs job functions.
 
@@ -205,12 +261,7 @@ class JobPool:
         in_process: bool | None = None,
         max_in_flight: int | None = None,
     ) -> None:
-        if isinstance(workers, bool) or int(workers) < 1:
-            raise ValueError(f"workers={workers!r}: must be an integer >= 1")
-        if int(threads) < 1:
-            raise ValueError(f"threads={threads!r}: must be an integer >= 1")
-        self.workers = int(workers)
-        self.threads = int(threads)
+        self.workers, self.threads = _pool_size(workers, threads)
         self.initializer = initializer
         self.initargs = tuple(initargs)
         self.in_process = self.workers == 1 if in_process is None else bool(in_process)
@@ -276,35 +327,16 @@ class JobPool:
                     res = exc
                 yield i, res
             return
-        todo = iter(enumerate(jobs))
-        running: dict[Future, int] = {}
-        try:
-            while True:
-                while len(running) < self.max_in_flight:
-                    item = next(todo, None)
-                    if item is None:
-                        break
-                    try:
-                        running[self._executor.submit(fn, item[1])] = item[0]
-                    except Exception as exc:  # a broken pool refuses new work
-                        if not return_exceptions:
-                            raise
-                        yield item[0], exc
-                if not running:
-                    return
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    i = running.pop(fut)
-                    try:
-                        res = fut.result()
-                    except Exception as exc:
-                        if not return_exceptions:
-                            raise
-                        res = exc
-                    yield i, res
-        finally:
-            for fut in running:
-                fut.cancel()
+        executor = self._executor
+        yield from _in_flight(
+            lambda job: executor.submit(fn, job),
+            lambda futs: wait(futs, return_when=FIRST_COMPLETED)[0],
+            Future.result,
+            Future.cancel,
+            jobs,
+            self.max_in_flight,
+            return_exceptions,
+        )
 
 
 #: Pools by backend name (:func:`make_pool`).
@@ -373,12 +405,7 @@ class RayPool:
         address: str | None = None,
         max_in_flight: int | None = None,
     ) -> None:
-        if isinstance(workers, bool) or int(workers) < 1:
-            raise ValueError(f"workers={workers!r}: must be an integer >= 1")
-        if int(threads) < 1:
-            raise ValueError(f"threads={threads!r}: must be an integer >= 1")
-        self.workers = int(workers)
-        self.threads = int(threads)
+        self.workers, self.threads = _pool_size(workers, threads)
         self.address = address
         self.max_in_flight = int(max_in_flight or 2 * self.workers)
         self._ray: Any = None
@@ -414,32 +441,16 @@ class RayPool:
         """
         if self._ray is None:
             raise RuntimeError("RayPool: use it as a context manager (with RayPool(...))")
-        ray = self._ray
-        todo = iter(enumerate(jobs))
-        running: dict[Any, int] = {}
-        try:
-            while True:
-                while len(running) < self.max_in_flight:
-                    item = next(todo, None)
-                    if item is None:
-                        break
-                    running[self._task.remote(fn, self.threads, item[1])] = item[0]
-                if not running:
-                    return
-                done, _ = ray.wait(list(running), num_returns=1)
-                for ref in done:
-                    i = running.pop(ref)
-                    try:
-                        res = ray.get(ref)
-                    except Exception as exc:
-                        if not return_exceptions:
-                            raise
-                        res = exc
-                    yield i, res
-        finally:
-            for ref in running:
-                with contextlib.suppress(Exception):
-                    ray.cancel(ref)
+        ray, task, threads = self._ray, self._task, self.threads
+        yield from _in_flight(
+            lambda job: task.remote(fn, threads, job),
+            lambda refs: ray.wait(refs, num_returns=1)[0],
+            ray.get,
+            ray.cancel,
+            jobs,
+            self.max_in_flight,
+            return_exceptions,
+        )
 
 
 def make_pool(
