@@ -171,11 +171,16 @@ def load_es(path: str | Path, v0: float = 1.0) -> LoadedPolicy:
     family = make_family(cfg["family"], cfg.get("family_options") or {})
     policy = family.policy(np.asarray(summ["best_x"], dtype=np.float64), v0)
     keys = ("generations", "converged", "stopping_reason", "best_generation", "best_validated")
+    env_kwargs = dict(getattr(policy, "env_kwargs", {}) or {})
+    # The observation layout, as a PPO model's run.json gives it: what `flockenv analyze`
+    # probes (speed swept, the other columns at their typical in-flock values).
+    features = tuple(env_kwargs["features"]) if "features" in env_kwargs else None
     return LoadedPolicy(
         policy,
         label=f"es {run_dir.name}",
         kind="es",
-        env_kwargs=dict(getattr(policy, "env_kwargs", {}) or {}),
+        features=features,
+        env_kwargs=env_kwargs,
         spec=str(path),
         meta={k: summ.get(k) for k in keys},
     )

@@ -347,6 +347,15 @@ def test_an_actor_es_generation_runs_on_the_ppo_observations(tmp_path):
     summary = json.loads((Path(cfg.output) / "summary.json").read_text())
     best = summary["best"] if "best" in summary else summary
     assert "nbr_speed" in json.dumps(best)
+    # Loaded as a policy spec, the run folder carries the PPO observation layout, so
+    # `flockenv analyze` probes it on those columns (speed swept, the rest typical).
+    from agents.analyze.shape import _columns
+    from agents.policies import load_es
+
+    loaded = load_es(cfg.output, v0=0.1)
+    feats = tuple(loaded.policy.env_kwargs["features"])
+    assert loaded.features == feats and "nbr_speed" in feats
+    assert _columns(loaded) == ("speed", "ref_speed", *feats)
 
 
 def test_an_es_run_folder_is_a_policy_spec_of_its_best_incumbent(tmp_path):
