@@ -453,6 +453,18 @@ class RayPool:
         )
 
 
+def check_backend(backend: str, address: str | None = None) -> None:
+    """Raise ``ValueError`` unless ``backend`` is a pool backend and ``address`` fits it.
+
+    Raises:
+        ValueError: an unknown backend, or an ``address`` for the local one.
+    """
+    if backend not in POOL_BACKENDS:
+        raise ValueError(f"backend={backend!r}: choose one of {list(POOL_BACKENDS)}")
+    if address and backend != "ray":
+        raise ValueError(f"address={address!r} is for backend='ray' (backend is {backend!r})")
+
+
 def make_pool(
     backend: str = "local",
     workers: int = 1,
@@ -462,15 +474,12 @@ def make_pool(
     """A :class:`JobPool` (``"local"``) or a :class:`RayPool` (``"ray"``).
 
     Raises:
-        ValueError: an unknown backend, or an ``address`` for the local one.
+        ValueError: :func:`check_backend`'s.
     """
-    if backend == "local":
-        if address:
-            raise ValueError(f"address={address!r} is for backend='ray' (backend is 'local')")
-        return JobPool(workers, threads)
+    check_backend(backend, address)
     if backend == "ray":
         return RayPool(workers, threads, address=address)
-    raise ValueError(f"backend={backend!r}: choose one of {list(POOL_BACKENDS)}")
+    return JobPool(workers, threads)
 
 
 def run_jobs(

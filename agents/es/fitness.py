@@ -62,7 +62,7 @@ from baselines.evaluate.report import aggregate, summarize
 from flockenv.config import apply_overrides, load_yaml_mapping, resolve_config
 from flockenv.env.batch import BATCH_MAX_N
 from flockenv.env.config import FlockEnvConfig
-from flockenv.parallel import POOL_BACKENDS, JobPool, RayPool, make_pool
+from flockenv.parallel import JobPool, RayPool, check_backend, make_pool
 
 LINEAR_G = 0.1  # the linear start's gain (1/time)
 
@@ -260,10 +260,7 @@ class Evaluator:
         backend: str = "local",
         address: str | None = None,
     ) -> None:
-        if backend not in POOL_BACKENDS:
-            raise ValueError(f"backend={backend!r}: choose one of {list(POOL_BACKENDS)}")
-        if address and backend != "ray":
-            raise ValueError(f"address={address!r} is for backend='ray' (backend is {backend!r})")
+        check_backend(backend, address)  # before any warm start, not when the pool opens
         self.backend = backend
         self.address = address
         self.batched = bool(batched)
