@@ -15,7 +15,9 @@ One generation ``g`` (1-based):
    curve, ``validated ± se`` (NaN for an unstable incumbent under ``unstable: fail``);
 4. the stopping rule (:func:`stopping_rule`) is checked; the state (CMA-ES object, its
    generator, the global-generator state, the history) is pickled atomically to
-   ``checkpoint.pkl``, and ``history.csv`` rewritten.
+   ``checkpoint.pkl``, and ``history.csv``, ``summary.json`` (``stopping_reason: "not
+   finished"`` until the run stops) and ``learning_curve.png`` rewritten, so a run stopped
+   between generations can be scored, probed and plotted as it stands.
 
 **Stopping rule.** After generation ``g >= min_generations``: let ``v_g ± se_g`` be the
 latest validated fitness and ``v_0`` the latest one at or before generation
@@ -279,6 +281,10 @@ def run_es(cfg: ESConfig, progress: bool = True, log: Any = print) -> dict[str, 
                         )
                     save_state(out, state)
                     report.write_history(out / "history.csv", state["history"])
+                    # Every generation, not only at the end: a run stopped between
+                    # generations (killed, out of time) still has a summary.json
+                    # ("not finished") whose best_x flockenv evaluate/analyze can score.
+                    _write_outputs(out, cfg, state, family)
                     if tb is not None:
                         tb.add(row)
                     if progress:
@@ -286,6 +292,13 @@ def run_es(cfg: ESConfig, progress: bool = True, log: Any = print) -> dict[str, 
     finally:
         if tb is not None:
             tb.close()
+    return _write_outputs(out, cfg, state, family)
+
+
+def _write_outputs(out: Path, cfg: ESConfig, state: dict[str, Any], family: Any) -> dict[str, Any]:
+    """Write ``summary.json`` and ``learning_curve.png`` of ``state``; return the summary."""
+    from agents.es import report
+
     summ = report.summary(cfg, state, family)
     report.write_summary(out / "summary.json", summ)
     report.plot_learning_curve(out / "learning_curve.png", state["history"], cfg)

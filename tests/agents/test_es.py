@@ -538,3 +538,30 @@ def test_a_local_run_resumes_on_the_ray_backend_bitwise(tmp_path):
     ha = es_run.load_state(a, smoke(a, "max_generations=2"))["history"]
     hb = es_run.load_state(b, smoke(b, "max_generations=2", "backend=ray"))["history"]
     assert len(hb) == 2 and stable(ha) == stable(hb)
+
+
+def test_an_interrupted_run_has_a_summary_of_its_finished_generations(tmp_path, monkeypatch):
+    # A run killed between generations (out of time, out of session) must leave a
+    # summary.json that flockenv evaluate/analyze can score, written after each generation.
+    out = tmp_path / "cut"
+    real = es_run.run_generation
+
+    def second_dies(cfg, state, ev, family):
+        if state["generation"] == 1:
+            raise KeyboardInterrupt
+        return real(cfg, state, ev, family)
+
+    monkeypatch.setattr(es_run, "run_generation", second_dies)
+    with pytest.raises(KeyboardInterrupt):
+        es_run.run_es(smoke(out), progress=False)
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["stopping_reason"] == "not finished" and summ["generations"] == 1
+    hist = es_run.load_state(out, smoke(out))["history"]
+    assert summ["best_x"] == hist[0]["mean_x"] and summ["best_generation"] == 1
+    assert (out / "learning_curve.png").is_file()
+    from agents.policies import load_es
+
+    assert load_es(out, v0=0.1)(np.array([[1.0, 1.0]])).shape[0] == 1  # scorable as it stands
+    monkeypatch.setattr(es_run, "run_generation", real)
+    done = es_run.run_es(smoke(out), progress=False)  # resumes: generation 2, then stops
+    assert done["generations"] == 2 and "not converged" in done["stopping_reason"]
