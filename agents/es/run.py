@@ -253,6 +253,7 @@ def run_es(cfg: ESConfig, progress: bool = True, log: Any = print) -> dict[str, 
         state["stop"] = None  # the budget was raised: go on
     family = make_family(cfg.family, cfg.family_options)
     tb = report.TensorBoard(out / "tensorboard") if cfg.tensorboard else None
+    summ: dict[str, Any] | None = None
     try:
         if state["stop"] is None:
             with Evaluator(
@@ -284,7 +285,7 @@ def run_es(cfg: ESConfig, progress: bool = True, log: Any = print) -> dict[str, 
                     # Every generation, not only at the end: a run stopped between
                     # generations (killed, out of time) still has a summary.json
                     # ("not finished") whose best_x flockenv evaluate/analyze can score.
-                    _write_outputs(out, cfg, state, family)
+                    summ = _write_outputs(out, cfg, state, family)
                     if tb is not None:
                         tb.add(row)
                     if progress:
@@ -292,7 +293,8 @@ def run_es(cfg: ESConfig, progress: bool = True, log: Any = print) -> dict[str, 
     finally:
         if tb is not None:
             tb.close()
-    return _write_outputs(out, cfg, state, family)
+    # The last generation wrote them; a run resumed after it had stopped ran none.
+    return summ if summ is not None else _write_outputs(out, cfg, state, family)
 
 
 def _write_outputs(out: Path, cfg: ESConfig, state: dict[str, Any], family: Any) -> dict[str, Any]:
