@@ -10,6 +10,13 @@
 # (frontier.md's "learned" rows: the family's drift interpolated there, difference in SE).
 # Reported whatever it says. poly seed 1 is left out: its law runs away (unstable in 256 of
 # 256 runs of the final evaluation) and has no stationary point.
+# AMENDED 2026-12-25, before the added markers ran: three markers appended (indices 5-7,
+# so the first five markers' episodes are unchanged): poly_stable seed 2 and actor seed 0
+# (finished after this config's first run) and actor seed 1 (run once it has finished:
+# its final incumbent). The actor acts every 10 physics steps, as it was trained and as
+# the final evaluation scores it: a controller's own env arguments (substeps, features)
+# go on top of `env` (agents.frontier.config.learned_env). Physics, sizes, seeds,
+# families and statistic unchanged.
 # Run: flockenv frontier docs/studies/learning/configs/frontier/flock_v1_es.yaml --workers 2
 name: frontier-flock-v1-es
 out: docs/studies/learning/figures/es_v1_frontier
@@ -41,6 +48,9 @@ learned:
   - {spec: runs/es/flock_v1_poly_stable_s1, label: ES poly_stable s1}
   - {spec: runs/es/flock_v1_mlp_s0, label: ES mlp s0}
   - {spec: runs/es/flock_v1_mlp_s1, label: ES mlp s1}
+  - {spec: runs/es/flock_v1_poly_stable_s2, label: ES poly_stable s2}
+  - {spec: runs/es/flock_v1_actor_s0, label: ES actor s0}
+  - {spec: runs/es/flock_v1_actor_s1, label: ES actor s1}
 env:
   substeps: 1               # a law acts every physics step, like the built-in families
 reference:
